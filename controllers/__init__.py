@@ -1,0 +1,1 @@
+"""softrigid.controllers: the paper's controllers and baselines as policies (see the open issues)."""

@@ -1,0 +1,77 @@
+"""softrigid.envs: planar multibody physics, coupling models, the paper's robots and their envs.
+
+Importing this package registers the Gymnasium ids ``softrigid/Finger-v0``, ``softrigid/Flipper-v0``,
+``softrigid/Testbed-v0`` and ``softrigid/TestbedForce-v0``, each with a native vector entry point
+(``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from .coupling import (
+    CouplingModel,
+    Distance,
+    Linear,
+    NeoHookean,
+    Rejection,
+    coupling_names,
+    make_coupling,
+    register_coupling,
+)
+from .disturbance import Pulse
+from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
+from .finger import FingerEnv, FingerVectorEnv
+from .flipper import FlipperEnv, FlipperVectorEnv
+from .multibody import CouplingElement, MultibodyModel, Wall
+from .robots import FingerParams, FlipperParams, RobotParams, TestbedParams
+from .testbed import TestbedEnv, TestbedForceEnv, TestbedForceVectorEnv, TestbedVectorEnv
+
+__all__ = [
+    "CouplingModel",
+    "Linear",
+    "Distance",
+    "Rejection",
+    "NeoHookean",
+    "coupling_names",
+    "make_coupling",
+    "register_coupling",
+    "Pulse",
+    "EquilibriumError",
+    "unactuated_equilibrium",
+    "wall_holding_pose",
+    "MultibodyModel",
+    "CouplingElement",
+    "Wall",
+    "RobotParams",
+    "FingerParams",
+    "FlipperParams",
+    "TestbedParams",
+    "FingerEnv",
+    "FingerVectorEnv",
+    "FlipperEnv",
+    "FlipperVectorEnv",
+    "TestbedEnv",
+    "TestbedVectorEnv",
+    "TestbedForceEnv",
+    "TestbedForceVectorEnv",
+    "ENV_IDS",
+]
+
+# id -> (env class, vector env class, max_episode_steps at the default 10 ms step)
+_ENVS = {
+    "softrigid/Finger-v0": ("FingerEnv", "FingerVectorEnv", 2000),
+    "softrigid/Flipper-v0": ("FlipperEnv", "FlipperVectorEnv", 1000),
+    "softrigid/Testbed-v0": ("TestbedEnv", "TestbedVectorEnv", 1000),
+    "softrigid/TestbedForce-v0": ("TestbedForceEnv", "TestbedForceVectorEnv", 1000),
+}
+ENV_IDS = tuple(_ENVS)
+
+for _id, (_env, _vec, _steps) in _ENVS.items():
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point=f"softrigid.envs:{_env}",
+            vector_entry_point=f"softrigid.envs:{_vec}",
+            max_episode_steps=_steps,
+        )

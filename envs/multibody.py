@@ -1,0 +1,456 @@
+"""Planar multibody dynamics of a tree of serial chains on a fixed base (SPEC section 2).
+
+    M(q) q'' + C(q, q') q' + G(q) + F_K(q) + D q' = A tau + J_c(q)^T f_c        (paper eq. (dynamics))
+
+Conventions: joint ``i`` rotates link ``i`` relative to its parent link (``parent[i] = -1``: relative
+to the base's x axis), counter-clockwise positive, angles in rad, SI units; gravity ``g`` acts along
+-y. Parents precede their children in the joint order.
+
+How it is computed: the absolute link angles are ``theta = T q`` with the constant path matrix
+``T[j, k] = 1`` when joint ``k`` lies on the path from the base to link ``j``. In absolute angles the
+kinetic energy of a planar tree is ``1/2 theta'^T H(theta) theta'`` with
+``H_jk = h_jk cos(theta_j - theta_k)`` and a constant ``h``, the gravity potential is
+``sum_j beta_j sin(theta_j)``; then ``M = T^T H T``, ``C = T^T C_theta T`` with
+``C_theta[j, k] = h_jk sin(theta_j - theta_k) theta_k'`` (this choice gives ``dM/dt - 2C`` skew, the
+passivity property), ``G = T^T (beta * cos theta)``.
+
+Every method takes arrays with any leading batch axes: ``q`` and ``qd`` of shape ``(..., n)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _kernels
+from .coupling import KERNEL_NONE, CouplingModel
+
+__all__ = ["CouplingElement", "Wall", "MultibodyModel"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CouplingElement:
+    """One coupling element ``U = k * phi(delta)`` with ``delta = c @ q - rest``.
+
+    ``c`` (n,) selects the coupled-coordinate difference, ``rest`` (rad) is its value at rest,
+    ``k`` the model's own stiffness (units of J per unit ``phi``).
+    """
+
+    model: CouplingModel
+    c: tuple[float, ...]
+    rest: float
+    k: float
+    label: str = ""
+    links: tuple[int, int] | None = None  # the two coupled links, for drawing
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A rigid stop on the absolute angle of one link, felt at radius ``radius`` (m).
+
+    Penetration ``p = side * (theta_link - angle) * radius`` (m); when ``p > 0`` the normal force is
+    ``f = max(0, stiffness * p + damping * p')`` (N, only pushing); it acts as the generalized force
+    of the potential ``1/2 stiffness p^2`` on the link's absolute angle.
+    """
+
+    link: int
+    angle: float
+    radius: float
+    stiffness: float
+    damping: float
+    side: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class MultibodyModel:
+    """A planar tree of rigid links with joint springs, couplings, damping and walls.
+
+    Shapes: ``n`` joints, ``m`` actuators, ``E`` coupling elements, ``W`` walls. ``damping`` is the
+    (n, n) matrix ``D`` in N m s/rad; ``actuated`` the joint index of each actuator (defines ``A``);
+    ``locked`` joints are held still (``q'' = 0``; used for the testbed's clamp).
+    """
+
+    parent: tuple[int, ...]
+    length: tuple[float, ...]
+    mass: tuple[float, ...]
+    com: tuple[float, ...]
+    inertia: tuple[float, ...]
+    gravity: float
+    joint_stiffness: tuple[float, ...]
+    joint_rest: tuple[float, ...]
+    damping: Any  # (n, n) array
+    actuated: tuple[int, ...]
+    couplings: tuple[CouplingElement, ...] = ()
+    walls: tuple[Wall, ...] = ()
+    locked: tuple[bool, ...] | None = None
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.parent)
+        for i, p in enumerate(self.parent):
+            if not (-1 <= p < i):
+                raise ValueError(
+                    f"parent[{i}]={p}: every joint's parent must come before it (or be -1 for the "
+                    "base)"
+                )
+        for name in ("length", "mass", "com", "inertia", "joint_stiffness", "joint_rest"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name} has {len(getattr(self, name))} entries, expected {n}")
+        D = np.array(self.damping, dtype=np.float64)
+        if D.shape != (n, n):
+            raise ValueError(f"damping has shape {D.shape}, expected ({n}, {n})")
+        object.__setattr__(self, "damping", D)
+        D.setflags(write=False)
+        if self.locked is None:
+            object.__setattr__(self, "locked", (False,) * n)
+        if len(self.locked) != n:
+            raise ValueError(f"locked has {len(self.locked)} entries, expected {n}")
+        for a in self.actuated:
+            if not 0 <= a < n:
+                raise ValueError(f"actuated joint {a} does not exist (n = {n})")
+        for e in self.couplings:
+            if len(e.c) != n:
+                raise ValueError(f"coupling {e.label!r}: c has {len(e.c)} entries, expected {n}")
+        self._build()
+
+    # ----------------------------------------------------------------- constant structure
+    def _build(self) -> None:
+        n = self.n
+        parent = np.array(self.parent, dtype=np.int64)
+        T = np.zeros((n, n))
+        for j in range(n):
+            k = j
+            while k >= 0:
+                T[j, k] = 1.0
+                k = parent[k]
+        l = np.array(self.length)
+        m = np.array(self.mass)
+        c = np.array(self.com)
+        # lever[i, j]: distance along link j to the point of link i's mass (l_j for strict
+        # ancestors, c_i for j = i).
+        lever = T * l[None, :]
+        lever[np.arange(n), np.arange(n)] = c
+        h = np.einsum("i,ij,ik->jk", m, lever, lever) + np.diag(self.inertia)
+        beta = self.gravity * (m @ lever)
+        A = np.zeros((n, len(self.actuated)))
+        for col, j in enumerate(self.actuated):
+            A[j, col] = 1.0
+        E = len(self.couplings)
+        cc = np.array([e.c for e in self.couplings], dtype=np.float64).reshape(E, n)
+        cache = self._cache
+        cache.update(
+            T=T,
+            h=h,
+            beta=beta,
+            A=A,
+            cc=cc,
+            crest=np.array([e.rest for e in self.couplings], dtype=np.float64),
+            ck=np.array([e.k for e in self.couplings], dtype=np.float64),
+            kd=np.array(self.joint_stiffness, dtype=np.float64),
+            qrest=np.array(self.joint_rest, dtype=np.float64),
+        )
+        for arr in cache.values():
+            arr.setflags(write=False)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.parent)
+
+    @property
+    def m(self) -> int:
+        """Number of actuators."""
+        return len(self.actuated)
+
+    @property
+    def T(self) -> Array:
+        """(n, n) path matrix: ``theta = T q``."""
+        return self._cache["T"]
+
+    @property
+    def A(self) -> Array:
+        """(n, m) actuation selection matrix."""
+        return self._cache["A"]
+
+    @property
+    def unactuated(self) -> tuple[int, ...]:
+        """Joint indices of ``q_u``."""
+        return tuple(i for i in range(self.n) if i not in self.actuated)
+
+    @property
+    def compiled(self) -> bool:
+        """True when every coupling model has a compiled form (else the NumPy path runs)."""
+        return all(e.model.kernel_id != KERNEL_NONE for e in self.couplings)
+
+    @property
+    def kernel_params(self) -> tuple:
+        """``(fp, ip)``, the packed arrays the compiled kernels take (see ``_kernels.pack``)."""
+        P = self._cache.get("P")
+        if P is None:
+            c = self._cache
+            walls = self.walls
+            h = c["h"]
+            iu, ju = np.nonzero(np.triu(h != 0.0, k=1))
+            P = _kernels.pack(
+                np.array(self.parent, dtype=np.int64),
+                h,
+                iu.astype(np.int64),
+                ju.astype(np.int64),
+                np.ascontiguousarray(h[iu, ju]),
+                c["beta"],
+                c["kd"],
+                c["qrest"],
+                self.damping,
+                ~np.array(self.locked, dtype=np.bool_),
+                c["cc"],
+                c["crest"],
+                c["ck"],
+                np.array([e.model.kernel_id for e in self.couplings], dtype=np.int64),
+                np.array([e.model.kernel_param for e in self.couplings], dtype=np.float64),
+                np.array([w.link for w in walls], dtype=np.int64),
+                np.array([w.angle for w in walls], dtype=np.float64),
+                np.array([w.radius for w in walls], dtype=np.float64),
+                np.array([w.stiffness for w in walls], dtype=np.float64),
+                np.array([w.damping for w in walls], dtype=np.float64),
+                np.array([w.side for w in walls], dtype=np.float64),
+            )
+            self._cache["P"] = P
+        return P
+
+    # ----------------------------------------------------------------- kinematics
+    def absolute_angles(self, q: ArrayLike) -> Array:
+        """Absolute link angles ``theta = T q`` (..., n), rad."""
+        return np.asarray(q, dtype=np.float64) @ self.T.T
+
+    def forward_kinematics(self, q: ArrayLike) -> Array:
+        """Joint and tip positions of every link, (..., n, 2, 2): ``[..., i, 0]`` is link ``i``'s
+        joint, ``[..., i, 1]`` its tip, in m in the base frame."""
+        theta = self.absolute_angles(q)
+        e = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (..., n, 2)
+        tips = np.empty(theta.shape + (2,))
+        joints = np.empty_like(tips)
+        length = np.array(self.length)
+        for i, p in enumerate(self.parent):
+            joints[..., i, :] = 0.0 if p < 0 else tips[..., p, :]
+            tips[..., i, :] = joints[..., i, :] + length[i] * e[..., i, :]
+        return np.stack([joints, tips], axis=-2)
+
+    # ----------------------------------------------------------------- rigid-body terms
+    def _H(self, theta: Array) -> Array:
+        d = theta[..., :, None] - theta[..., None, :]
+        return self._cache["h"] * np.cos(d)
+
+    def mass_matrix(self, q: ArrayLike) -> Array:
+        """Inertia matrix ``M(q)`` (..., n, n), kg m^2."""
+        T = self.T
+        return T.T @ self._H(self.absolute_angles(q)) @ T
+
+    def coriolis_matrix(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        """Coriolis matrix ``C(q, q')`` (..., n, n) with ``dM/dt - 2C`` skew-symmetric."""
+        T = self.T
+        theta = self.absolute_angles(q)
+        omega = np.asarray(qd, dtype=np.float64) @ T.T
+        d = theta[..., :, None] - theta[..., None, :]
+        C_theta = self._cache["h"] * np.sin(d) * omega[..., None, :]
+        return T.T @ C_theta @ T
+
+    def gravity_force(self, q: ArrayLike) -> Array:
+        """``G(q) = dU_G/dq`` (..., n), N m."""
+        theta = self.absolute_angles(q)
+        return (self._cache["beta"] * np.cos(theta)) @ self.T
+
+    def gravity_hessian(self, q: ArrayLike) -> Array:
+        """``dG/dq`` (..., n, n), N m/rad."""
+        theta = self.absolute_angles(q)
+        T = self.T
+        diag = -self._cache["beta"] * np.sin(theta)
+        return np.einsum("ji,...j,jk->...ik", T, diag, T)
+
+    def gravity_energy(self, q: ArrayLike) -> Array:
+        """``U_G(q)`` (...), J (zero with every link horizontal)."""
+        return np.sin(self.absolute_angles(q)) @ self._cache["beta"]
+
+    # ----------------------------------------------------------------- elasticity
+    def coupling_deltas(self, q: ArrayLike) -> Array:
+        """Coupled-coordinate differences ``delta`` (..., E), rad."""
+        return np.asarray(q, dtype=np.float64) @ self._cache["cc"].T - self._cache["crest"]
+
+    def elastic_energy(self, q: ArrayLike) -> Array:
+        """``U_K = U_joint + U_coupling`` (...), J."""
+        q = np.asarray(q, dtype=np.float64)
+        c = self._cache
+        u = 0.5 * np.sum(c["kd"] * (q - c["qrest"]) ** 2, axis=-1)
+        deltas = self.coupling_deltas(q)
+        for i, e in enumerate(self.couplings):
+            u = u + e.k * e.model.phi(deltas[..., i])
+        return u
+
+    def elastic_force(self, q: ArrayLike) -> Array:
+        """``F_K(q) = dU_K/dq`` (..., n), N m."""
+        q = np.asarray(q, dtype=np.float64)
+        c = self._cache
+        f = c["kd"] * (q - c["qrest"])
+        deltas = self.coupling_deltas(q)
+        for i, e in enumerate(self.couplings):
+            f = f + (e.k * e.model.dphi(deltas[..., i]))[..., None] * c["cc"][i]
+        return f
+
+    def coupling_force(self, q: ArrayLike) -> Array:
+        """The coupling part of ``F_K`` alone (..., n), N m."""
+        q = np.asarray(q, dtype=np.float64)
+        c = self._cache
+        deltas = self.coupling_deltas(q)
+        f = np.zeros(q.shape)
+        for i, e in enumerate(self.couplings):
+            f = f + (e.k * e.model.dphi(deltas[..., i]))[..., None] * c["cc"][i]
+        return f
+
+    def stiffness_hessian(self, q: ArrayLike) -> Array:
+        """``K(q) = dF_K/dq`` (..., n, n), N m/rad."""
+        q = np.asarray(q, dtype=np.float64)
+        c = self._cache
+        K = np.broadcast_to(np.diag(c["kd"]), q.shape + (self.n,)).copy()
+        deltas = self.coupling_deltas(q)
+        for i, e in enumerate(self.couplings):
+            cv = c["cc"][i]
+            K += (e.k * e.model.ddphi(deltas[..., i]))[..., None, None] * np.outer(cv, cv)
+        return K
+
+    def in_valid_range(self, q: ArrayLike) -> NDArray[np.bool_]:
+        """Whether every coupling element is inside its model's valid range (...)."""
+        deltas = self.coupling_deltas(q)
+        ok = np.ones(deltas.shape[:-1], dtype=bool)
+        for i, e in enumerate(self.couplings):
+            lo, hi = e.model.valid_range
+            ok &= (deltas[..., i] > lo) & (deltas[..., i] < hi)
+        return ok
+
+    # ----------------------------------------------------------------- contact
+    def wall_penetration(self, q: ArrayLike, qd: ArrayLike) -> tuple[Array, Array]:
+        """Penetration (..., W) in m and its rate in m/s for every wall."""
+        theta = self.absolute_angles(q)
+        omega = np.asarray(qd, dtype=np.float64) @ self.T.T
+        pen = np.zeros(theta.shape[:-1] + (len(self.walls),))
+        rate = np.zeros_like(pen)
+        for w, wall in enumerate(self.walls):
+            pen[..., w] = wall.side * (theta[..., wall.link] - wall.angle) * wall.radius
+            rate[..., w] = wall.side * omega[..., wall.link] * wall.radius
+        return pen, rate
+
+    def contact_force(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        """Normal force of every wall (..., W), N (>= 0)."""
+        pen, rate = self.wall_penetration(q, qd)
+        k = np.array([w.stiffness for w in self.walls])
+        d = np.array([w.damping for w in self.walls])
+        return np.where(pen > 0, np.maximum(k * pen + d * rate, 0.0), 0.0)
+
+    def contact_generalized_force(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        """``J_c^T f_c`` (..., n), N m: what the walls do to the joints."""
+        f = self.contact_force(q, qd)
+        tau_theta = np.zeros(f.shape[:-1] + (self.n,))
+        for w, wall in enumerate(self.walls):
+            tau_theta[..., wall.link] -= wall.side * wall.radius * f[..., w]
+        return tau_theta @ self.T
+
+    # ----------------------------------------------------------------- energies and dynamics
+    def kinetic_energy(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        """``1/2 q'^T M q'`` (...), J."""
+        qd = np.asarray(qd, dtype=np.float64)
+        return 0.5 * np.einsum("...i,...ij,...j->...", qd, self.mass_matrix(q), qd)
+
+    def energy(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        """Total mechanical energy ``T + U_G + U_K`` plus the walls' contact potential (...), J."""
+        pen, _ = self.wall_penetration(q, qd)
+        k = np.array([w.stiffness for w in self.walls])
+        u_wall = np.sum(0.5 * k * np.where(pen > 0, pen, 0.0) ** 2, axis=-1)
+        return self.kinetic_energy(q, qd) + self.gravity_energy(q) + self.elastic_energy(q) + u_wall
+
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, u: ArrayLike) -> Array:
+        """``q''`` (..., n) from paper eq. (dynamics) for the generalized input ``u`` (..., n)
+        = ``A tau + tau_ext`` in N m. Locked joints get ``q'' = 0``."""
+        q = np.asarray(q, dtype=np.float64)
+        qd = np.asarray(qd, dtype=np.float64)
+        M = self.mass_matrix(q)
+        rhs = (
+            np.asarray(u, dtype=np.float64)
+            - np.einsum("...ij,...j->...i", self.coriolis_matrix(q, qd), qd)
+            - self.gravity_force(q)
+            - self.elastic_force(q)
+            - qd @ self.damping.T
+            + self.contact_generalized_force(q, qd)
+        )
+        free = ~np.array(self.locked)
+        qdd = np.zeros(np.broadcast_shapes(M.shape[:-1], rhs.shape))
+        if free.any():
+            Mf = M[..., free, :][..., :, free]
+            qdd[..., free] = np.linalg.solve(Mf, rhs[..., free][..., None])[..., 0]
+        return qdd
+
+    # ----------------------------------------------------------------- integration
+    def step(
+        self,
+        x: Array,
+        u: Array,
+        dt: float,
+        substeps: int,
+        *,
+        parallel: bool = False,
+    ) -> None:
+        """Advance states ``x`` (B, 2n) = (q, q') in place over ``dt`` s with ``substeps`` RK4
+        steps, the generalized input ``u`` (B, n) in N m held constant.
+
+        Uses the compiled kernel when every coupling model has one (``compiled``), else NumPy.
+        """
+        h = dt / substeps
+        if self.compiled:
+            if parallel and x.shape[0] > 1:
+                import numba
+
+                nchunks = min(x.shape[0], 4 * numba.get_num_threads())
+                _kernels.rk4_parallel(x, u, h, substeps, *self.kernel_params, nchunks)
+            else:
+                _kernels.rk4_serial(x, u, h, substeps, *self.kernel_params)
+            return
+        n = self.n
+        for _ in range(substeps):
+            x[:] = _rk4_numpy(lambda s: self._xdot(s, u, n), x, h)
+
+    def _xdot(self, s: Array, u: Array, n: int) -> Array:
+        return np.concatenate([s[..., n:], self.forward_dynamics(s[..., :n], s[..., n:], u)], -1)
+
+    def diagnostics(self, x: Array) -> tuple[Array, Array, Array]:
+        """``(energy (B,), delta (B, E), contact force (B, W))`` of states ``x`` (B, 2n)."""
+        B = x.shape[0]
+        if self.compiled:
+            energy = np.empty(B)
+            delta = np.empty((B, len(self.couplings)))
+            force = np.empty((B, len(self.walls)))
+            _kernels.diagnostics(x, *self.kernel_params, energy, delta, force)
+            return energy, delta, force
+        n = self.n
+        q, qd = x[:, :n], x[:, n:]
+        return self.energy(q, qd), self.coupling_deltas(q), self.contact_force(q, qd)
+
+    def with_locked(self, locked: tuple[bool, ...]) -> MultibodyModel:
+        """A copy of this model with other joints locked."""
+        from dataclasses import replace
+
+        return replace(self, locked=tuple(bool(v) for v in locked), _cache={})
+
+
+def _rk4_numpy(f, x: Array, h: float) -> Array:
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def is_finite_state(x: Array) -> NDArray[np.bool_]:
+    """Row-wise finiteness of states (B, 2n)."""
+    return np.isfinite(x).all(axis=-1)

@@ -1,0 +1,238 @@
+"""``softrigid/Testbed-v0`` and ``softrigid/TestbedForce-v0``: the paper's two-link hardware testbed."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .base import SoftRigidEnv, SoftRigidVectorEnv
+from .core import Simulation, Task
+from .robots import TestbedParams, params_from
+
+__all__ = ["TestbedEnv", "TestbedVectorEnv", "TestbedForceEnv", "TestbedForceVectorEnv"]
+
+REGULATE = Task(kind="regulate", default_target=(0.5,), target_low=(-1.0,), target_high=(1.0,))
+FORCE = Task(kind="force", default_target=(1.0,), target_low=(0.5,), target_high=(2.0,))
+
+_COMMON_ARGS = """
+    - ``coupling``: ``"linear"`` (default), ``"distance"``, ``"rejection"``, ``"neo_hookean"``, a
+      registered name, or a ``CouplingModel``.
+    - ``model``: a ``TestbedParams`` or a dict of its fields: ``link_length``, ``link_mass``,
+      ``joint_stiffness``, ``coupling_stiffness``, ``damping``, ``rotor_inertia``,
+      ``torque_limit``, ``dt``, ``substeps``, and the wall's ``wall_angle``, ``contact_radius``,
+      ``contact_stiffness``, ``contact_damping``.
+    - ``disturbance``: a list of ``Pulse(joint, start, duration, torque)`` or ``f(t) -> (2,)`` N m
+      (the paper disturbs the unactuated link: ``Pulse(joint=1, ...)``).
+"""
+
+
+class TestbedEnv(SoftRigidEnv):
+    __doc__ = (
+        """
+    ## Description
+
+    The paper's hardware testbed (Fig. 1a, section "Experiments") in simulation: two links on one
+    base pivot in a horizontal plane (no gravity), link 1 driven by a Dynamixel XM430-W350-T
+    (its reflected rotor inertia is part of link 1), link 2 free (it carries an encoder). Both sit
+    in silicone: a spring from each link to the base and a coupling element between them,
+    ``delta = q1 - q2``. ``q_a = q1``, ``q_u = q2``. The task is to regulate ``q1`` to ``qbar_a``.
+    With ``clamp=angle`` link 2 is held at that angle (the paper's "held" identification trials).
+    The parameters are documented estimates (``TestbedParams``), to be replaced by calibration.
+
+    ## Action Space
+
+    ``Box(-torque_limit, torque_limit, (1,), float64)``: the motor torque in N m on link 1
+    (default limit 2 N m).
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (5,), float64)``:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0, 1 | link angles ``q1, q2`` (both to the base's +x axis) | rad |
+    | 2, 3 | link velocities ``q1', q2'`` | rad/s |
+    | 4 | target ``qbar_a`` | rad |
+
+    ## Rewards
+
+    ``-(w_error (q1 - qbar_a)^2 + w_velocity |q'|^2 + w_torque (tau / torque_limit)^2)``, terms in
+    ``info``; weights ``reward_weights``.
+
+    ## Starting State
+
+    At rest at ``q = start`` (default 0); ``random_start``, ``random_target`` (``qbar_a`` in
+    ``[-1, 1]`` rad), ``start_noise`` and the reset ``options`` as in ``Finger-v0``.
+
+    ## Episode End
+
+    Termination on a non-finite state or a coupling outside its valid range (reason in
+    ``info["termination_reason"]``); truncation after 1000 steps (10 s).
+
+    ## Arguments
+
+    ``gymnasium.make("softrigid/Testbed-v0", coupling="linear", model=None, clamp=None,
+    target=None, random_start=False, random_target=False, start_noise=(0.1, 0.1), start=None,
+    target_range=None, disturbance=None, reward_weights=None, render_mode=None)``
+    """
+        + _COMMON_ARGS
+        + """
+    - ``clamp``: None, or the angle (rad) at which link 2 is held (its velocity stays 0).
+
+    ## Version History
+
+    - v0: first version.
+    """
+    )
+
+    __test__ = False
+    params_cls = TestbedParams
+
+    @classmethod
+    def _simulation(
+        cls,
+        num_envs: int,
+        *,
+        parallel: bool,
+        coupling: Any = "linear",
+        model: Any = None,
+        clamp: float | None = None,
+        target: Any = None,
+        random_start: bool = False,
+        random_target: bool = False,
+        start_noise: Any = (0.1, 0.1),
+        start: Any = None,
+        target_range: Any = None,
+        disturbance: Any = None,
+        reward_weights: Any = None,
+    ) -> Simulation:
+        return Simulation(
+            params_from(TestbedParams, model),
+            coupling,
+            REGULATE,
+            num_envs,
+            clamp=clamp,
+            clamp_joint=1,
+            target=target,
+            random_start=random_start,
+            random_target=random_target,
+            start_noise=start_noise,
+            start=start,
+            target_range=target_range,
+            disturbance=disturbance,
+            reward_weights=reward_weights,
+            parallel=parallel,
+        )
+
+
+class TestbedForceEnv(SoftRigidEnv):
+    __doc__ = (
+        """
+    ## Description
+
+    The testbed of ``Testbed-v0`` pushing on a rigid force sensor, the paper's "Coupled Force
+    Control" experiment: a wall stops link 2 at ``wall_angle`` (default 0.3 rad), touched at
+    ``contact_radius`` (default 0.07 m) as a stiff one-sided spring-damper (``contact_stiffness``
+    N/m, ``contact_damping`` N s/m, only pushing). The task is to press with the normal force
+    ``F_d`` (N) **without sensing it**: the true force is the simulated sensor reading, reported in
+    ``info["contact_force"]`` and never in the observation; a controller has to estimate it from the
+    coupling (the link angles).
+
+    ## Action Space
+
+    ``Box(-torque_limit, torque_limit, (1,), float64)``: the motor torque in N m on link 1.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (5,), float64)``:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0, 1 | link angles ``q1, q2`` | rad |
+    | 2, 3 | link velocities ``q1', q2'`` | rad/s |
+    | 4 | desired force ``F_d`` | N |
+
+    ## Rewards
+
+    ``-(w_error (F - F_d)^2 + w_velocity |q'|^2 + w_torque (tau / torque_limit)^2)`` with the true
+    force ``F`` in N (the reward may use it; the observation does not); terms in ``info``.
+
+    ## Starting State
+
+    At rest at ``q = start`` (default 0, clear of the wall). ``random_target`` draws ``F_d`` in
+    ``[0.5, 2.0]`` N; ``random_start``, ``start_noise`` and the reset ``options`` as in
+    ``Finger-v0``.
+
+    ## Episode End
+
+    As ``Testbed-v0``: termination on a non-finite state or a coupling outside its valid range;
+    truncation after 1000 steps (10 s).
+
+    ## Arguments
+
+    ``gymnasium.make("softrigid/TestbedForce-v0", coupling="linear", model=None, target=None,
+    random_start=False, random_target=False, start_noise=(0.1, 0.1), start=None,
+    target_range=None, disturbance=None, reward_weights=None, render_mode=None)``
+    """
+        + _COMMON_ARGS
+        + """
+    ``info`` holds ``contact_force`` (N, the sensor reading), ``q_u_eq`` and ``q_a_eq`` (rad, the
+    static pose that presses with ``F_d``), ``energy`` (J, the contact potential included), ``t``,
+    ``tau`` and the reward terms.
+
+    ## Version History
+
+    - v0: first version.
+    """
+    )
+
+    __test__ = False
+    params_cls = TestbedParams
+
+    @classmethod
+    def _simulation(
+        cls,
+        num_envs: int,
+        *,
+        parallel: bool,
+        coupling: Any = "linear",
+        model: Any = None,
+        target: Any = None,
+        random_start: bool = False,
+        random_target: bool = False,
+        start_noise: Any = (0.1, 0.1),
+        start: Any = None,
+        target_range: Any = None,
+        disturbance: Any = None,
+        reward_weights: Any = None,
+    ) -> Simulation:
+        params = params_from(TestbedParams, model)
+        return Simulation(
+            params,
+            coupling,
+            FORCE,
+            num_envs,
+            walls=(params.force_wall(),),
+            target=target,
+            random_start=random_start,
+            random_target=random_target,
+            start_noise=start_noise,
+            start=start,
+            target_range=target_range,
+            disturbance=disturbance,
+            reward_weights=reward_weights,
+            parallel=parallel,
+        )
+
+
+class TestbedVectorEnv(SoftRigidVectorEnv):
+    """Native vector version of :class:`TestbedEnv` (same arguments, plus ``num_envs``)."""
+
+    __test__ = False
+    env_cls = TestbedEnv
+
+
+class TestbedForceVectorEnv(SoftRigidVectorEnv):
+    """Native vector version of :class:`TestbedForceEnv` (same arguments, plus ``num_envs``)."""
+
+    __test__ = False
+    env_cls = TestbedForceEnv

@@ -1,0 +1,1 @@
+"""softrigid.experiments: the ``softrigid`` command line and the paper's experiments."""
