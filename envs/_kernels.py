@@ -280,42 +280,166 @@ def rk4_parallel(X, U, dt, nsub, fp, ip, nchunks):
 
 
 @njit(cache=True, error_model="numpy")
-def diagnostics(X, fp, ip, energy, delta, force):
-    """Per row of ``X`` (B, 2n): total mechanical ``energy`` (B,) in J, coupling ``delta``
-    (B, E) in rad, and wall normal ``force`` (B, W) in N."""
+def _diag_row(x, P, theta, omega, delta, force):
+    """Energy (J) of one state ``x`` (2n,); writes its coupling ``delta`` (E,) and wall
+    ``force`` (W,)."""
     (parent, h, pi, pj, ph, beta, kd, qrest, D, free, cc, crest, ck, ckind, cpar,
-     wlink, wangle, wradius, wk, wd, wside) = unpack(fp, ip)  # fmt: skip
-    B = X.shape[0]
+     wlink, wangle, wradius, wk, wd, wside) = P  # fmt: skip
     n = parent.shape[0]
+    for i in range(n):
+        p = parent[i]
+        theta[i] = x[i] + (theta[p] if p >= 0 else 0.0)
+        omega[i] = x[n + i] + (omega[p] if p >= 0 else 0.0)
+    e = 0.0
+    for i in range(n):
+        e += beta[i] * math.sin(theta[i])
+        e += 0.5 * kd[i] * (x[i] - qrest[i]) ** 2
+        for j in range(n):
+            e += 0.5 * h[i, j] * math.cos(theta[i] - theta[j]) * omega[i] * omega[j]
+    for c in range(cc.shape[0]):
+        d = -crest[c]
+        for i in range(n):
+            d += cc[c, i] * x[i]
+        delta[c] = d
+        e += ck[c] * _phi(ckind[c], cpar[c], d)
+    for w in range(wlink.shape[0]):
+        j = wlink[w]
+        pen = wside[w] * (theta[j] - wangle[w]) * wradius[w]
+        f = 0.0
+        if pen > 0.0:
+            f = wk[w] * pen + wd[w] * wside[w] * omega[j] * wradius[w]
+            if f < 0.0:
+                f = 0.0
+            e += 0.5 * wk[w] * pen * pen
+        force[w] = f
+    return e
+
+
+@njit(cache=True, error_model="numpy")
+def diagnostics(X, fp, ip, energy, delta, force):
+    """Per row of ``X`` (B, 2n): total mechanical ``energy`` (B,) in J (contact potential
+    included), coupling ``delta`` (B, E) in rad, and wall normal ``force`` (B, W) in N."""
+    P = unpack(fp, ip)
+    n = X.shape[1] // 2
     theta = np.empty(n)
     omega = np.empty(n)
-    for b in range(B):
-        q = X[b, :n]
-        qd = X[b, n:]
+    for b in range(X.shape[0]):
+        energy[b] = _diag_row(X[b], P, theta, omega, delta[b], force[b])
+
+
+# ---------------------------------------------------------------------------------------------
+# One env control step, fused: clip the action, integrate, check, measure, score. Rows of
+# ``out`` (B, K) hold [obs (2n + g), tau (m), energy, reward, r_error, r_velocity, r_torque,
+# status, force (W), delta (E)]; status 0 = fine, 1 = non-finite state (the state is put back to
+# the last finite one), 2 + e = coupling e left its model's valid range.
+# ``sp`` = [physics step h (s), nsub, force_task, w_error, w_velocity, w_torque, m, E,
+#           torque_limit (m), actuated (m), valid_lo (E), valid_hi (E)].
+
+
+@njit(cache=True, error_model="numpy")
+def _env_rows(X, act, ext, goal, ref, out, P, sp, start, stop):
+    n = X.shape[1] // 2
+    dt = sp[0]
+    nsub = int(sp[1])
+    force_task = sp[2] != 0.0
+    w_err, w_vel, w_tau = sp[3], sp[4], sp[5]
+    m = int(sp[6])
+    E = int(sp[7])
+    lim = sp[8 : 8 + m]
+    aidx = sp[8 + m : 8 + 2 * m]
+    vlo = sp[8 + 2 * m : 8 + 2 * m + E]
+    vhi = sp[8 + 2 * m + E : 8 + 2 * m + 2 * E]
+    g = goal.shape[1]
+    d = 2 * n + g
+    W = out.shape[1] - d - m - 6 - E
+    S = np.empty((6, max(n, 3), n))
+    u = np.empty(n)
+    prev = np.empty(2 * n)
+    theta = np.empty(n)
+    omega = np.empty(n)
+    for b in range(start, stop):
+        x = X[b]
+        row = out[b]
         for i in range(n):
-            p = parent[i]
-            theta[i] = q[i] + (theta[p] if p >= 0 else 0.0)
-            omega[i] = qd[i] + (omega[p] if p >= 0 else 0.0)
-        e = 0.0
+            u[i] = ext[b, i]
+        r_tau = 0.0
+        for k in range(m):
+            t = min(max(act[b, k], -lim[k]), lim[k])
+            row[d + k] = t
+            u[int(aidx[k])] += t
+            r_tau += (t / lim[k]) ** 2
+        for i in range(2 * n):
+            prev[i] = x[i]
+        _rk4_one(x, u, dt, nsub, P, S)
+        force = row[d + m + 6 : d + m + 6 + W]
+        delta = row[d + m + 6 + W :]
+        status = 0.0
+        finite = True
+        for i in range(2 * n):
+            if not math.isfinite(x[i]):
+                finite = False
+        energy = _diag_row(x, P, theta, omega, delta, force) if finite else math.nan
+        if not math.isfinite(energy):
+            status = 1.0
+            for i in range(2 * n):
+                x[i] = prev[i]
+            energy = _diag_row(x, P, theta, omega, delta, force)
+        else:
+            for e in range(E):
+                if not (delta[e] > vlo[e] and delta[e] < vhi[e]):
+                    status = 2.0 + e
+                    break
+        for i in range(2 * n):
+            row[i] = x[i]
+        for i in range(g):
+            row[2 * n + i] = goal[b, i]
+        r_err = 0.0
+        if force_task:
+            r_err = (force[0] - ref[b, 0]) ** 2
+        else:
+            for k in range(m):
+                r_err += (x[int(aidx[k])] - ref[b, k]) ** 2
+        r_vel = 0.0
         for i in range(n):
-            e += beta[i] * math.sin(theta[i])
-            e += 0.5 * kd[i] * (q[i] - qrest[i]) ** 2
-            for j in range(n):
-                e += 0.5 * h[i, j] * math.cos(theta[i] - theta[j]) * omega[i] * omega[j]
-        for c in range(cc.shape[0]):
-            d = -crest[c]
-            for i in range(n):
-                d += cc[c, i] * q[i]
-            delta[b, c] = d
-            e += ck[c] * _phi(ckind[c], cpar[c], d)
-        for w in range(wlink.shape[0]):
-            j = wlink[w]
-            pen = wside[w] * (theta[j] - wangle[w]) * wradius[w]
-            f = 0.0
-            if pen > 0.0:
-                f = wk[w] * pen + wd[w] * wside[w] * omega[j] * wradius[w]
-                if f < 0.0:
-                    f = 0.0
-                e += 0.5 * wk[w] * pen * pen
-            force[b, w] = f
-        energy[b] = e
+            r_vel += x[n + i] * x[n + i]
+        row[d + m] = energy
+        row[d + m + 2] = -w_err * r_err
+        row[d + m + 3] = -w_vel * r_vel
+        row[d + m + 4] = -w_tau * r_tau
+        row[d + m + 1] = row[d + m + 2] + row[d + m + 3] + row[d + m + 4]
+        row[d + m + 5] = status
+
+
+@njit(cache=True, error_model="numpy")
+def _actions_finite(act):
+    for b in range(act.shape[0]):
+        for k in range(act.shape[1]):
+            if not math.isfinite(act[b, k]):
+                return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def env_step_serial(X, act, ext, goal, ref, out, fp, ip, sp):
+    """One control step of every row (see the layout above). Returns False, touching nothing,
+    when an action is not finite."""
+    if not _actions_finite(act):
+        return False
+    _env_rows(X, act, ext, goal, ref, out, unpack(fp, ip), sp, 0, X.shape[0])
+    return True
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def env_step_parallel(X, act, ext, goal, ref, out, fp, ip, sp, nchunks):
+    """:func:`env_step_serial` with the rows split in ``nchunks`` chunks over threads."""
+    if not _actions_finite(act):
+        return False
+    P = unpack(fp, ip)
+    B = X.shape[0]
+    size = (B + nchunks - 1) // nchunks
+    for c in prange(nchunks):
+        start = c * size
+        stop = min(B, start + size)
+        if start < stop:
+            _env_rows(X, act, ext, goal, ref, out, P, sp, start, stop)
+    return True

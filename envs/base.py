@@ -131,10 +131,18 @@ class SoftRigidEnv(_Rendering, gym.Env[NDArray[np.float64], NDArray[np.float64]]
     def step(
         self, action: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, info = self._sim.step(action)
+        sim = self._sim
+        sim.advance(action)
         if self.render_mode == "human":
             self._frame(0, human=True)
-        return obs[0], float(reward[0]), bool(terminated[0]), False, _row(info, 0)
+        row = sim.out[0]
+        return (
+            row[: sim.obs_dim].copy(),
+            float(row[sim.col["reward"]]),
+            bool(row[sim.col["status"]] != 0),
+            False,
+            sim.info_row(0),
+        )
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -250,7 +258,8 @@ class SoftRigidVectorEnv(_Rendering, VectorEnv):
     ]:
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
-        obs, reward, terminated, info = self._sim.step(actions)
+        obs, reward, terminated = self._sim.step(actions)
+        info = self._sim.info()
         self._steps += 1
         if self.max_episode_steps is not None:
             truncated = self._steps >= self.max_episode_steps

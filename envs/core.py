@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels
 from .coupling import CouplingSpec
 from .disturbance import Schedule, as_schedule, disturbance_torque
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
@@ -166,6 +167,17 @@ class Simulation:
         self.q_u_eq = np.zeros((B, len(self.unactuated)))
         self.q_a_eq = np.zeros((B, self.m))  # force task: the actuated angle that holds F_d
         self.tau = np.zeros((B, self.m))
+        import numba
+
+        self.nchunks = max(1, min(B, 4 * numba.get_num_threads()))
+        self.act_shape = (B, self.m)
+        self.parallel = bool(parallel and B > 1)
+        if model.compiled:
+            self.packed = model.kernel_params
+            self.kernel = _kernels.env_step_parallel if self.parallel else _kernels.env_step_serial
+        else:
+            self.packed, self.kernel = None, None
+        self._layout()
         # The default target's equilibrium is solved here, so an impossible one fails now.
         self.update_equilibrium(warm=False)
 
@@ -267,87 +279,192 @@ class Simulation:
         self.update_equilibrium(rows, warm=False)
 
     # ------------------------------------------------------------------ step
-    def step(self, action: Any) -> tuple[NDArray, NDArray, NDArray, dict[str, Any]]:
-        """Advance every copy by one control step; returns ``(obs, reward, terminated, info)``
-        with arrays over the batch (``info`` values have a leading batch axis)."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.size != self.B * self.m:
-            raise ValueError(
-                f"action has shape {np.shape(action)}; expected {self.m} torque(s) in N m per env"
+    # ------------------------------------------------------------------ step
+    def _layout(self) -> None:
+        """Column layout of the per-step output buffer (see ``_kernels``) and the packed task."""
+        n, m = self.n, self.m
+        E, W = len(self.model.couplings), len(self.model.walls)
+        self.obs_dim = 2 * n + self.task.goal_dim(m)
+        d = self.obs_dim
+        self.col = {
+            "tau": slice(d, d + m),
+            "energy": d + m,
+            "reward": d + m + 1,
+            "reward_error": d + m + 2,
+            "reward_velocity": d + m + 3,
+            "reward_torque": d + m + 4,
+            "status": d + m + 5,
+            "force": slice(d + m + 6, d + m + 6 + W),
+            "delta": slice(d + m + 6 + W, d + m + 6 + W + E),
+        }
+        self.out = np.zeros((self.B, d + m + 6 + W + E))
+        w = self.weights
+        self.sp = np.concatenate(
+            [
+                [self.dt / self.substeps, self.substeps, float(self.task.kind == "force")],
+                [w["error"], w["velocity"], w["torque"], m, E],
+                self.torque_limit,
+                np.array(self.actuated, dtype=np.float64),
+                self.valid_lo,
+                self.valid_hi,
+            ]
+        )
+        self.ext = np.zeros((self.B, n))
+
+    def _goal_and_ref(self, t: NDArray) -> tuple[NDArray, NDArray]:
+        """The observation's goal (B, g) and the reward's reference (B, m or 1) at times ``t``."""
+        if self.task.kind == "track":
+            ref = self.reference(self.target, t)
+            phase = 2 * math.pi * self.task.frequency * t
+            return np.concatenate([ref, np.sin(phase)[:, None], np.cos(phase)[:, None]], 1), ref
+        return self.target, self.target
+
+    def advance(self, action: Any) -> None:
+        """Advance every copy by one control step with ``action`` (B, m) in N m; the outcome is
+        in ``out`` (see ``_layout``), read through :meth:`step`, :meth:`info` or
+        :meth:`info_row`."""
+        a = action
+        if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != self.act_shape:
+            a = np.asarray(action, dtype=np.float64)
+            if a.size != self.B * self.m:
+                raise ValueError(
+                    f"action has shape {np.shape(action)}; expected {self.m} torque(s) in N m "
+                    "per env"
+                )
+            a = a.reshape(self.act_shape)
+        if self.episode_schedule is not None:
+            ext = disturbance_torque(self.episode_schedule, self.t, self.n)
+        else:
+            ext = self.ext
+        t_next = self.t + self.dt
+        if self.task.kind == "track":
+            goal, ref = self._goal_and_ref(t_next)
+        else:
+            goal = ref = self.target
+        if self.kernel is None:
+            ok = self._step_numpy(a, ext, goal, ref)
+        elif self.parallel:
+            ok = self.kernel(
+                self.X, a, ext, goal, ref, self.out, *self.packed, self.sp, self.nchunks
             )
-        a = a.reshape(self.B, self.m)
-        if not np.isfinite(a).all():
+        else:
+            ok = self.kernel(self.X, a, ext, goal, ref, self.out, *self.packed, self.sp)
+        if not ok:
             raise ValueError(
                 f"action {np.asarray(action).tolist()} is not finite; expected torques in N m "
                 f"within +-{self.torque_limit.tolist()}"
             )
-        tau = np.clip(a, -self.torque_limit, self.torque_limit)
-        n = self.n
-        u = np.zeros((self.B, n))
-        u[:, self.actuated] = tau
-        if self.episode_schedule is not None:
-            u += disturbance_torque(self.episode_schedule, self.t, n)
-        X = self.X
-        prev = X.copy()
-        self.model.step(X, u, self.dt, self.substeps, parallel=self.parallel)
-        self.t += self.dt
-        self.tau = tau
-        energy, delta, force = self.model.diagnostics(X)
-        finite = np.isfinite(X).all(axis=1) & np.isfinite(energy)
-        terminated = ~finite
-        reasons = None
-        if self.check_range:
-            in_range = ((delta > self.valid_lo) & (delta < self.valid_hi)).all(axis=1)
-            terminated |= ~in_range
-        if terminated.any():
-            reasons = np.full(self.B, "", dtype=object)
-            for b in np.flatnonzero(terminated):
-                if not finite[b]:
-                    reasons[b] = (
-                        f"non-finite state at t={self.t[b]:.3f} s (the integration diverged; "
-                        "reduce dt or raise substeps); the observation is the last finite state"
-                    )
-                else:
-                    e = int(
-                        np.flatnonzero((delta[b] <= self.valid_lo) | (delta[b] >= self.valid_hi))[0]
-                    )
-                    el = self.model.couplings[e]
-                    reasons[b] = (
-                        f"coupling {el.label} left the valid range of the {el.model.name} model: "
-                        f"delta={delta[b, e]:.4f} rad outside ({self.valid_lo[e]:.4f}, "
-                        f"{self.valid_hi[e]:.4f})"
-                    )
-            X[~finite] = prev[~finite]
-            energy, delta, force = self.model.diagnostics(X)
+        self.t = t_next
         if self.task.kind == "track":
             self.update_equilibrium()
-        obs = self.observation()
-        # Reward terms.
-        if self.task.kind == "force":
-            err = force[:, :1] - self.target
-        else:
-            err = X[:, self.actuated] - self.reference(self.target, self.t)
+
+    def step(self, action: Any) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`advance`, then ``(obs (B, d), reward (B,), terminated (B,))``."""
+        self.advance(action)
+        out = self.out
+        return (
+            out[:, : self.obs_dim].copy(),
+            out[:, self.col["reward"]].copy(),
+            out[:, self.col["status"]] != 0,
+        )
+
+    def _step_numpy(self, a: NDArray, ext: NDArray, goal: NDArray, ref: NDArray) -> bool:
+        """The NumPy twin of ``_kernels.env_step_serial`` for models without a compiled form."""
+        if not np.isfinite(a).all():
+            return False
+        n, col, out, X = self.n, self.col, self.out, self.X
+        tau = np.clip(a, -self.torque_limit, self.torque_limit)
+        u = ext.copy()
+        u[:, self.actuated] += tau
+        prev = X.copy()
+        self.model.step(X, u, self.dt, self.substeps)
+        energy, delta, force = self.model.diagnostics(X)
+        bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(energy))
+        status = np.zeros(self.B)
+        if bad.any():
+            X[bad] = prev[bad]
+            energy, delta, force = self.model.diagnostics(X)
+            status[bad] = 1.0
+        outside = ~((delta > self.valid_lo) & (delta < self.valid_hi))
+        first = np.argmax(outside, axis=1) if delta.shape[1] else np.zeros(self.B, int)
+        status = np.where((status == 0) & outside.any(axis=1), 2.0 + first, status)
+        err = force[:, :1] - ref if self.task.kind == "force" else X[:, self.actuated] - ref
         w = self.weights
-        r_err = -w["error"] * np.einsum("bi,bi->b", err, err)
-        r_vel = -w["velocity"] * np.einsum("bi,bi->b", X[:, n:], X[:, n:])
-        tn = tau / self.torque_limit
-        r_tau = -w["torque"] * np.einsum("bi,bi->b", tn, tn)
-        reward = r_err + r_vel + r_tau
+        out[:, : 2 * n] = X
+        out[:, 2 * n : self.obs_dim] = goal
+        out[:, col["tau"]] = tau
+        out[:, col["energy"]] = energy
+        out[:, col["reward_error"]] = -w["error"] * np.sum(err * err, axis=1)
+        out[:, col["reward_velocity"]] = -w["velocity"] * np.sum(X[:, n:] ** 2, axis=1)
+        out[:, col["reward_torque"]] = -w["torque"] * np.sum((tau / self.torque_limit) ** 2, axis=1)
+        out[:, col["reward"]] = (
+            out[:, col["reward_error"]]
+            + out[:, col["reward_velocity"]]
+            + out[:, col["reward_torque"]]
+        )
+        out[:, col["status"]] = status
+        out[:, col["force"]] = force
+        out[:, col["delta"]] = delta
+        return True
+
+    def termination_reason(self, b: int) -> str:
+        """Why copy ``b`` terminated on the last step ('' if it did not)."""
+        status = int(self.out[b, self.col["status"]])
+        if status == 0:
+            return ""
+        if status == 1:
+            return (
+                f"non-finite state at t={self.t[b]:.3f} s (the integration diverged; reduce dt "
+                "or raise substeps); the observation is the last finite state"
+            )
+        e = status - 2
+        el = self.model.couplings[e]
+        delta = self.out[b, self.col["delta"]][e]
+        return (
+            f"coupling {el.label} left the valid range of the {el.model.name} model: "
+            f"delta={delta:.4f} rad outside ({self.valid_lo[e]:.4f}, {self.valid_hi[e]:.4f})"
+        )
+
+    def info(self) -> dict[str, Any]:
+        """The last step's info, arrays with a leading batch axis (copies)."""
+        out, col = self.out, self.col
         info = {
             "t": self.t.copy(),
-            "energy": energy,
+            "energy": out[:, col["energy"]].copy(),
             "q_u_eq": self.q_u_eq.copy(),
-            "tau": tau,
-            "reward_error": r_err,
-            "reward_velocity": r_vel,
-            "reward_torque": r_tau,
+            "tau": out[:, col["tau"]].copy(),
+            "reward_error": out[:, col["reward_error"]].copy(),
+            "reward_velocity": out[:, col["reward_velocity"]].copy(),
+            "reward_torque": out[:, col["reward_torque"]].copy(),
         }
         if self.task.kind == "force":
-            info["contact_force"] = force[:, 0]
+            info["contact_force"] = out[:, col["force"]][:, 0].copy()
             info["q_a_eq"] = self.q_a_eq.copy()
-        if reasons is not None:
-            info["termination_reason"] = reasons
-        return obs, reward, terminated, info
+        status = out[:, col["status"]]
+        if status.any():
+            info["termination_reason"] = np.array(
+                [self.termination_reason(b) for b in range(self.B)], dtype=object
+            )
+        return info
+
+    def info_row(self, b: int) -> dict[str, Any]:
+        """The last step's info of copy ``b`` as plain floats and small arrays (single env)."""
+        row, col = self.out[b], self.col
+        info = {
+            "t": float(self.t[b]),
+            "energy": float(row[col["energy"]]),
+            "q_u_eq": self.q_u_eq[b].copy(),
+            "tau": row[col["tau"]].copy(),
+            "reward_error": float(row[col["reward_error"]]),
+            "reward_velocity": float(row[col["reward_velocity"]]),
+            "reward_torque": float(row[col["reward_torque"]]),
+        }
+        if self.task.kind == "force":
+            info["contact_force"] = float(row[col["force"]][0])
+            info["q_a_eq"] = self.q_a_eq[b].copy()
+        if row[col["status"]] != 0:
+            info["termination_reason"] = self.termination_reason(b)
+        return info
 
     def reset_info(self, rows: NDArray) -> dict[str, Any]:
         energy, _, force = self.model.diagnostics(self.X[rows])

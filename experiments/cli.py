@@ -10,7 +10,6 @@ from collections.abc import Sequence
 
 def _cmd_list(args: argparse.Namespace) -> int:
     import gymnasium as gym
-
     from softrigid.envs import ENV_IDS, coupling_names
 
     print(f"{'id':28s} {'obs':>5s} {'act':>5s}  max_episode_steps")
