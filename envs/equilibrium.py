@@ -91,7 +91,8 @@ def unactuated_equilibrium(
             trial_u = q_u + alpha[:, None] * step
             trial = _assemble(model, q_a, trial_u)
             U_trial = potential(model, trial)
-            ok = done | (U_trial <= U + 1e-4 * alpha * slope)
+            # Armijo, with room for rounding once the decrease is below what float64 resolves.
+            ok = done | (U_trial <= U + 1e-4 * alpha * slope + 1e-14 * (1.0 + np.abs(U)))
             if ok.all():
                 break
             alpha = np.where(ok, alpha, alpha * 0.5)

@@ -400,14 +400,17 @@ class MultibodyModel:
         substeps: int,
         *,
         parallel: bool = False,
+        compiled: bool | None = None,
     ) -> None:
         """Advance states ``x`` (B, 2n) = (q, q') in place over ``dt`` s with ``substeps`` RK4
         steps, the generalized input ``u`` (B, n) in N m held constant.
 
-        Uses the compiled kernel when every coupling model has one (``compiled``), else NumPy.
+        Uses the compiled kernel when every coupling model has one (``compiled``), else NumPy;
+        ``compiled=False`` forces the NumPy path (the reference the kernel is tested against).
         """
         h = dt / substeps
-        if self.compiled:
+        use_kernel = self.compiled if compiled is None else (compiled and self.compiled)
+        if use_kernel:
             if parallel and x.shape[0] > 1:
                 import numba
 
