@@ -113,7 +113,6 @@ class Simulation:
         self.unactuated = list(model.unactuated)
         self.torque_limit = np.array(params.torque_limit)
         self.dt, self.substeps = params.dt, params.substeps
-        self.parallel = parallel
         self.schedule: Schedule = as_schedule(disturbance, n)
         self.episode_schedule: Schedule = self.schedule
         self.random_start = bool(random_start)

@@ -60,7 +60,7 @@ class Renderer:
             ang = wall.angle
             r0, r1 = 0.6 * wall.radius, 1.3 * wall.radius
             # The sensor face sits on the far side of the stop, along the ray at its angle.
-            off = wall.side * 0.03 * reach
+            off = wall.side * 0.05 * reach
             nx, ny = -np.sin(ang) * off, np.cos(ang) * off
             self.ax.plot(
                 [r0 * np.cos(ang) + nx, r1 * np.cos(ang) + nx],
