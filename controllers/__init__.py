@@ -1,1 +1,26 @@
-"""softrigid.controllers: the paper's controllers and baselines as policies (see the open issues)."""
+"""softrigid.controllers: the paper's controllers and baselines as policies, and its stability check.
+
+Every policy has ``policy(obs) -> action``, ``policy.reset()`` and stable-baselines3's
+``policy.predict(obs, state, episode_start, deterministic) -> (action, state)``, batched over a leading
+axis. Model-based controllers hold their own robot model (``for_env(env, model=..., coupling=...)``).
+"""
+
+from __future__ import annotations
+
+from .baselines import RandomPolicy, ZeroPolicy
+from .force import SensorlessForcePID
+from .model import controller_model
+from .pd import COMPENSATIONS, CollocatedPD
+from .policy import ObservationLayout, Policy, as_gain_matrix
+
+__all__ = [
+    "Policy",
+    "ObservationLayout",
+    "as_gain_matrix",
+    "controller_model",
+    "CollocatedPD",
+    "COMPENSATIONS",
+    "SensorlessForcePID",
+    "ZeroPolicy",
+    "RandomPolicy",
+]

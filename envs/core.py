@@ -90,6 +90,7 @@ class Simulation:
         parallel: bool = False,
     ) -> None:
         self.params = params
+        self.coupling = coupling  # as given: a name, a CouplingModel or a factory
         self.task = task
         self.B = int(num_envs)
         locked = None

@@ -1,11 +1,48 @@
-"""The ``softrigid`` command line: one subcommand per job (more arrive with the controllers,
-identification and hardware work)."""
+"""The ``softrigid`` command line: one subcommand per job.
+
+softrigid list
+softrigid evaluate ENV_ID --policy SPEC [--policy SPEC ...] [--episodes N] [--seed S]
+                   [--env-kwargs k=v ...] [--kp ...] [--kd ...] [--ki ...] [--out DIR]
+softrigid certify ENV_ID [--kp ...] [--kd ...] [--env-kwargs k=v ...] [--q-range RAD]
+"""
 
 from __future__ import annotations
 
 import argparse
+import ast
+import json
+import pathlib
 import sys
 from collections.abc import Sequence
+from typing import Any
+
+
+def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
+    """``["coupling=neo_hookean", "random_target=True", "model={'link_mass': 0.2}"]`` -> dict;
+    each value is a Python literal if it parses as one, else a string."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            raise argparse.ArgumentTypeError(
+                f"--env-kwargs {item!r}: expected key=value, e.g. coupling=neo_hookean"
+            )
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def _gain(text: str) -> Any:
+    """A gain from the command line: a number or a comma-separated diagonal."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"gain {text!r}: expected a number or numbers separated by commas"
+        ) from None
+    return values[0] if len(values) == 1 else values
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -24,7 +61,73 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default_out(command: str, env_id: str) -> pathlib.Path:
+    return pathlib.Path("runs") / f"{command}-{env_id.split('/')[-1]}"
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import evaluate, format_table
+
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    gains = {"K_P": args.kp, "K_D": args.kd, "K_I": args.ki}
+    out = pathlib.Path(args.out) if args.out else _default_out("evaluate", args.env_id)
+    results, _ = evaluate(
+        args.env_id,
+        args.policy,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        gains=gains,
+        out=out,
+    )
+    print(format_table(results))
+    print(f"\nwrote {out / 'metrics.json'} and the plots in {out}/")
+    return 0
+
+
+def _cmd_certify(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+    import numpy as np
+    import softrigid.envs  # noqa: F401
+    from softrigid.controllers.stability import check_stability
+
+    from .evaluate import DEFAULT_GAINS
+
+    env = gym.make(args.env_id, **parse_env_kwargs(args.env_kwargs))
+    sim = env.unwrapped._sim
+    if sim.task.kind == "force":
+        print(
+            "certify checks the PD regulator's conditions; use a regulation env (Testbed-v0 for the testbed)",
+            file=sys.stderr,
+        )
+        return 2
+    gains = DEFAULT_GAINS.get(args.env_id, {"K_P": 1.0, "K_D": 0.5})
+    K_P = gains["K_P"] if args.kp is None else args.kp
+    K_D = gains["K_D"] if args.kd is None else args.kd
+    rest = np.array(sim.params.joint_rest)
+    targets = np.vstack([sim.target_low, sim.target_high, sim.default_target])
+    report = check_stability(
+        sim.model,
+        K_P,
+        K_D,
+        q_low=rest - args.q_range,
+        q_high=rest + args.q_range,
+        targets=targets,
+        samples=args.samples,
+    )
+    print(f"{args.env_id}: K_P={K_P}, K_D={K_D}, configuration range rest +- {args.q_range} rad")
+    print(report.summary())
+    if args.out:
+        path = pathlib.Path(args.out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from .evaluate import POLICY_SPECS
+
     parser = argparse.ArgumentParser(
         prog="softrigid",
         description="Soft-rigid robots with intrinsic elastic coupling (Patterson, Della Santina, "
@@ -33,6 +136,56 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("list", help="list the registered environments and coupling models")
     p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="run policies on an env; print a metrics table, write metrics.json and plots",
+        description="Run each --policy on the same episodes of ENV_ID (episode i: seed S + i) and "
+        "report steady-state error, settling time, overshoot, tracking error, effort, torque and "
+        "return (force errors for the force task).",
+    )
+    p.add_argument("env_id", metavar="ENV_ID", help="e.g. softrigid/Finger-v0")
+    p.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        metavar="SPEC",
+        help=f"one of {', '.join(POLICY_SPECS)}; repeat to compare",
+    )
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        metavar="K=V",
+        help="gymnasium.make keyword arguments, e.g. coupling=neo_hookean random_target=True",
+    )
+    p.add_argument("--kp", type=_gain, help="K_P (a number or a comma-separated diagonal)")
+    p.add_argument("--kd", type=_gain, help="K_D")
+    p.add_argument("--ki", type=float, help="K_I (force-pid)")
+    p.add_argument("--out", help="output folder (default runs/evaluate-ENV)")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser(
+        "certify",
+        help="check the paper's sufficient gain conditions for the PD regulator",
+        description="Compute the bounds of the paper's stability proof over the configuration "
+        "range, the lower bounds on gamma_1 and lambda_min(K_P + K_aa), and whether the gains meet "
+        "them (a sufficient, not a necessary, condition); also the elastic-dominance test.",
+    )
+    p.add_argument("env_id", metavar="ENV_ID")
+    p.add_argument("--kp", type=_gain)
+    p.add_argument("--kd", type=_gain)
+    p.add_argument("--env-kwargs", nargs="*", metavar="K=V")
+    p.add_argument(
+        "--q-range",
+        type=float,
+        default=3.141592653589793,
+        help="half-width of the configuration range around the rest pose, rad (default pi)",
+    )
+    p.add_argument("--samples", type=int, default=20000)
+    p.add_argument("--out", help="write the report as JSON to this file")
+    p.set_defaults(func=_cmd_certify)
     return parser
 
 
@@ -42,7 +195,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, TypeError, argparse.ArgumentTypeError) as err:
+        print(f"softrigid {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,178 @@
+"""Sensorless force control: the coupling as a force sensor (paper section "Coupled Force Control").
+
+    tau = K_P e_f + K_I int e_f dt - K_D q_a' + tau_ff(F_d, q_u) + G_a(q),   e_f = F_d - F_k(q)
+
+Sign convention (this project's; the paper writes ``e_f = F_k - F_d`` with the gains' signs left
+implicit): ``e_f > 0`` means "press harder", and a positive torque on the actuated link presses
+harder, so all three gains are >= 0.
+
+- ``F_k(q)`` (N) is the contact force estimated from the controller's model alone: at rest, the
+  unactuated link's elastic and gravity torques are balanced by the contact at ``contact_radius``,
+  ``F_k = -(G_u + dU_K/dq_u)(q) / r_c``. It is exact at rest when the model is right; no force
+  sensor is read.
+- ``tau_ff`` (the paper's ``F_k(qbar)`` term) is the elastic torque on the actuated link at the pose
+  that would hold ``F_d``: the actuated angle ``q_a*`` solving ``(G_u + dU_K/dq_u)(q_a*, q_u) =
+  -r_c F_d`` at the measured ``q_u``, and ``tau_ff = dU_K/dq_a(q_a*, q_u)``.
+- Anti-windup: the integral stops growing while the torque saturates in the direction it would
+  push, and ``K_I int e_f`` is clamped to ``+-integral_limit`` N m.
+
+For robots with one actuated and one unactuated joint, the latter touching the contact (the testbed).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from softrigid.envs.multibody import MultibodyModel
+
+from .model import controller_model
+from .policy import ObservationLayout, Policy
+
+__all__ = ["SensorlessForcePID"]
+
+
+def _nonneg(name: str, value: Any) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not np.isfinite(value)
+        or value < 0
+    ):
+        raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0")
+    return float(value)
+
+
+class SensorlessForcePID(Policy):
+    """PID on the coupling-estimated contact force (module docstring).
+
+    Args:
+        model: the controller's robot model (its coupling law is the "sensor").
+        layout: the env's observation layout; its goal is ``F_d`` in N.
+        contact_radius: m, where on the unactuated link the contact is.
+        K_P: N m/N. K_I: N m/(N s). K_D: N m s/rad. integral_limit: N m.
+    """
+
+    def __init__(
+        self,
+        model: MultibodyModel,
+        layout: ObservationLayout,
+        contact_radius: float,
+        K_P: float = 0.02,
+        K_I: float = 0.2,
+        K_D: float = 0.01,
+        integral_limit: float = 1.0,
+        clip: bool = True,
+    ) -> None:
+        if layout.task != "force":
+            raise ValueError(
+                f"SensorlessForcePID needs a force task; this env's task is {layout.task!r}"
+            )
+        if layout.m != 1 or len(layout.unactuated) != 1:
+            raise ValueError(
+                "SensorlessForcePID is for one actuated and one unactuated joint (the testbed)"
+            )
+        self.model = model
+        self.layout = layout
+        self.r_c = _nonneg("contact_radius", contact_radius)
+        if self.r_c == 0:
+            raise ValueError("contact_radius=0 is invalid: expected the contact's radius in m > 0")
+        self.K_P = _nonneg("K_P", K_P)
+        self.K_I = _nonneg("K_I", K_I)
+        self.K_D = _nonneg("K_D", K_D)
+        self.integral_limit = _nonneg("integral_limit", integral_limit)
+        self.clip = clip
+        self.obs_dim = layout.dim
+        self._a, self._u = layout.actuated[0], layout.unactuated[0]
+        self._limit = float(layout.torque_limit[0])
+        self._integral: NDArray | None = None
+        #: The last force estimate F_k(q) (B,) in N, for evaluation.
+        self.last_force_estimate: NDArray | None = None
+
+    @classmethod
+    def for_env(
+        cls,
+        env: Any,
+        K_P: float = 0.02,
+        K_I: float = 0.2,
+        K_D: float = 0.01,
+        *,
+        integral_limit: float = 1.0,
+        model: Any = None,
+        coupling: Any = None,
+        contact_radius: float | None = None,
+        clip: bool = True,
+    ) -> SensorlessForcePID:
+        """The controller for a softrigid force env; ``model``/``coupling`` as in
+        ``CollocatedPD.for_env`` (a linear-coupling controller on a neo-Hookean plant is the
+        paper's hardware situation)."""
+        base = getattr(env, "unwrapped", env)
+        r_c = contact_radius if contact_radius is not None else base.params.contact_radius
+        return cls(
+            controller_model(env, model=model, coupling=coupling),
+            ObservationLayout.from_env(env),
+            r_c,
+            K_P,
+            K_I,
+            K_D,
+            integral_limit=integral_limit,
+            clip=clip,
+        )
+
+    def force_estimate(self, q: ArrayLike) -> NDArray:
+        """``F_k(q)`` (...) in N from the controller's model."""
+        q = np.asarray(q, dtype=np.float64)
+        gen = self.model.gravity_force(q) + self.model.elastic_force(q)
+        return -gen[..., self._u] / self.r_c
+
+    def holding_torque(self, F_d: NDArray, q: NDArray) -> NDArray:
+        """``tau_ff`` (B,) in N m: the elastic torque on the actuated link at the pose that holds
+        ``F_d`` (B,) with the unactuated link where it is (``q`` (B, n))."""
+        a, u, model = self._a, self._u, self.model
+        pose = q.copy()
+        for _ in range(30):  # Newton on the actuated angle; the residual is smooth and monotone
+            gen = model.gravity_force(pose) + model.elastic_force(pose)
+            residual = gen[:, u] + self.r_c * F_d
+            slope = (model.gravity_hessian(pose) + model.stiffness_hessian(pose))[:, u, a]
+            step = np.where(
+                np.abs(slope) > 1e-12, -residual / np.where(slope == 0, 1.0, slope), 0.0
+            )
+            step = np.clip(step, -0.2, 0.2)  # stay inside the coupling law's valid range
+            pose[:, a] += step
+            if np.all(np.abs(residual) < 1e-12):
+                break
+        return model.elastic_force(pose)[:, a]
+
+    def _act(self, obs: NDArray) -> NDArray:
+        q, qd, goal = self.layout.split(obs)
+        B = obs.shape[0]
+        if self._integral is None or self._integral.shape[0] != B:
+            self._integral = np.zeros(B)
+        F_d = goal[:, 0]
+        F_est = self.force_estimate(q)
+        self.last_force_estimate = F_est
+        e_f = F_d - F_est
+        base = (
+            self.K_P * e_f
+            - self.K_D * qd[:, self._a]
+            + self.holding_torque(F_d, q)
+            + self.model.gravity_force(q)[:, self._a]
+        )
+        # Conditional integration: do not wind up while saturated in the direction of e_f.
+        trial = base + self.K_I * (self._integral + e_f * self.layout.dt)
+        saturated = (np.abs(trial) >= self._limit) & (np.sign(trial) == np.sign(e_f))
+        self._integral = np.where(saturated, self._integral, self._integral + e_f * self.layout.dt)
+        if self.K_I > 0:
+            bound = self.integral_limit / self.K_I
+            self._integral = np.clip(self._integral, -bound, bound)
+        tau = base + self.K_I * self._integral
+        if self.clip:
+            tau = np.clip(tau, -self._limit, self._limit)
+        return tau[:, None]
+
+    def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
+        if rows is None or self._integral is None:
+            self._integral = None
+        else:
+            self._integral[rows] = 0.0

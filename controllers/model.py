@@ -1,0 +1,40 @@
+"""The controller's own copy of the robot model, which may differ from the plant's."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.robots import RobotParams, params_from
+
+__all__ = ["controller_model"]
+
+
+def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> MultibodyModel:
+    """The robot model a model-based controller of ``env`` uses.
+
+    - default: the plant's model, without the things a controller does not know about (walls,
+      the clamp);
+    - ``model``: a ``MultibodyModel`` (used as is), a parameter object of the env's robot, or a dict
+      of overrides of the plant's parameters (``{"coupling_stiffness": 0.3}``);
+    - ``coupling``: build the model on another coupling law (a name or a ``CouplingModel``).
+    """
+    if isinstance(model, MultibodyModel):
+        if coupling is not None:
+            raise ValueError("give either model=MultibodyModel(...) or coupling=, not both")
+        return model
+    base = getattr(env, "unwrapped", env)
+    sim = getattr(base, "_sim", None)
+    if sim is None:
+        raise TypeError(f"{env!r} is not a softrigid env; pass model=MultibodyModel(...)")
+    plant_params: RobotParams = sim.params
+    if model is None:
+        params = plant_params
+    elif isinstance(model, dict):
+        params = replace(plant_params, **model)
+    else:
+        params = params_from(type(plant_params), model)
+    if model is None and coupling is None:
+        return replace(sim.model, walls=(), locked=None, _cache={})
+    return params.build(sim.coupling if coupling is None else coupling)

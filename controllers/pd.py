@@ -1,0 +1,178 @@
+"""The paper's collocated PD regulator with gravity and coupling compensation, and its tracking form.
+
+Paper eq. (controller), written for any coupling model (SPEC section 5):
+
+    tau = G_a(q) + dU_K/dq_a(qbar_a, qbar_u) + K_P (qbar_a - q_a) - K_D q_a'
+
+For the linear coupling ``dU_K/dq_a = K_aa qbar_a + K_au qbar_u`` and this is the paper's law exactly.
+``compensation`` chooses ``qbar_u``:
+
+- ``"feedforward"``: ``qbar_u = q_u,eq(qbar_a)``, Theorem 1's equilibrium of the target (paper, Theorem 2);
+- ``"feedback"``: ``qbar_u = q_u`` as measured (the paper's hardware variant that rejects disturbances
+  on the unactuated joints);
+- ``"none"``: the same law computed with the coupling removed from the controller's model (the
+  paper's "identical PD regulator without the coupling compensation"): joint springs and gravity
+  are still compensated, the coupling is not.
+
+Tracking: the same law with ``qbar_a(t)`` (from the observation, or ``reference(t)``) and
+``qbar_u(t) = q_u,eq(qbar_a(t))``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from softrigid.envs.equilibrium import unactuated_equilibrium
+from softrigid.envs.multibody import MultibodyModel
+
+from .model import controller_model
+from .policy import ObservationLayout, Policy, as_gain_matrix
+
+__all__ = ["CollocatedPD", "COMPENSATIONS"]
+
+COMPENSATIONS = ("feedforward", "feedback", "none")
+
+
+class CollocatedPD(Policy):
+    """Collocated PD regulator (paper eq. (controller)) for regulation and tracking.
+
+    Args:
+        model: the controller's own robot model (may differ from the plant's).
+        layout: the env's observation layout (``ObservationLayout.from_env``).
+        K_P, K_D: gains in N m/rad and N m s/rad: a number, a diagonal (m,) or an (m, m) matrix,
+            positive definite.
+        compensation: ``"feedforward"``, ``"feedback"`` or ``"none"`` (module docstring).
+        reference: optional ``qbar_a(t)`` (t in s since reset, from the policy's own clock of
+            ``layout.dt`` per call); by default ``qbar_a`` is read from the observation's goal.
+        clip: clip torques to the env's ``torque_limit``.
+    """
+
+    def __init__(
+        self,
+        model: MultibodyModel,
+        layout: ObservationLayout,
+        K_P: ArrayLike = 1.0,
+        K_D: ArrayLike = 0.5,
+        compensation: str = "feedforward",
+        reference: Callable[[float], ArrayLike] | None = None,
+        clip: bool = True,
+    ) -> None:
+        if compensation not in COMPENSATIONS:
+            raise ValueError(
+                f"compensation={compensation!r} is not one of {', '.join(COMPENSATIONS)}"
+            )
+        if layout.task not in ("regulate", "track"):
+            raise ValueError(
+                f"CollocatedPD regulates joint angles; this env's task is {layout.task!r} "
+                "(use SensorlessForcePID for the force task)"
+            )
+        if tuple(model.actuated) != layout.actuated or model.n != layout.n:
+            raise ValueError(
+                f"the controller's model has joints n={model.n}, actuated={model.actuated}; the env "
+                f"has n={layout.n}, actuated={layout.actuated}"
+            )
+        if reference is not None and not callable(reference):
+            raise TypeError(f"reference={reference!r}: expected None or a callable t -> qbar_a")
+        self.model = model
+        self.layout = layout
+        self.K_P = as_gain_matrix("K_P", K_P, layout.m)
+        self.K_D = as_gain_matrix("K_D", K_D, layout.m)
+        self.compensation = compensation
+        self.reference = reference
+        self.clip = clip
+        self.obs_dim = layout.dim
+        # The "none" law is the same law on a model without the coupling elements.
+        self.compensation_model = (
+            replace(model, couplings=(), _cache={}) if compensation == "none" else model
+        )
+        self._a = list(layout.actuated)
+        self._u = list(layout.unactuated)
+        self._limit = np.array(layout.torque_limit)
+        self._t: NDArray | None = None
+        self._eq_target: NDArray | None = None
+        self._eq_value: NDArray | None = None
+
+    @classmethod
+    def for_env(
+        cls,
+        env: Any,
+        K_P: ArrayLike = 1.0,
+        K_D: ArrayLike = 0.5,
+        compensation: str = "feedforward",
+        *,
+        model: Any = None,
+        coupling: Any = None,
+        reference: Callable[[float], ArrayLike] | None = None,
+        clip: bool = True,
+    ) -> CollocatedPD:
+        """The regulator for a softrigid env. By default its model is a copy of the plant's;
+        ``coupling=`` (another coupling law) and ``model=`` (a ``MultibodyModel``, a parameter
+        object, or a dict of parameter overrides) make it differ, to study model mismatch."""
+        return cls(
+            controller_model(env, model=model, coupling=coupling),
+            ObservationLayout.from_env(env),
+            K_P,
+            K_D,
+            compensation,
+            reference=reference,
+            clip=clip,
+        )
+
+    # ------------------------------------------------------------------ the law
+    def target(self, obs: NDArray) -> NDArray:
+        """``qbar_a`` (B, m) for a batch of observations."""
+        if self.reference is not None:
+            # The policy's own clock: the k-th call after reset sees the state at t = k dt.
+            B = obs.shape[0]
+            if self._t is None or self._t.shape[0] != B:
+                self._t = np.zeros(B)
+            qbar = np.array(
+                [np.asarray(self.reference(float(t)), float).reshape(-1) for t in self._t]
+            )
+            self._t = self._t + self.layout.dt
+            return qbar.reshape(B, self.layout.m)
+        return obs[:, 2 * self.layout.n : 2 * self.layout.n + self.layout.m]
+
+    def q_u_bar(self, qbar_a: NDArray, q: NDArray) -> NDArray:
+        """``qbar_u`` (B, n - m) for the chosen compensation."""
+        if self.compensation != "feedforward":
+            return q[:, self._u]
+        cached = self._eq_target is not None and self._eq_target.shape == qbar_a.shape
+        if cached and np.array_equal(self._eq_target, qbar_a):
+            return self._eq_value
+        guess = self._eq_value if cached else None
+        try:
+            value = unactuated_equilibrium(self.model, qbar_a, guess)
+        except ValueError:
+            value = unactuated_equilibrium(self.model, qbar_a)
+        self._eq_target, self._eq_value = qbar_a.copy(), value
+        return value
+
+    def _act(self, obs: NDArray) -> NDArray:
+        q, qd, _ = self.layout.split(obs)
+        qbar_a = self.target(obs)
+        qbar = q.copy()
+        qbar[:, self._a] = qbar_a
+        qbar[:, self._u] = self.q_u_bar(qbar_a, q)
+        G_a = self.model.gravity_force(q)[:, self._a]
+        dUK_a = self.compensation_model.elastic_force(qbar)[:, self._a]
+        tau = G_a + dUK_a + (qbar_a - q[:, self._a]) @ self.K_P.T - qd[:, self._a] @ self.K_D.T
+        if self.clip:
+            tau = np.clip(tau, -self._limit, self._limit)
+        return tau
+
+    def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
+        if rows is None or self._t is None:
+            self._t = None
+        else:
+            self._t[rows] = 0.0
+
+    def __repr__(self) -> str:
+        return (
+            f"CollocatedPD(compensation={self.compensation!r}, K_P={self.K_P.tolist()}, "
+            f"K_D={self.K_D.tolist()})"
+        )

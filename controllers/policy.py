@@ -1,0 +1,151 @@
+"""The policy interface every controller here (and, later, every RL agent) shares.
+
+A policy maps an observation to an action: ``policy(obs) -> action``, ``policy.reset()``, and
+stable-baselines3's ``policy.predict(obs, state=None, episode_start=None, deterministic=True) ->
+(action, state)``. Observations may be one ``(d,)`` vector or a batch ``(B, d)``; the action has the
+same leading shape. A subclass writes one method, :meth:`Policy._act` on a batch (template method,
+as in double_pendulum's ``AbstractController``); the base class handles shapes, per-row resets and
+the SB3 form, so classical and learned policies share one evaluation path.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Policy", "ObservationLayout", "as_gain_matrix"]
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Where things are in an env's observation ``[q (n), q' (n), goal (g)]``.
+
+    ``actuated``/``unactuated``: joint indices; ``task``: ``"regulate"``, ``"track"`` or
+    ``"force"``; ``dt``: the env's control step (s); ``torque_limit`` (m,) in N m.
+    """
+
+    n: int
+    actuated: tuple[int, ...]
+    unactuated: tuple[int, ...]
+    goal_dim: int
+    task: str
+    dt: float
+    torque_limit: tuple[float, ...]
+
+    @property
+    def m(self) -> int:
+        return len(self.actuated)
+
+    @property
+    def dim(self) -> int:
+        return 2 * self.n + self.goal_dim
+
+    @classmethod
+    def from_env(cls, env: Any) -> ObservationLayout:
+        """The layout of a softrigid env (a gymnasium.make result, an unwrapped or a vector env)."""
+        base = getattr(env, "unwrapped", env)
+        sim = getattr(base, "_sim", None)
+        if sim is None:
+            raise TypeError(
+                f"{env!r} is not a softrigid env; build the policy from its parts instead "
+                "(a MultibodyModel and an ObservationLayout)"
+            )
+        return cls(
+            n=sim.n,
+            actuated=tuple(sim.actuated),
+            unactuated=tuple(sim.unactuated),
+            goal_dim=sim.task.goal_dim(sim.m),
+            task=sim.task.kind,
+            dt=sim.dt,
+            torque_limit=tuple(float(v) for v in sim.torque_limit),
+        )
+
+    def split(self, obs: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """``(q (B, n), q' (B, n), goal (B, g))`` views of a batch of observations."""
+        n = self.n
+        return obs[:, :n], obs[:, n : 2 * n], obs[:, 2 * n :]
+
+
+def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = False) -> NDArray:
+    """A gain as an (m, m) symmetric positive (semi)definite matrix from a scalar, a diagonal (m,)
+    or a matrix (m, m); a clear ``ValueError`` otherwise."""
+    what = (
+        f"a number, {m} numbers (a diagonal) or a symmetric {m}x{m} matrix, "
+        f"{'positive semidefinite' if allow_zero else 'positive definite'}"
+    )
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is invalid: expected {what}") from None
+    if arr.ndim == 0:
+        arr = np.full(m, float(arr))
+    if arr.ndim == 1:
+        if arr.shape != (m,):
+            raise ValueError(f"{name}={value!r} has {arr.shape[0]} entries: expected {what}")
+        arr = np.diag(arr)
+    if arr.shape != (m, m) or not np.all(np.isfinite(arr)) or not np.allclose(arr, arr.T):
+        raise ValueError(f"{name}={value!r} (shape {arr.shape}) is invalid: expected {what}")
+    low = np.linalg.eigvalsh(arr).min()
+    if low < 0 or (low == 0 and not allow_zero):
+        raise ValueError(
+            f"{name}={value!r} is invalid: expected {what} (smallest eigenvalue {low:g})"
+        )
+    return arr
+
+
+class Policy(ABC):
+    """Base of every policy: shapes, resets and the stable-baselines3 ``predict`` form.
+
+    Subclasses implement :meth:`_act` (a batch of observations to a batch of actions) and, if
+    they keep state per episode (an integrator, a clock), :meth:`_reset_rows`.
+    """
+
+    #: Observation dimension the policy expects (None: any).
+    obs_dim: int | None = None
+
+    def __call__(self, obs: ArrayLike) -> NDArray[np.float64]:
+        batch, single = self._as_batch(obs)
+        action = self._act(batch)
+        return action[0] if single else action
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: Any = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float64], Any]:
+        """stable-baselines3's form: ``(action, state)``; ``episode_start`` (B,) resets rows."""
+        batch, single = self._as_batch(observation)
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.any():
+                self._reset_rows(np.flatnonzero(starts), batch.shape[0])
+        action = self._act(batch)
+        return (action[0] if single else action), state
+
+    def reset(self) -> None:
+        """Forget everything about the current episode (all rows)."""
+        self._reset_rows(None, 0)
+
+    def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
+        """Reset the state of ``rows`` (None: all). Stateless policies do nothing."""
+
+    @abstractmethod
+    def _act(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Actions (B, m) for observations (B, d)."""
+
+    def _as_batch(self, obs: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+        arr = np.asarray(obs, dtype=np.float64)
+        single = arr.ndim == 1
+        batch = arr[None] if single else arr
+        if batch.ndim != 2 or (self.obs_dim is not None and batch.shape[1] != self.obs_dim):
+            raise ValueError(
+                f"{type(self).__name__} got an observation of shape {arr.shape}; expected "
+                f"({self.obs_dim},) or (B, {self.obs_dim})"
+            )
+        return batch, single

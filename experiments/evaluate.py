@@ -1,0 +1,309 @@
+"""Evaluation of policies on an env: rollouts, the named metrics, a table, ``metrics.json``, plots.
+
+Every policy runs the same episodes: episode ``i`` is reset with seed ``seed + i`` for each of them.
+Metrics (per episode, then the mean over episodes), with ``e = q_a - qbar_a(t)`` in rad:
+
+- ``steady_state_error``: ``|e|`` averaged over the last 10% of the episode (rad);
+  ``steady_state_error_per_joint``: the same per actuated joint;
+- ``settling_time``: the first time after which ``|e|`` stays within 2% of ``|e(0)|`` (s; null when
+  it never settles within the episode);
+- ``overshoot``: the largest excursion past the target, as a fraction of the initial error, worst
+  joint (regulation);
+- ``rms_tracking_error``: ``sqrt(mean |e|^2)`` over the episode (rad);
+- ``control_effort``: ``sum |tau|^2 dt`` (N^2 m^2 s); ``max_torque`` (N m); ``return``;
+- force task: ``force_error_rel`` ``|F - F_d| / F_d`` and ``force_estimate_error_rel``
+  ``|F_est - F| / F`` over the last 10% (``F`` the simulated sensor, ``F_est`` the policy's own
+  estimate where it has one).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import softrigid.envs  # noqa: F401  (registers the ids)
+from numpy.typing import NDArray
+from softrigid.controllers import CollocatedPD, Policy, RandomPolicy, SensorlessForcePID, ZeroPolicy
+
+__all__ = [
+    "Trajectory",
+    "make_policy",
+    "rollout",
+    "episode_metrics",
+    "evaluate",
+    "POLICY_SPECS",
+    "DEFAULT_GAINS",
+]
+
+POLICY_SPECS = ("pd:feedforward", "pd:feedback", "pd:none", "force-pid", "zero", "random")
+
+# Default gains per env (the paper's for the finger; this project's tuning elsewhere).
+DEFAULT_GAINS: dict[str, dict[str, float]] = {
+    "softrigid/Finger-v0": {"K_P": 1.0, "K_D": 0.5},
+    "softrigid/Flipper-v0": {"K_P": 2.0, "K_D": 0.3},
+    "softrigid/Testbed-v0": {"K_P": 0.5, "K_D": 0.02},
+    "softrigid/TestbedHardware-v0": {"K_P": 0.5, "K_D": 0.02},
+    "softrigid/TestbedForce-v0": {"K_P": 0.02, "K_I": 0.2, "K_D": 0.01},
+}
+
+
+def make_policy(spec: str, env: Any, gains: dict[str, Any] | None = None, seed: int = 0) -> Policy:
+    """A policy from its command-line ``spec`` (one of ``POLICY_SPECS``) for ``env``."""
+    env_id = env.spec.id if getattr(env, "spec", None) is not None else ""
+    g = dict(DEFAULT_GAINS.get(env_id, {"K_P": 1.0, "K_D": 0.5}))
+    g.update({k: v for k, v in (gains or {}).items() if v is not None})
+    if spec.startswith("pd:"):
+        compensation = spec[3:]
+        return CollocatedPD.for_env(env, K_P=g["K_P"], K_D=g["K_D"], compensation=compensation)
+    if spec == "force-pid":
+        force_gains = DEFAULT_GAINS["softrigid/TestbedForce-v0"] | {
+            k: v for k, v in (gains or {}).items() if v is not None
+        }
+        return SensorlessForcePID.for_env(
+            env, K_P=force_gains["K_P"], K_I=force_gains["K_I"], K_D=force_gains["K_D"]
+        )
+    if spec == "zero":
+        return ZeroPolicy.for_env(env)
+    if spec == "random":
+        return RandomPolicy.for_env(env, seed=seed)
+    if spec.startswith("sb3:"):
+        raise ValueError(
+            f"policy {spec!r}: stable-baselines3 agents arrive with the RL work; available now: "
+            f"{', '.join(POLICY_SPECS)}"
+        )
+    raise ValueError(f"policy {spec!r} is not known; choose one of: {', '.join(POLICY_SPECS)}")
+
+
+@dataclass
+class Trajectory:
+    """One episode: arrays over its ``T + 1`` observations (``tau``, ``reward``: ``T`` steps)."""
+
+    t: NDArray
+    q: NDArray
+    qd: NDArray
+    qbar_a: NDArray  # (T+1, m), or F_d (T+1, 1) for the force task
+    tau: NDArray
+    reward: NDArray
+    contact_force: NDArray | None = None
+    force_estimate: NDArray | None = None
+    termination_reason: str = ""
+    actuated: tuple[int, ...] = ()
+
+
+def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None) -> Trajectory:
+    """Run one episode of ``policy`` on ``env`` from ``reset(seed=seed, options=options)``."""
+    base = env.unwrapped
+    sim = base._sim
+    n, m = sim.n, sim.m
+    obs, info = env.reset(seed=seed, options=options)
+    policy.reset()
+    obs_list, taus, rewards, forces, estimates, times = (
+        [obs],
+        [],
+        [],
+        [info.get("contact_force")],
+        [],
+        [info["t"]],
+    )
+    reason = ""
+    while True:
+        action = policy(obs)
+        if getattr(policy, "last_force_estimate", None) is not None:
+            estimates.append(float(np.asarray(policy.last_force_estimate).reshape(-1)[0]))
+        obs, reward, terminated, truncated, info = env.step(action)
+        obs_list.append(obs)
+        taus.append(info["tau"])
+        rewards.append(reward)
+        forces.append(info.get("contact_force"))
+        times.append(info["t"])
+        if terminated or truncated:
+            reason = info.get("termination_reason", "")
+            break
+    O = np.array(obs_list)
+    goal = O[:, 2 * n :]
+    qbar = goal[:, :1] if sim.task.kind == "force" else goal[:, :m]
+    traj = Trajectory(
+        t=np.array(times),
+        q=O[:, :n],
+        qd=O[:, n : 2 * n],
+        qbar_a=qbar,
+        tau=np.array(taus),
+        reward=np.array(rewards),
+        termination_reason=reason,
+        actuated=tuple(sim.actuated),
+    )
+    if sim.task.kind == "force":
+        traj.contact_force = np.array(forces, dtype=float)
+        if estimates:
+            # estimate k is of observation k; the last observation has none
+            traj.force_estimate = np.array(estimates + [np.nan])
+    return traj
+
+
+def _tail(x: NDArray, fraction: float = 0.1) -> NDArray:
+    k = max(1, int(math.ceil(fraction * len(x))))
+    return x[-k:]
+
+
+def episode_metrics(
+    traj: Trajectory, actuated: Sequence[int], task: str, dt: float
+) -> dict[str, Any]:
+    """The named metrics of one episode (module docstring)."""
+    out: dict[str, Any] = {}
+    tau = traj.tau
+    out["control_effort"] = float(np.sum(tau**2) * dt)
+    out["max_torque"] = float(np.abs(tau).max()) if tau.size else 0.0
+    out["return"] = float(np.sum(traj.reward))
+    if task == "force":
+        F, F_d = traj.contact_force, traj.qbar_a[:, 0]
+        out["force_error_rel"] = float(np.mean(_tail(np.abs(F - F_d) / F_d)))
+        if traj.force_estimate is not None:
+            est = traj.force_estimate[:-1]
+            ok = F[:-1] > 0
+            rel = np.abs(est[ok] - F[:-1][ok]) / F[:-1][ok]
+            out["force_estimate_error_rel"] = float(np.mean(_tail(rel))) if rel.size else math.nan
+        return {
+            k: out[k] for k in ("force_error_rel", "force_estimate_error_rel") if k in out
+        } | out
+    e = traj.q[:, list(actuated)] - traj.qbar_a
+    norm = np.linalg.norm(e, axis=1)
+    out["steady_state_error"] = float(np.mean(_tail(norm)))
+    out["steady_state_error_per_joint"] = [float(v) for v in np.mean(_tail(np.abs(e)), axis=0)]
+    band = 0.02 * norm[0]
+    outside = np.flatnonzero(norm > band)
+    if len(outside) == 0:
+        out["settling_time"] = 0.0
+    elif outside[-1] == len(norm) - 1:
+        out["settling_time"] = math.nan  # never settles within the episode
+    else:
+        out["settling_time"] = float(traj.t[outside[-1] + 1] - traj.t[0])
+    e0 = e[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        past = np.where(np.abs(e0) > 0, np.max(-np.sign(e0) * e, axis=0) / np.abs(e0), 0.0)
+    out["overshoot"] = float(max(0.0, np.max(past))) if task == "regulate" else math.nan
+    out["rms_tracking_error"] = float(np.sqrt(np.mean(norm**2)))
+    order = [
+        "steady_state_error",
+        "steady_state_error_per_joint",
+        "settling_time",
+        "overshoot",
+        "rms_tracking_error",
+    ]
+    return {k: out[k] for k in order} | {k: v for k, v in out.items() if k not in order}
+
+
+def _mean_metrics(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in per_episode[0]:
+        values = [ep[key] for ep in per_episode]
+        if isinstance(values[0], list):
+            out[key] = [float(v) for v in np.mean(np.array(values), axis=0)]
+        else:
+            arr = np.array(values, dtype=float)
+            out[key] = float(np.mean(arr))  # NaN when any episode never settled
+    return out
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def evaluate(
+    env_id: str,
+    specs: Sequence[str],
+    *,
+    episodes: int = 1,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    gains: dict[str, Any] | None = None,
+    out: str | pathlib.Path | None = None,
+    progress: bool | None = None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, list[Trajectory]]]:
+    """Evaluate each policy spec on ``env_id`` over the same ``episodes`` seeds.
+
+    Returns ``({spec: {metric: value}}, {spec: [Trajectory, ...]})``; with ``out``, writes
+    ``metrics.json`` and the plots there.
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r}: expected an integer >= 1")
+    if not specs:
+        raise ValueError("no policy given; pass at least one --policy")
+    env_kwargs = dict(env_kwargs or {})
+    results: dict[str, dict[str, Any]] = {}
+    trajectories: dict[str, list[Trajectory]] = {}
+    total = episodes * len(specs)
+    bar = None
+    if progress or (progress is None and total > 3):
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=f"evaluate {env_id}", unit="episode")
+    for spec in specs:
+        env = gym.make(env_id, **env_kwargs)
+        policy = make_policy(spec, env, gains, seed=seed)
+        sim = env.unwrapped._sim
+        per_episode, trajs = [], []
+        for i in range(episodes):
+            traj = rollout(env, policy, seed + i)
+            trajs.append(traj)
+            per_episode.append(episode_metrics(traj, sim.actuated, sim.task.kind, sim.dt))
+            if bar is not None:
+                bar.update(1)
+        results[spec] = _mean_metrics(per_episode)
+        if any(t.termination_reason for t in trajs):
+            results[spec]["terminated_episodes"] = sum(bool(t.termination_reason) for t in trajs)
+        trajectories[spec] = trajs
+        env.close()
+    if bar is not None:
+        bar.close()
+    if out is not None:
+        out = pathlib.Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(_json_safe(results), indent=2) + "\n")
+        from .plots import plot_evaluation
+
+        plot_evaluation(env_id, trajectories, out, env_kwargs)
+    return results, trajectories
+
+
+def format_table(results: dict[str, dict[str, Any]]) -> str:
+    """A plain-text table: one row per policy, one column per scalar metric."""
+    keys: list[str] = []
+    for metrics in results.values():
+        for k, v in metrics.items():
+            if not isinstance(v, list) and k not in keys:
+                keys.append(k)
+    width = max(len(s) for s in results) + 2
+    widths = [max(10, len(k) + 2) for k in keys]
+    header = f"{'policy':{width}s}" + "".join(f"{k:>{w}s}" for k, w in zip(keys, widths))
+    lines = [header, "-" * len(header)]
+    for spec, metrics in results.items():
+        cells = []
+        for k, w in zip(keys, widths):
+            v = metrics.get(k)
+            text = "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g}"
+            cells.append(f"{text:>{w}s}")
+        lines.append(f"{spec:{width}s}" + "".join(cells))
+    per_joint = {
+        s: m["steady_state_error_per_joint"]
+        for s, m in results.items()
+        if "steady_state_error_per_joint" in m
+    }
+    if per_joint:
+        lines.append("")
+        lines.append(
+            "steady_state_error_per_joint (rad): "
+            + "; ".join(f"{s}: {', '.join(f'{v:.3g}' for v in js)}" for s, js in per_joint.items())
+        )
+    return "\n".join(lines)

@@ -1,0 +1,117 @@
+"""Figures of an evaluation (matplotlib, Agg): joint trajectories, torques, and forces."""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = ["plot_evaluation"]
+
+_STYLES = ["-", "-.", "--", ":"]
+
+
+def plot_evaluation(
+    env_id: str, trajectories: dict[str, list[Any]], out: pathlib.Path, env_kwargs: dict
+) -> list[pathlib.Path]:
+    """Write ``trajectories.png`` and ``torques.png`` (and ``force.png`` for the force task) of the
+    first episode of every policy; the first policy solid, the others dash-dotted, as in the
+    paper's Fig. 3. Returns the paths written."""
+    first = {spec: trajs[0] for spec, trajs in trajectories.items()}
+    any_traj = next(iter(first.values()))
+    n = any_traj.q.shape[1]
+    force_task = any_traj.contact_force is not None
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    paths = []
+    name = env_id.split("/")[-1]
+
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.6), sharex=True, squeeze=False)
+    for j in range(n):
+        ax = axes[j, 0]
+        for k, (spec, tr) in enumerate(first.items()):
+            ax.plot(
+                tr.t, tr.q[:, j], _STYLES[k % 4], color=colors[j % len(colors)], lw=1.4, label=spec
+            )
+        ax.set_ylabel(f"$q_{{{j + 1}}}$ (rad)")
+        ax.grid(alpha=0.3)
+    if not force_task:
+        for col, j in enumerate(any_traj.actuated):
+            axes[j, 0].plot(
+                any_traj.t,
+                any_traj.qbar_a[:, col],
+                color="0.4",
+                lw=0.9,
+                ls=(0, (1, 2)),
+                label=r"$\bar q_a$",
+            )
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(f"{name}: joint trajectories")
+    fig.tight_layout()
+    path = out / "trajectories.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    paths.append(path)
+
+    m = any_traj.tau.shape[1]
+    fig, axes = plt.subplots(m, 1, figsize=(7, 1.9 * m + 0.6), sharex=True, squeeze=False)
+    for i in range(m):
+        ax = axes[i, 0]
+        for k, (spec, tr) in enumerate(first.items()):
+            ax.plot(
+                tr.t[1:],
+                tr.tau[:, i],
+                _STYLES[k % 4],
+                color=colors[i % len(colors)],
+                lw=1.4,
+                label=spec,
+            )
+        ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ (N m)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(f"{name}: control torques")
+    fig.tight_layout()
+    path = out / "torques.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    paths.append(path)
+
+    if force_task:
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        for k, (spec, tr) in enumerate(first.items()):
+            ax.plot(
+                tr.t,
+                tr.contact_force,
+                _STYLES[k % 4],
+                color=colors[0],
+                lw=1.4,
+                label=f"{spec}: sensor",
+            )
+            if tr.force_estimate is not None:
+                ax.plot(
+                    tr.t,
+                    tr.force_estimate,
+                    _STYLES[k % 4],
+                    color=colors[1],
+                    lw=1.2,
+                    label=f"{spec}: estimate",
+                )
+        ax.plot(
+            any_traj.t, any_traj.qbar_a[:, 0], color="0.3", lw=0.9, ls=(0, (1, 2)), label=r"$F_d$"
+        )
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("contact force (N)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.suptitle(f"{name}: sensorless force control")
+        fig.tight_layout()
+        path = out / "force.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
