@@ -134,6 +134,7 @@ class Policy(ABC):
 
     def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
         """Reset the state of ``rows`` (None: all). Stateless policies do nothing."""
+        return None
 
     @abstractmethod
     def _act(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -222,7 +222,22 @@ class Simulation:
         """Refresh ``q_u_eq`` (and, for the force task, ``q_a_eq``) of the current goals."""
         idx = slice(None) if rows is None else rows
         if self.task.kind == "force":
-            self.q_a_eq[idx], self.q_u_eq[idx] = wall_holding_pose(self.model, self.target[idx, 0])
+            try:
+                self.q_a_eq[idx], self.q_u_eq[idx] = wall_holding_pose(
+                    self.model, self.target[idx, 0]
+                )
+            except EquilibriumError:
+                if not warm and rows is None:
+                    raise  # the default target, at construction: an invalid parameter
+                # A random or optional target beyond what the coupling can press with (the
+                # rejection model's torque is bounded): no holding pose, said by NaN in info.
+                for r in np.arange(self.B)[idx]:
+                    try:
+                        self.q_a_eq[r], self.q_u_eq[r] = (
+                            v[0] for v in wall_holding_pose(self.model, self.target[r : r + 1, 0])
+                        )
+                    except EquilibriumError:
+                        self.q_a_eq[r] = self.q_u_eq[r] = np.nan
             return
         qbar = self.reference(self.target[idx], self.t[idx])
         self.q_u_eq[idx] = self._equilibrium(qbar, self.q_u_eq[idx] if warm else None)

@@ -176,8 +176,9 @@ class TestbedForceEnv(SoftRigidEnv):
         + _COMMON_ARGS
         + """
     ``info`` holds ``contact_force`` (N, the sensor reading), ``q_u_eq`` and ``q_a_eq`` (rad, the
-    static pose that presses with ``F_d``), ``energy`` (J, the contact potential included), ``t``,
-    ``tau`` and the reward terms.
+    static pose that presses with ``F_d``; NaN for a target no static pose can press with, such
+    as a force beyond the bounded torque of the ``rejection`` law), ``energy`` (J, the contact
+    potential included), ``t``, ``tau`` and the reward terms.
 
     ## Version History
 

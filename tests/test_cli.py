@@ -21,3 +21,94 @@ def test_list_shows_every_env():
     for env_id in ("Finger-v0", "Flipper-v0", "Testbed-v0", "TestbedForce-v0"):
         assert env_id in out.stdout
     assert "neo_hookean" in out.stdout
+
+
+def test_evaluate_command_writes_table_metrics_and_plots(tmp_path):
+    import json
+
+    out = subprocess.run(
+        [
+            "softrigid",
+            "evaluate",
+            "softrigid/Testbed-v0",
+            "--policy",
+            "pd:feedback",
+            "--policy",
+            "pd:none",
+            "--episodes",
+            "2",
+            "--env-kwargs",
+            "max_episode_steps=300",
+            "random_target=True",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "steady_state_error" in out.stdout and "pd:feedback" in out.stdout
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["pd:feedback"]["steady_state_error"] < metrics["pd:none"]["steady_state_error"]
+    assert (tmp_path / "trajectories.png").exists() and (tmp_path / "torques.png").exists()
+
+
+def test_evaluate_force_task(tmp_path):
+    out = subprocess.run(
+        [
+            "softrigid",
+            "evaluate",
+            "softrigid/TestbedForce-v0",
+            "--policy",
+            "force-pid",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "force_error_rel" in out.stdout
+    assert (tmp_path / "force.png").exists()
+
+
+def test_evaluate_bad_policy_is_a_clear_error(tmp_path):
+    out = subprocess.run(
+        [
+            "softrigid",
+            "evaluate",
+            "softrigid/Finger-v0",
+            "--policy",
+            "pd:full",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2
+    assert "compensation='full' is not one of feedforward, feedback, none" in out.stderr
+
+
+def test_certify_prints_bounds_and_verdict(tmp_path):
+    out = subprocess.run(
+        [
+            "softrigid",
+            "certify",
+            "softrigid/Testbed-v0",
+            "--kp",
+            "0.5",
+            "--kd",
+            "0.02",
+            "--samples",
+            "2000",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "gamma_1 > (eq. gamma)" in out.stdout
+    assert "NOT SATISFIED" in out.stdout and "sufficient, not necessary" in out.stdout
+    assert (tmp_path / "r.json").exists()

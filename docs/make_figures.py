@@ -1,0 +1,55 @@
+"""Regenerate the figures of the docs: ``python docs/make_figures.py`` (writes docs/img/*.png)."""
+
+from __future__ import annotations
+
+import pathlib
+import shutil
+import tempfile
+
+import softrigid.envs as se
+from softrigid.experiments.evaluate import evaluate
+
+IMG = pathlib.Path(__file__).parent / "img"
+
+
+def _run(name: str, env_id: str, specs: list[str], files: list[str], **kwargs) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        evaluate(env_id, specs, out=tmp, progress=False, **kwargs)
+        for f in files:
+            shutil.copy(pathlib.Path(tmp) / f, IMG / f"{name}-{f}")
+
+
+def main() -> None:
+    IMG.mkdir(exist_ok=True)
+    _run(
+        "finger",
+        "softrigid/Finger-v0",
+        ["pd:feedforward", "pd:none"],
+        ["trajectories.png", "torques.png"],
+    )
+    pulse = [se.Pulse(joint=1, start=3.0, duration=3.0, torque=0.05)]
+    _run(
+        "testbed-disturbance",
+        "softrigid/Testbed-v0",
+        ["pd:feedforward", "pd:feedback", "pd:none"],
+        ["trajectories.png"],
+        env_kwargs={"disturbance": pulse},
+    )
+    _run(
+        "flipper-track",
+        "softrigid/Flipper-v0",
+        ["pd:feedback", "pd:feedforward", "pd:none"],
+        ["trajectories.png"],
+        env_kwargs={"task": "track"},
+    )
+    _run(
+        "force",
+        "softrigid/TestbedForce-v0",
+        ["force-pid"],
+        ["force.png"],
+        env_kwargs={"coupling": "neo_hookean"},
+    )
+
+
+if __name__ == "__main__":
+    main()
