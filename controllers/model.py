@@ -25,10 +25,9 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
             raise ValueError("give either model=MultibodyModel(...) or coupling=, not both")
         return model
     base = getattr(env, "unwrapped", env)
-    sim = getattr(base, "_sim", None)
-    if sim is None:
+    plant_params = getattr(base, "params", None)
+    if not isinstance(plant_params, RobotParams):
         raise TypeError(f"{env!r} is not a softrigid env; pass model=MultibodyModel(...)")
-    plant_params: RobotParams = sim.params
     if model is None:
         params = plant_params
     elif isinstance(model, dict):
@@ -36,5 +35,5 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
     else:
         params = params_from(type(plant_params), model)
     if model is None and coupling is None:
-        return replace(sim.model, walls=(), locked=None, _cache={})
-    return params.build(sim.coupling if coupling is None else coupling)
+        return replace(base.model, walls=(), locked=None, _cache={})
+    return params.build(base.coupling if coupling is None else coupling)

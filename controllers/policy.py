@@ -46,23 +46,16 @@ class ObservationLayout:
 
     @classmethod
     def from_env(cls, env: Any) -> ObservationLayout:
-        """The layout of a softrigid env (a gymnasium.make result, an unwrapped or a vector env)."""
+        """The layout of a softrigid env (simulated or hardware; a ``gymnasium.make`` result,
+        an unwrapped env or a vector env)."""
         base = getattr(env, "unwrapped", env)
-        sim = getattr(base, "_sim", None)
-        if sim is None:
+        layout = getattr(base, "observation_layout", None)
+        if not isinstance(layout, dict):
             raise TypeError(
                 f"{env!r} is not a softrigid env; build the policy from its parts instead "
                 "(a MultibodyModel and an ObservationLayout)"
             )
-        return cls(
-            n=sim.n,
-            actuated=tuple(sim.actuated),
-            unactuated=tuple(sim.unactuated),
-            goal_dim=sim.task.goal_dim(sim.m),
-            task=sim.task.kind,
-            dt=sim.dt,
-            torque_limit=tuple(float(v) for v in sim.torque_limit),
-        )
+        return cls(**layout)
 
     def split(self, obs: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         """``(q (B, n), q' (B, n), goal (B, g))`` views of a batch of observations."""

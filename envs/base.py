@@ -31,10 +31,46 @@ def _spaces(sim: Simulation) -> tuple[spaces.Box, spaces.Box]:
 
 
 class _Rendering:
-    """Frame drawing shared by the single and vector envs (needs ``_sim`` and ``render_mode``)."""
+    """What the single and vector envs share beyond the Gymnasium API: frame drawing, and the
+    description a controller builds itself from (``model``, ``params``, ``coupling``,
+    ``observation_layout``; the hardware env offers the same)."""
 
     _sim: Simulation
     _renderer: Any = None
+
+    @property
+    def model(self) -> MultibodyModel:
+        """The plant's multibody model (what a model-based controller may copy)."""
+        return self._sim.model
+
+    @property
+    def params(self) -> RobotParams:
+        """The robot's parameter object."""
+        return self._sim.params
+
+    @property
+    def coupling(self) -> Any:
+        """The coupling law as given to the env (a name, a model or a factory)."""
+        return self._sim.coupling
+
+    @property
+    def dt(self) -> float:
+        """Control step in s."""
+        return self._sim.dt
+
+    @property
+    def observation_layout(self) -> dict[str, Any]:
+        """Where things are in the observation: joints, actuation, goal size, task, step."""
+        sim = self._sim
+        return {
+            "n": sim.n,
+            "actuated": tuple(sim.actuated),
+            "unactuated": tuple(sim.unactuated),
+            "goal_dim": sim.task.goal_dim(sim.m),
+            "task": sim.task.kind,
+            "dt": sim.dt,
+            "torque_limit": tuple(float(v) for v in sim.torque_limit),
+        }
 
     def _check_render_mode(self, render_mode: str | None) -> None:
         modes = self.metadata["render_modes"]
@@ -97,21 +133,6 @@ class SoftRigidEnv(_Rendering, gym.Env[NDArray[np.float64], NDArray[np.float64]]
         raise NotImplementedError
 
     # ------------------------------------------------------------------ introspection
-    @property
-    def model(self) -> MultibodyModel:
-        """The plant's multibody model (what a model-based controller may copy)."""
-        return self._sim.model
-
-    @property
-    def params(self) -> RobotParams:
-        """The robot's parameter object."""
-        return self._sim.params
-
-    @property
-    def dt(self) -> float:
-        """Control step in s."""
-        return self._sim.dt
-
     @property
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Copies of ``(q, q')`` (n,) in rad and rad/s."""
@@ -213,18 +234,6 @@ class SoftRigidVectorEnv(_Rendering, VectorEnv):
         self._rngs: list[np.random.Generator] | None = None
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
-
-    @property
-    def model(self) -> MultibodyModel:
-        return self._sim.model
-
-    @property
-    def params(self) -> RobotParams:
-        return self._sim.params
-
-    @property
-    def dt(self) -> float:
-        return self._sim.dt
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None

@@ -29,7 +29,14 @@ import gymnasium as gym
 import numpy as np
 import softrigid.envs  # noqa: F401  (registers the ids)
 from numpy.typing import NDArray
-from softrigid.controllers import CollocatedPD, Policy, RandomPolicy, SensorlessForcePID, ZeroPolicy
+from softrigid.controllers import (
+    CollocatedPD,
+    ObservationLayout,
+    Policy,
+    RandomPolicy,
+    SensorlessForcePID,
+    ZeroPolicy,
+)
 
 __all__ = [
     "Trajectory",
@@ -98,9 +105,10 @@ class Trajectory:
 
 def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None) -> Trajectory:
     """Run one episode of ``policy`` on ``env`` from ``reset(seed=seed, options=options)``."""
-    base = env.unwrapped
-    sim = base._sim
-    n, m = sim.n, sim.m
+    from softrigid.controllers import ObservationLayout
+
+    layout = ObservationLayout.from_env(env)
+    n, m, task = layout.n, layout.m, layout.task
     obs, info = env.reset(seed=seed, options=options)
     policy.reset()
     obs_list, taus, rewards, forces, estimates, times = (
@@ -127,7 +135,7 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
             break
     O = np.array(obs_list)
     goal = O[:, 2 * n :]
-    qbar = goal[:, :1] if sim.task.kind == "force" else goal[:, :m]
+    qbar = goal[:, :1] if task == "force" else goal[:, :m]
     traj = Trajectory(
         t=np.array(times),
         q=O[:, :n],
@@ -136,9 +144,9 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
         tau=np.array(taus),
         reward=np.array(rewards),
         termination_reason=reason,
-        actuated=tuple(sim.actuated),
+        actuated=layout.actuated,
     )
-    if sim.task.kind == "force":
+    if task == "force":
         traj.contact_force = np.array(forces, dtype=float)
         if estimates:
             # estimate k is of observation k; the last observation has none
@@ -252,12 +260,12 @@ def evaluate(
     for spec in specs:
         env = gym.make(env_id, **env_kwargs)
         policy = make_policy(spec, env, gains, seed=seed)
-        sim = env.unwrapped._sim
+        layout = ObservationLayout.from_env(env)
         per_episode, trajs = [], []
         for i in range(episodes):
             traj = rollout(env, policy, seed + i)
             trajs.append(traj)
-            per_episode.append(episode_metrics(traj, sim.actuated, sim.task.kind, sim.dt))
+            per_episode.append(episode_metrics(traj, layout.actuated, layout.task, layout.dt))
             if bar is not None:
                 bar.update(1)
         results[spec] = _mean_metrics(per_episode)
