@@ -56,6 +56,7 @@ __all__ = [
     "TestbedForceEnv",
     "TestbedForceVectorEnv",
     "ENV_IDS",
+    "HARDWARE_ENV_ID",
 ]
 
 # id -> (env class, vector env class, max_episode_steps at the default 10 ms step)
@@ -66,6 +67,15 @@ _ENVS = {
     "softrigid/TestbedForce-v0": ("TestbedForceEnv", "TestbedForceVectorEnv", 1000),
 }
 ENV_IDS = tuple(_ENVS)
+
+HARDWARE_ENV_ID = "softrigid/TestbedHardware-v0"
+if HARDWARE_ENV_ID not in registry:
+    # The real testbed over dynamixel-sdk (softrigid.hardware); 10 s at its default 200 Hz.
+    register(
+        id=HARDWARE_ENV_ID,
+        entry_point="softrigid.hardware.env:TestbedHardwareEnv",
+        max_episode_steps=2000,
+    )
 
 for _id, (_env, _vec, _steps) in _ENVS.items():
     if _id not in registry:

@@ -125,6 +125,48 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from softrigid.hardware.emulator import Emulator
+
+    emu = Emulator(
+        coupling=args.coupling,
+        motor_id=args.motor_id,
+        encoder_id=args.encoder_id,
+        baudrate=args.baudrate,
+        mode=args.mode,
+        lockstep_dt=args.lockstep_dt,
+        encoder_velocity=not args.no_encoder_velocity,
+    )
+    emu.set_delay(args.delay)
+    emu.drop_next(args.drop)
+    port = emu.open()
+    print(f"device ready at {port}", flush=True)
+    print(
+        f"  XM430-W350 ID {args.motor_id}, encoder board ID {args.encoder_id}, {args.baudrate} baud, {args.mode}; Ctrl-C stops",
+        flush=True,
+    )
+    try:
+        emu.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from softrigid.hardware.calibrate import calibrate
+
+    calibrate(
+        args.port,
+        out=args.out,
+        baudrate=args.baudrate,
+        motor_id=args.motor_id,
+        encoder_id=args.encoder_id,
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .evaluate import POLICY_SPECS
 
@@ -186,6 +228,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=20000)
     p.add_argument("--out", help="write the report as JSON to this file")
     p.set_defaults(func=_cmd_certify)
+
+    p = sub.add_parser(
+        "emulate",
+        help="serve an emulated XM430-W350 and encoder board on a pty (prints the device path)",
+        description="A software testbed on a pseudo-terminal: Protocol 2.0, the two devices' control "
+        "tables and the testbed's physics. Connect to the printed path as to /dev/ttyUSB0.",
+    )
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    p.add_argument(
+        "--lockstep-dt", type=float, default=0.005, help="s of physics per goal write (lockstep)"
+    )
+    p.add_argument("--baudrate", type=int, default=1_000_000)
+    p.add_argument("--coupling", default="linear")
+    p.add_argument("--motor-id", type=int, default=1)
+    p.add_argument("--encoder-id", type=int, default=2)
+    p.add_argument(
+        "--no-encoder-velocity", action="store_true", help="the encoder board reports velocity 0"
+    )
+    p.add_argument("--delay", type=float, default=0.0, help="s before every reply (a fault)")
+    p.add_argument("--drop", type=int, default=0, help="drop this many replies first (a fault)")
+    p.set_defaults(func=_cmd_emulate)
+
+    p = sub.add_parser(
+        "calibrate", help="walk through the testbed's calibration and write the TOML file"
+    )
+    p.add_argument("--port", required=True, help="e.g. /dev/ttyUSB0")
+    p.add_argument("--out", default="calibration.toml")
+    p.add_argument("--baudrate", type=int, default=1_000_000)
+    p.add_argument("--motor-id", type=int, default=1)
+    p.add_argument("--encoder-id", type=int, default=2)
+    p.set_defaults(func=_cmd_calibrate)
     return parser
 
 
@@ -197,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except (ValueError, TypeError, argparse.ArgumentTypeError) as err:
+    except (ValueError, TypeError, RuntimeError, argparse.ArgumentTypeError) as err:
         print(f"softrigid {args.command}: error: {err}", file=sys.stderr)
         return 2
 

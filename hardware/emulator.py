@@ -323,6 +323,12 @@ class Emulator:
             if held:
                 self.X[0, 3] = 0.0
 
+    def set_state(self, q: tuple[float, float], qd: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Put the links at ``q`` (rad) with rates ``qd`` (rad/s), as a hand would."""
+        with self._lock:
+            self.X[0] = [q[0], q[1], qd[0], qd[1]]
+            self._refresh()
+
     @property
     def q(self) -> np.ndarray:
         """True link angles (2,) in rad."""

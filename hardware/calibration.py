@@ -1,0 +1,120 @@
+"""Calibration of the real testbed: zero offsets, directions, torque constant and offset, friction.
+
+Stored as a small TOML file (read with the standard library's safe ``tomllib``):
+
+    motor_zero = 2048          # ticks read at q1 = 0
+    encoder_zero = 1024        # ticks read at q2 = 0
+    motor_direction = 1        # +1 if the ticks grow with q1 (counter-clockwise), else -1
+    encoder_direction = 1
+    torque_constant = 1.78     # N m/A (XM430-W350 datasheet: 4.1 N m at 2.3 A, 12 V)
+    torque_offset = 0.0        # N m: tau = direction * torque_constant * current + torque_offset
+    friction_viscous = 0.0     # N m s/rad, compensated by the env if compensate_friction=True
+    friction_coulomb = 0.0     # N m
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from dataclasses import asdict, dataclass, fields
+
+try:  # Python 3.11+
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from .control_table import CURRENT_UNIT_A, TICKS_PER_REV
+
+__all__ = ["Calibration", "CalibrationError"]
+
+
+class CalibrationError(ValueError):
+    """A calibration file that cannot be used, and why."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """How raw device units map to the model's angles (rad) and torques (N m)."""
+
+    motor_zero: int = 2048
+    encoder_zero: int = 1024
+    motor_direction: int = 1
+    encoder_direction: int = 1
+    torque_constant: float = 1.78
+    torque_offset: float = 0.0
+    friction_viscous: float = 0.0
+    friction_coulomb: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("motor_zero", "encoder_zero"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise CalibrationError(f"{name}={v!r}: expected an integer number of ticks")
+        for name in ("motor_direction", "encoder_direction"):
+            if getattr(self, name) not in (1, -1):
+                raise CalibrationError(f"{name}={getattr(self, name)!r}: expected 1 or -1")
+        for name in ("torque_constant", "torque_offset", "friction_viscous", "friction_coulomb"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CalibrationError(f"{name}={v!r}: expected a finite number")
+        if self.torque_constant <= 0:
+            raise CalibrationError(f"torque_constant={self.torque_constant!r}: expected N m/A > 0")
+        if self.friction_viscous < 0 or self.friction_coulomb < 0:
+            raise CalibrationError("friction_viscous and friction_coulomb must be >= 0")
+
+    # ------------------------------------------------------------------ conversions
+    def motor_angle(self, ticks: int) -> float:
+        """q1 in rad from the servo's Present Position."""
+        return self.motor_direction * (ticks - self.motor_zero) * 2 * math.pi / TICKS_PER_REV
+
+    def encoder_angle(self, ticks: int) -> float:
+        """q2 in rad from the encoder board's Present Position."""
+        return self.encoder_direction * (ticks - self.encoder_zero) * 2 * math.pi / TICKS_PER_REV
+
+    def current_units(self, tau: float) -> int:
+        """Goal Current units (2.69 mA) that give the torque ``tau`` (N m) on link 1."""
+        amps = (tau - self.torque_offset) / (self.motor_direction * self.torque_constant)
+        return int(round(amps / CURRENT_UNIT_A))
+
+    def torque(self, current_units: int) -> float:
+        """N m on link 1 from a (Goal or Present) Current value."""
+        return (
+            self.motor_direction * self.torque_constant * current_units * CURRENT_UNIT_A
+            + self.torque_offset
+        )
+
+    # ------------------------------------------------------------------ files
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> Calibration:
+        """Read a calibration file; a clear :class:`CalibrationError` names the file and the fault."""
+        path = pathlib.Path(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise CalibrationError(
+                f"cannot read calibration file {path}: {err.strerror or err}"
+            ) from err
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:
+            raise CalibrationError(f"calibration file {path} is not valid TOML: {err}") from err
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise CalibrationError(
+                f"calibration file {path}: unknown key(s) {', '.join(unknown)}; accepted: {', '.join(sorted(names))}"
+            )
+        try:
+            return cls(**data)
+        except CalibrationError as err:
+            raise CalibrationError(f"calibration file {path}: {err}") from err
+
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write this calibration as TOML (the format :meth:`load` reads)."""
+        path = pathlib.Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lines = ["# softrigid testbed calibration (softrigid calibrate)"]
+        for key, value in asdict(self).items():
+            lines.append(f"{key} = {value!r}")
+        path.write_text("\n".join(lines) + "\n")
+        return path
