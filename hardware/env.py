@@ -48,7 +48,6 @@ from .control_table import (
     VELOCITY_UNIT_RAD_S,
     XM430_MODEL_NUMBER,
     describe_bits,
-    signed,
 )
 from .trial_log import TrialLog
 
@@ -244,6 +243,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self.steps = 0
         self.overruns = 0
         self._eq: tuple[float, NDArray] | None = None
+        self._log_path_text: str | None = None
         self._connect()
         # Last line of defence for a program that dies without close(): torque off at exit.
         ref = weakref.ref(self)
@@ -396,7 +396,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     # ------------------------------------------------------------------ bus I/O
     def _send_torque(self, tau: float) -> tuple[float, int]:
         q1, qd1 = self._state[0], self._state[2]
-        tau = float(np.clip(tau, -self.torque_limit, self.torque_limit))
+        tau = min(max(tau, -self.torque_limit), self.torque_limit)
         lo, hi = self.angle_limits
         if (q1 >= hi and tau > 0) or (q1 <= lo and tau < 0):
             tau = 0.0  # never push further past an angle limit
@@ -404,12 +404,9 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         if self.compensate_friction:
             c = self.calibration
             command += c.friction_viscous * qd1 + c.friction_coulomb * np.sign(qd1)
-            command = float(np.clip(command, -self.torque_limit, self.torque_limit))
-        units = int(
-            np.clip(
-                self.calibration.current_units(command), -self.current_limit, self.current_limit
-            )
-        )
+            command = min(max(command, -self.torque_limit), self.torque_limit)
+        units = self.calibration.current_units(command)
+        units = min(max(units, -self.current_limit), self.current_limit)
         raw = units & 0xFFFF
         self._writer.changeParam(self.motor_id, [raw & 0xFF, raw >> 8])
         result = self._writer.txPacket()
@@ -442,16 +439,18 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         )
 
     def _decode(self, dxl_id: int) -> dict[str, int]:
-        r = self._reader
+        """The fields of one device's block (its length was checked), as signed integers where
+        the control table says so (``getData`` would return them unsigned)."""
+        data = bytes(self._reader.data_dict[dxl_id])
 
         def get(name: str, size: int, is_signed: bool = False) -> int:
-            value = r.getData(dxl_id, ADDR[name], size)
-            return signed(value, size) if is_signed else value
+            start = ADDR[name] - READ_START
+            return int.from_bytes(data[start : start + size], "little", signed=is_signed)
 
         return {
-            "torque_enable": get("torque_enable", 1),
-            "status": get("hardware_error_status", 1),
-            "bus_watchdog": get("bus_watchdog", 1),
+            "torque_enable": data[ADDR["torque_enable"] - READ_START],
+            "status": data[ADDR["hardware_error_status"] - READ_START],
+            "bus_watchdog": data[ADDR["bus_watchdog"] - READ_START],
             "tick": get("realtime_tick", 2),
             "current": get("present_current", 2, True),
             "velocity": get("present_velocity", 4, True),
@@ -529,7 +528,8 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     # ------------------------------------------------------------------ gymnasium API
     def _obs(self) -> NDArray[np.float64]:
-        return np.concatenate([self._state, [self.target]])
+        s = self._state
+        return np.array([s[0], s[1], s[2], s[3], self.target])
 
     def _estimated_force(self) -> float:
         q = self._state[:2]
@@ -617,6 +617,11 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 if target.suffix == ".csv"
                 else target / f"trial-{time.strftime('%Y%m%d-%H%M%S')}.csv"
             )
+            k = 1
+            while path.exists():  # never overwrite an earlier log (a run after a fault, say)
+                base = target if target.suffix == ".csv" else path
+                path = base.with_name(f"{base.stem}-{k}.csv")
+                k += 1
             self._log = TrialLog(
                 path,
                 extra_columns=(
@@ -628,6 +633,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                     "target",
                 ),
             )
+            self._log_path_text = str(path)
             print(f"TestbedHardware-v0: logging every step to {path}")
 
     def _q_u_eq(self) -> NDArray:
@@ -674,15 +680,14 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                     target=self.target,
                 )
             obs = self._obs()
+            s = self._state
             if self.task.kind == "force":
                 err = self._estimated_force() - self.target
             else:
-                err = self._state[0] - self.target
-            r_err, r_vel, r_tau = (
-                -(err**2),
-                -0.01 * float(self._state[2:] @ self._state[2:]),
-                -0.001 * (tau / self.torque_limit) ** 2,
-            )
+                err = float(s[0]) - self.target
+            r_err = -(err * err)
+            r_vel = -0.01 * float(s[2] * s[2] + s[3] * s[3])
+            r_tau = -0.001 * (tau / self.torque_limit) ** 2
             info = {
                 "t": t,
                 "tau": np.array([tau]),
@@ -694,7 +699,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 "reward_error": r_err,
                 "reward_velocity": r_vel,
                 "reward_torque": r_tau,
-                "log_path": str(self.log_path) if self._log else None,
+                "log_path": self._log_path_text,
             }
             return obs, r_err + r_vel + r_tau, False, False, info
         except BaseException as err:

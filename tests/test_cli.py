@@ -112,3 +112,48 @@ def test_certify_prints_bounds_and_verdict(tmp_path):
     assert "gamma_1 > (eq. gamma)" in out.stdout
     assert "NOT SATISFIED" in out.stdout and "sufficient, not necessary" in out.stdout
     assert (tmp_path / "r.json").exists()
+
+
+def test_emulate_command_serves_the_sdk_and_evaluate_runs_on_it(tmp_path):
+    """`softrigid emulate` in its own process; `softrigid evaluate` on TestbedHardware-v0 over it."""
+    import json
+    import signal
+
+    from dynamixel_sdk import PacketHandler, PortHandler
+
+    emu = subprocess.Popen(["softrigid", "emulate"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = emu.stdout.readline()
+        assert line.startswith("device ready at /dev/")
+        port_path = line.split()[-1]
+        port = PortHandler(port_path)
+        port.openPort()
+        port.setBaudRate(1_000_000)
+        assert PacketHandler(2.0).ping(port, 1)[0] == 1020
+        port.closePort()
+        out = subprocess.run(
+            [
+                "softrigid",
+                "evaluate",
+                "softrigid/TestbedHardware-v0",
+                "--policy",
+                "pd:feedback",
+                "--env-kwargs",
+                f"port={port_path}",
+                "control_hz=0",
+                "max_episode_steps=300",
+                f"log={str(tmp_path / 'hw.csv')!r}",
+                "--out",
+                str(tmp_path),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        assert "pd:feedback" in out.stdout
+        metrics = json.loads((tmp_path / "metrics.json").read_text())
+        assert metrics["pd:feedback"]["steady_state_error"] < 5e-3
+        assert (tmp_path / "hw.csv").read_text().count("\n") == 301  # header + 300 steps
+    finally:
+        emu.send_signal(signal.SIGINT)
+        emu.wait(timeout=10)
