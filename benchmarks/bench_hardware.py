@@ -67,7 +67,6 @@ def raw_rate(port_path: str, steps: int) -> float:
 
 def env_rate(port_path: str, steps: int, control_hz: float = 0.0) -> tuple[float, float]:
     import gymnasium as gym
-
     import softrigid.envs  # noqa: F401
     from softrigid.hardware import Calibration
 

@@ -17,7 +17,10 @@ Per-link fields accept one number (every link) or one value per link.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import pathlib
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
@@ -461,11 +464,14 @@ class TestbedParams(RobotParams):
 
 
 def params_from(cls: type[RobotParams], model: Any) -> RobotParams:
-    """A ``cls`` instance from ``model``: None (defaults), an instance, or a dict of overrides."""
+    """A ``cls`` instance from ``model``: None (defaults), an instance, a dict of overrides, or the
+    path of a TOML or JSON file of overrides (what ``softrigid identify`` writes)."""
     if model is None:
         return cls()
     if isinstance(model, cls):
         return model
+    if isinstance(model, (str, os.PathLike)):
+        model = _read_overrides(pathlib.Path(model))
     if isinstance(model, dict):
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(model) - names)
@@ -476,5 +482,31 @@ def params_from(cls: type[RobotParams], model: Any) -> RobotParams:
             )
         return cls(**model)
     raise TypeError(
-        f"model={model!r} must be None, a {cls.__name__}, or a dict of {cls.__name__} fields"
+        f"model={model!r} must be None, a {cls.__name__}, a dict of {cls.__name__} fields, or the "
+        "path of a TOML/JSON file of them"
     )
+
+
+def _read_overrides(path: pathlib.Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(
+            f"model={str(path)!r}: cannot read the parameter file: {err.strerror or err}"
+        ) from err
+    try:
+        if path.suffix == ".json":
+            data = json.loads(text)
+        else:
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+                import tomli as tomllib
+            data = tomllib.loads(text)
+    except ValueError as err:
+        raise ValueError(
+            f"model={str(path)!r} is not a valid {path.suffix.lstrip('.') or 'TOML'} file: {err}"
+        ) from err
+    if not isinstance(data, dict):
+        raise ValueError(f"model={str(path)!r}: expected a table of parameter fields")
+    return data

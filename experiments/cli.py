@@ -167,6 +167,53 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from .collect import collect
+
+    report = collect(
+        args.env_id,
+        trials=args.trials,
+        out=args.out,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        angle_range=tuple(args.range),
+        held_angle=args.held_angle,
+        noise_q=args.noise_q,
+        noise_tau=args.noise_tau,
+        seed=args.seed,
+    )
+    print(report.summary())
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from .identify import format_fits, identify
+
+    out = (
+        pathlib.Path(args.out)
+        if args.out
+        else pathlib.Path("runs") / f"identify-{pathlib.Path(args.trials).stem}"
+    )
+    fits, summary = identify(
+        args.trials,
+        args.models,
+        joint_stiffness=args.joint_stiffness,
+        static_velocity=args.static_velocity,
+        link_lengths=tuple(args.link_lengths),
+        folds=args.folds,
+        delta_max=args.delta_max,
+        out=out,
+    )
+    print(format_fits(fits, summary))
+    best = max(fits.values(), key=lambda f: f.r2)
+    print(
+        f"\nwrote {out / 'identify.json'}, {out / 'identify.png'} and fitted-<model>.toml parameter files;"
+    )
+    print(
+        f'use one with gym.make("softrigid/Testbed-v0", coupling="{best.model}", model="{out / f"fitted-{best.model}.toml"}")'
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .evaluate import POLICY_SPECS
 
@@ -249,6 +296,69 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", type=float, default=0.0, help="s before every reply (a fault)")
     p.add_argument("--drop", type=int, default=0, help="drop this many replies first (a fault)")
     p.set_defaults(func=_cmd_emulate)
+
+    p = sub.add_parser(
+        "collect",
+        help="run the paper's model-validation protocol and write a trial log",
+        description="Set points across the angle range with link 2 free or held (clamp in "
+        "simulation, a hand on hardware), each held until static; every sample logged.",
+    )
+    p.add_argument(
+        "env_id", metavar="ENV_ID", help="softrigid/Testbed-v0 or softrigid/TestbedHardware-v0"
+    )
+    p.add_argument("--trials", type=int, default=90)
+    p.add_argument("--out", default="trials.csv")
+    p.add_argument("--env-kwargs", nargs="*", metavar="K=V")
+    p.add_argument(
+        "--range",
+        type=float,
+        nargs=2,
+        default=(-1.2, 1.2),
+        metavar=("LOW", "HIGH"),
+        help="set points, rad",
+    )
+    p.add_argument(
+        "--held-angle", type=float, default=0.0, help="where link 2 is held (simulation), rad"
+    )
+    p.add_argument(
+        "--noise-q", type=float, default=0.0, help="measurement noise on q1, q2 (simulation), rad"
+    )
+    p.add_argument(
+        "--noise-tau", type=float, default=0.0, help="measurement noise on tau (simulation), N m"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_collect)
+
+    p = sub.add_parser(
+        "identify",
+        help="fit the coupling models to a trial log by least squares (table, JSON, plot)",
+        description="OLS of the static torque balance of link 1, tau = k_d1 q1 + k phi'(q1 - q2), for "
+        "every coupling model; k, its standard error, coupling_stiffness, R^2, cross-validated R^2.",
+    )
+    p.add_argument("trials", metavar="TRIALS_CSV")
+    p.add_argument(
+        "--models", nargs="+", default=None, help="default: linear distance rejection neo_hookean"
+    )
+    p.add_argument(
+        "--joint-stiffness",
+        type=float,
+        default=None,
+        help="fix k_d1 (N m/rad) instead of fitting it",
+    )
+    p.add_argument(
+        "--static-velocity", type=float, default=0.01, help="rad/s below which a sample is static"
+    )
+    p.add_argument(
+        "--link-lengths",
+        type=float,
+        nargs=2,
+        default=(0.08, 0.08),
+        help="m, for the geometric models",
+    )
+    p.add_argument("--folds", type=int, default=5, help="cross-validation folds (by trial)")
+    p.add_argument("--delta-max", type=float, default=None, help="fit only |q1 - q2| <= this, rad")
+    p.add_argument("--out", help="output folder (default runs/identify-<name>)")
+    p.set_defaults(func=_cmd_identify)
 
     p = sub.add_parser(
         "calibrate", help="walk through the testbed's calibration and write the TOML file"

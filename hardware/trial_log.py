@@ -12,6 +12,8 @@ import csv
 import pathlib
 from typing import Any
 
+import numpy as np
+
 __all__ = ["TrialLog", "COLUMNS"]
 
 COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "tau", "held", "trial")
@@ -52,8 +54,10 @@ class TrialLog:
 
 
 def _fmt(value: Any) -> str:
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         return str(int(value))
-    if isinstance(value, float):
-        return repr(value)
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # shortest text that reads back to the same float
+    if isinstance(value, np.integer):
+        return str(int(value))
     return str(value)

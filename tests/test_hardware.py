@@ -13,9 +13,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
-
 import softrigid.envs  # noqa: F401
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 from softrigid.controllers import CollocatedPD
 from softrigid.hardware import (
     Calibration,
