@@ -16,9 +16,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from .core import Simulation
+from .core import Simulation, Task
 from .multibody import MultibodyModel
-from .robots import RobotParams
+from .robots import RobotParams, params_from
 
 __all__ = ["SoftRigidEnv", "SoftRigidVectorEnv"]
 
@@ -128,9 +128,47 @@ class SoftRigidEnv(_Rendering, gym.Env[NDArray[np.float64], NDArray[np.float64]]
         self._renderer = None
         self._rows = np.array([0])
 
+    #: Task options every env accepts, handed on to :class:`~softrigid.envs.core.Simulation`.
+    COMMON_OPTIONS: ClassVar[tuple[str, ...]] = (
+        "target",
+        "random_start",
+        "random_target",
+        "start_noise",
+        "start",
+        "target_range",
+        "disturbance",
+        "reward_weights",
+    )
+
     @classmethod
-    def _simulation(cls, num_envs: int, *, parallel: bool, **kwargs: Any) -> Simulation:
+    def _task(cls, params: RobotParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
+        """The env's task and extra ``Simulation`` arguments; pops env-specific ``options``."""
         raise NotImplementedError
+
+    @classmethod
+    def _simulation(
+        cls,
+        num_envs: int,
+        *,
+        parallel: bool,
+        coupling: Any = "linear",
+        model: Any = None,
+        **options: Any,
+    ) -> Simulation:
+        params = params_from(cls.params_cls, model)
+        task, extra = cls._task(params, options)
+        unknown = sorted(set(options) - set(cls.COMMON_OPTIONS))
+        if unknown:
+            raise TypeError(
+                f"{cls.__name__} got unexpected argument(s) {', '.join(map(repr, unknown))}; accepted: "
+                f"coupling, model, render_mode, {', '.join(cls.COMMON_OPTIONS)}{cls._extra_arguments()}"
+            )
+        return Simulation(params, coupling, task, num_envs, parallel=parallel, **extra, **options)
+
+    @classmethod
+    def _extra_arguments(cls) -> str:
+        """The env-specific arguments, for error messages (", clamp", say)."""
+        return ""
 
     # ------------------------------------------------------------------ introspection
     @property

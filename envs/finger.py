@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from .base import SoftRigidEnv, SoftRigidVectorEnv
-from .core import Simulation, Task
-from .robots import FingerParams, params_from
+from .core import Task
+from .robots import FingerParams
 
 __all__ = ["FingerEnv", "FingerVectorEnv"]
 
@@ -87,37 +87,8 @@ class FingerEnv(SoftRigidEnv):
     params_cls = FingerParams
 
     @classmethod
-    def _simulation(
-        cls,
-        num_envs: int,
-        *,
-        parallel: bool,
-        coupling: Any = "linear",
-        model: Any = None,
-        target: Any = None,
-        random_start: bool = False,
-        random_target: bool = False,
-        start_noise: Any = (0.1, 0.1),
-        start: Any = None,
-        target_range: Any = None,
-        disturbance: Any = None,
-        reward_weights: Any = None,
-    ) -> Simulation:
-        return Simulation(
-            params_from(FingerParams, model),
-            coupling,
-            FINGER_TASK,
-            num_envs,
-            target=target,
-            random_start=random_start,
-            random_target=random_target,
-            start_noise=start_noise,
-            start=start,
-            target_range=target_range,
-            disturbance=disturbance,
-            reward_weights=reward_weights,
-            parallel=parallel,
-        )
+    def _task(cls, params: FingerParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
+        return FINGER_TASK, {}
 
 
 class FingerVectorEnv(SoftRigidVectorEnv):

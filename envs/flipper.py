@@ -6,8 +6,8 @@ import math
 from typing import Any
 
 from .base import SoftRigidEnv, SoftRigidVectorEnv
-from .core import Simulation, Task
-from .robots import FlipperParams, params_from
+from .core import Task
+from .robots import FlipperParams
 
 __all__ = ["FlipperEnv", "FlipperVectorEnv"]
 
@@ -96,48 +96,21 @@ class FlipperEnv(SoftRigidEnv):
     params_cls = FlipperParams
 
     @classmethod
-    def _simulation(
-        cls,
-        num_envs: int,
-        *,
-        parallel: bool,
-        task: str = "regulate",
-        coupling: Any = "linear",
-        model: Any = None,
-        target: Any = None,
-        frequency: float = 0.5,
-        reference: Any = None,
-        random_start: bool = False,
-        random_target: bool = False,
-        start_noise: Any = (0.1, 0.1),
-        start: Any = None,
-        target_range: Any = None,
-        disturbance: Any = None,
-        reward_weights: Any = None,
-    ) -> Simulation:
+    def _task(cls, params: FlipperParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
+        task = options.pop("task", "regulate")
+        frequency = options.pop("frequency", 0.5)
+        reference = options.pop("reference", None)
         if task == "regulate":
             if reference is not None:
                 raise ValueError("reference= is for task='track'; regulation holds target")
-            spec = REGULATE
-        elif task == "track":
-            spec = _track_task(frequency, reference)
-        else:
-            raise ValueError(f"task={task!r} is not a flipper task; choose 'regulate' or 'track'")
-        return Simulation(
-            params_from(FlipperParams, model),
-            coupling,
-            spec,
-            num_envs,
-            target=target,
-            random_start=random_start,
-            random_target=random_target,
-            start_noise=start_noise,
-            start=start,
-            target_range=target_range,
-            disturbance=disturbance,
-            reward_weights=reward_weights,
-            parallel=parallel,
-        )
+            return REGULATE, {}
+        if task == "track":
+            return _track_task(frequency, reference), {}
+        raise ValueError(f"task={task!r} is not a flipper task; choose 'regulate' or 'track'")
+
+    @classmethod
+    def _extra_arguments(cls) -> str:
+        return ", task, frequency, reference"
 
 
 class FlipperVectorEnv(SoftRigidVectorEnv):

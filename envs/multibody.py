@@ -121,13 +121,7 @@ class MultibodyModel:
     # ----------------------------------------------------------------- constant structure
     def _build(self) -> None:
         n = self.n
-        parent = np.array(self.parent, dtype=np.int64)
-        T = np.zeros((n, n))
-        for j in range(n):
-            k = j
-            while k >= 0:
-                T[j, k] = 1.0
-                k = parent[k]
+        T = path_matrix(self.parent)
         l = np.array(self.length)
         m = np.array(self.mass)
         c = np.array(self.com)
@@ -444,6 +438,19 @@ class MultibodyModel:
         from dataclasses import replace
 
         return replace(self, locked=tuple(bool(v) for v in locked), _cache={})
+
+
+def path_matrix(parent: tuple[int, ...]) -> Array:
+    """``T`` (n, n) with ``T[j, k] = 1`` when joint ``k`` is on the path from the base to link
+    ``j``, so that the absolute link angles are ``theta = T q``."""
+    n = len(parent)
+    T = np.zeros((n, n))
+    for j in range(n):
+        k = j
+        while k >= 0:
+            T[j, k] = 1.0
+            k = parent[k]
+    return T
 
 
 def _rk4_numpy(f, x: Array, h: float) -> Array:

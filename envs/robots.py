@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .coupling import CouplingSpec, make_coupling
-from .multibody import CouplingElement, MultibodyModel, Wall
+from .multibody import CouplingElement, MultibodyModel, Wall, path_matrix
 
 __all__ = ["RobotParams", "FingerParams", "FlipperParams", "TestbedParams", "params_from"]
 
@@ -231,13 +231,7 @@ class RobotParams:
         marks joints held still (n,), ``walls`` adds rigid stops.
         """
         parent = self.parents()
-        n = len(parent)
-        T = np.zeros((n, n))
-        for j in range(n):
-            k = j
-            while k >= 0:
-                T[j, k] = 1.0
-                k = parent[k]
+        T = path_matrix(parent)
         qrest = np.array(self.joint_rest)
         elements = []
         for (i, j), kc in zip(self.coupling_pairs(), self.coupling_stiffness):

@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from .base import SoftRigidEnv, SoftRigidVectorEnv
-from .core import Simulation, Task
-from .robots import TestbedParams, params_from
+from .core import Task
+from .robots import TestbedParams
 
 __all__ = ["TestbedEnv", "TestbedVectorEnv", "TestbedForceEnv", "TestbedForceVectorEnv"]
 
@@ -88,40 +88,12 @@ class TestbedEnv(SoftRigidEnv):
     params_cls = TestbedParams
 
     @classmethod
-    def _simulation(
-        cls,
-        num_envs: int,
-        *,
-        parallel: bool,
-        coupling: Any = "linear",
-        model: Any = None,
-        clamp: float | None = None,
-        target: Any = None,
-        random_start: bool = False,
-        random_target: bool = False,
-        start_noise: Any = (0.1, 0.1),
-        start: Any = None,
-        target_range: Any = None,
-        disturbance: Any = None,
-        reward_weights: Any = None,
-    ) -> Simulation:
-        return Simulation(
-            params_from(TestbedParams, model),
-            coupling,
-            REGULATE,
-            num_envs,
-            clamp=clamp,
-            clamp_joint=1,
-            target=target,
-            random_start=random_start,
-            random_target=random_target,
-            start_noise=start_noise,
-            start=start,
-            target_range=target_range,
-            disturbance=disturbance,
-            reward_weights=reward_weights,
-            parallel=parallel,
-        )
+    def _task(cls, params: TestbedParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
+        return REGULATE, {"clamp": options.pop("clamp", None), "clamp_joint": 1}
+
+    @classmethod
+    def _extra_arguments(cls) -> str:
+        return ", clamp"
 
 
 class TestbedForceEnv(SoftRigidEnv):
@@ -190,39 +162,8 @@ class TestbedForceEnv(SoftRigidEnv):
     params_cls = TestbedParams
 
     @classmethod
-    def _simulation(
-        cls,
-        num_envs: int,
-        *,
-        parallel: bool,
-        coupling: Any = "linear",
-        model: Any = None,
-        target: Any = None,
-        random_start: bool = False,
-        random_target: bool = False,
-        start_noise: Any = (0.1, 0.1),
-        start: Any = None,
-        target_range: Any = None,
-        disturbance: Any = None,
-        reward_weights: Any = None,
-    ) -> Simulation:
-        params = params_from(TestbedParams, model)
-        return Simulation(
-            params,
-            coupling,
-            FORCE,
-            num_envs,
-            walls=(params.force_wall(),),
-            target=target,
-            random_start=random_start,
-            random_target=random_target,
-            start_noise=start_noise,
-            start=start,
-            target_range=target_range,
-            disturbance=disturbance,
-            reward_weights=reward_weights,
-            parallel=parallel,
-        )
+    def _task(cls, params: TestbedParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
+        return FORCE, {"walls": (params.force_wall(),)}
 
 
 class TestbedVectorEnv(SoftRigidVectorEnv):

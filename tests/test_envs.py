@@ -236,6 +236,13 @@ def test_bad_parameters_fail_at_construction(kwargs, message):
         gym.make("softrigid/Finger-v0", **kwargs)
 
 
+def test_unknown_argument_lists_the_accepted_ones():
+    with pytest.raises(TypeError, match=r"unexpected argument\(s\) 'clmap'; accepted: .*clamp"):
+        gym.make("softrigid/Testbed-v0", clmap=0.2)
+    with pytest.raises(TypeError, match=r"'clamp'; accepted: coupling, model"):
+        gym.make("softrigid/Finger-v0", clamp=0.2)
+
+
 def test_bad_testbed_and_flipper_parameters():
     with pytest.raises(ValueError, match="contact_radius=0.5 .* link_length"):
         gym.make("softrigid/TestbedForce-v0", model={"contact_radius": 0.5})
