@@ -26,3 +26,14 @@ def coupling(request) -> str:
 @pytest.fixture(params=list(ROBOTS))
 def robot_params(request):
     return ROBOTS[request.param]()
+
+
+@pytest.fixture
+def sdk_patience(monkeypatch):
+    """Give the SDK's reply timeout more room (the SDK computes it from LATENCY_TIMER: 2 * 16 + 2 =
+    34 ms): an in-process emulator shares the CPU with the test, and on a loaded machine a reply can
+    take longer than that. Fault tests inject delays well beyond this timeout."""
+    import dynamixel_sdk.port_handler as ph
+
+    monkeypatch.setattr(ph, "LATENCY_TIMER", 50)  # 102 ms
+    return 2 * 50 + 2

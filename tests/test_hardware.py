@@ -27,6 +27,11 @@ from softrigid.hardware import protocol as P
 from softrigid.hardware.control_table import CURRENT_UNIT_A, HW_OVERLOAD, signed
 
 
+@pytest.fixture(autouse=True)
+def _patient_sdk(sdk_patience):
+    return sdk_patience
+
+
 # ---------------------------------------------------------------------------- the wire protocol
 def _hex(text: str) -> bytes:
     return bytes(int(x, 16) for x in text.split())
@@ -114,18 +119,23 @@ def test_emulator_device_rules():
         assert ph.ping(port, 3)[1] != COMM_SUCCESS  # nobody has ID 3
         assert ph.write1ByteTxRx(port, 1, 11, 0) == (COMM_SUCCESS, 0)
         assert ph.write1ByteTxRx(port, 1, 64, 1) == (COMM_SUCCESS, 0)
-        assert (
-            ph.write1ByteTxRx(port, 1, 11, 3)[1] == P.Error.ACCESS
+        assert ph.write1ByteTxRx(port, 1, 11, 3) == (
+            COMM_SUCCESS,
+            P.Error.ACCESS,
         )  # EEPROM locked with torque on
-        assert (
-            ph.write2ByteTxRx(port, 1, 102, 1300)[1] == P.Error.DATA_LIMIT
+        assert ph.write2ByteTxRx(port, 1, 102, 1300) == (
+            COMM_SUCCESS,
+            P.Error.DATA_LIMIT,
         )  # beyond Current Limit
-        assert ph.write2ByteTxRx(port, 1, 126, 5)[1] == P.Error.ACCESS  # read-only
+        assert ph.write2ByteTxRx(port, 1, 126, 5) == (COMM_SUCCESS, P.Error.ACCESS)  # read-only
         # bus watchdog: 20 ms, then silence
         assert ph.write1ByteTxRx(port, 1, 98, 1) == (COMM_SUCCESS, 0)
         time.sleep(0.1)
         assert ph.read1ByteTxRx(port, 1, 98)[0] == 0xFF  # reads -1: tripped
-        assert ph.write2ByteTxRx(port, 1, 102, 10)[1] == P.Error.DATA_RANGE  # goal writes refused
+        assert ph.write2ByteTxRx(port, 1, 102, 10) == (
+            COMM_SUCCESS,
+            P.Error.DATA_RANGE,
+        )  # goal writes refused
         assert ph.write1ByteTxRx(port, 1, 98, 0) == (COMM_SUCCESS, 0)
         assert ph.write2ByteTxRx(port, 1, 102, 10) == (COMM_SUCCESS, 0)
         # hardware error: torque off, alert bit on every status, cleared by a reboot
@@ -168,7 +178,13 @@ def emulator():
 
 
 def _env(emu, tmp_path, **kwargs):
-    kwargs = {"calibration": Calibration(), "control_hz": 0, "log": tmp_path / "log.csv"} | kwargs
+    # A generous bus watchdog: a loaded CI machine may pause a test for longer than 100 ms.
+    kwargs = {
+        "calibration": Calibration(),
+        "control_hz": 0,
+        "log": tmp_path / "log.csv",
+        "watchdog_ms": 1000,
+    } | kwargs
     return gym.make("softrigid/TestbedHardware-v0", port=emu.port, **kwargs)
 
 
@@ -241,7 +257,7 @@ def test_retriable_faults_are_retried_and_the_observation_is_fresh(emulator, tmp
         (lambda emu: emu.trip_watchdog(), "bus watchdog tripped"),
         (lambda emu: emu.lose_magnet(), "magnet missing"),
         (lambda emu: emu.silence(2), "no valid status from the bus after 4 tries"),
-        (lambda emu: emu.set_delay(0.06), "no valid status"),
+        (lambda emu: emu.set_delay(0.3), "no valid status"),  # beyond the (patient) timeout
     ],
     ids=["overload", "watchdog", "magnet", "silent-device", "delayed"],
 )
@@ -252,7 +268,7 @@ def test_faults_stop_the_motor_raise_clearly_and_keep_the_log(emulator, tmp_path
     with pytest.raises(HardwareError, match=message):
         env.step(np.array([0.02]))
     emulator.set_delay(0.0)
-    time.sleep(0.1)
+    time.sleep(0.4)
     assert not emulator.torque_enabled
     rows = _rows(tmp_path / "log.csv")
     assert len(rows) == steps  # every step up to the fault

@@ -96,7 +96,7 @@ def test_round_trip_collect_identify_make(trial_logs, tmp_path):
     )  # from the free trials
 
 
-def test_collect_on_the_hardware_env_over_the_emulator(tmp_path):
+def test_collect_on_the_hardware_env_over_the_emulator(tmp_path, sdk_patience):
     """The same protocol on TestbedHardware-v0: a 'person' holds link 2 when asked."""
     from softrigid.hardware import Calibration, Emulator
 
@@ -114,6 +114,7 @@ def test_collect_on_the_hardware_env_over_the_emulator(tmp_path):
                 "calibration": Calibration(),
                 "control_hz": 0,
                 "log": None,
+                "watchdog_ms": 1000,
             },
             angle_range=(-0.6, 0.6),
             prompt=prompt,
