@@ -650,12 +650,12 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 f"the env stopped after a fault ({self.fault}); call reset() to try again"
             )
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (1,) or not np.isfinite(a).all():
+        if a.shape != (1,) or not math.isfinite(a[0]):
             raise ValueError(
                 f"action {np.asarray(action).tolist()} is not one finite torque in N m"
             )
         try:
-            tau, units = self._send_torque(float(a[0]))
+            tau, units = self._send_torque(float(a[0]))  # a Python float from here on
             overrun, _ = self._wait()
             extra = self._observe()
             self.steps += 1
