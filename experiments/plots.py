@@ -29,57 +29,51 @@ def plot_evaluation(
     paths = []
     name = env_id.split("/")[-1]
 
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.6), sharex=True, squeeze=False)
-    for j in range(n):
-        ax = axes[j, 0]
-        for k, (spec, tr) in enumerate(first.items()):
-            ax.plot(
-                tr.t, tr.q[:, j], _STYLES[k % 4], color=colors[j % len(colors)], lw=1.4, label=spec
-            )
-        ax.set_ylabel(f"$q_{{{j + 1}}}$ (rad)")
-        ax.grid(alpha=0.3)
-    if not force_task:
-        for col, j in enumerate(any_traj.actuated):
-            axes[j, 0].plot(
-                any_traj.t,
-                any_traj.qbar_a[:, col],
-                color="0.4",
-                lw=0.9,
-                ls=(0, (1, 2)),
-                label=r"$\bar q_a$",
-            )
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle(f"{name}: joint trajectories")
-    fig.tight_layout()
-    path = out / "trajectories.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    def stacked(series, count: int, ylabel, title: str, filename: str, targets=None) -> None:
+        """One panel per coordinate, one line style per policy."""
+        fig, axes = plt.subplots(
+            count, 1, figsize=(7, 1.9 * count + 0.6), sharex=True, squeeze=False
+        )
+        for j in range(count):
+            ax = axes[j, 0]
+            for k, (spec, tr) in enumerate(first.items()):
+                t, y = series(tr)
+                ax.plot(
+                    t, y[:, j], _STYLES[k % 4], color=colors[j % len(colors)], lw=1.4, label=spec
+                )
+            ax.set_ylabel(ylabel(j))
+            ax.grid(alpha=0.3)
+        for j, (t, y) in (targets or {}).items():
+            axes[j, 0].plot(t, y, color="0.4", lw=0.9, ls=(0, (1, 2)), label=r"$\bar q_a$")
+        axes[0, 0].legend(loc="best", fontsize=8)
+        axes[-1, 0].set_xlabel("t (s)")
+        fig.suptitle(f"{name}: {title}")
+        fig.tight_layout()
+        fig.savefig(out / filename, dpi=120)
+        plt.close(fig)
+        paths.append(out / filename)
 
+    targets = None
+    if not force_task:
+        targets = {
+            j: (any_traj.t, any_traj.qbar_a[:, col]) for col, j in enumerate(any_traj.actuated)
+        }
+    stacked(
+        lambda tr: (tr.t, tr.q),
+        n,
+        lambda j: f"$q_{{{j + 1}}}$ (rad)",
+        "joint trajectories",
+        "trajectories.png",
+        targets,
+    )
     m = any_traj.tau.shape[1]
-    fig, axes = plt.subplots(m, 1, figsize=(7, 1.9 * m + 0.6), sharex=True, squeeze=False)
-    for i in range(m):
-        ax = axes[i, 0]
-        for k, (spec, tr) in enumerate(first.items()):
-            ax.plot(
-                tr.t[1:],
-                tr.tau[:, i],
-                _STYLES[k % 4],
-                color=colors[i % len(colors)],
-                lw=1.4,
-                label=spec,
-            )
-        ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ (N m)")
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle(f"{name}: control torques")
-    fig.tight_layout()
-    path = out / "torques.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    stacked(
+        lambda tr: (tr.t[1:], tr.tau),
+        m,
+        lambda i: rf"$\tau_{{{i + 1}}}$ (N m)",
+        "control torques",
+        "torques.png",
+    )
 
     if force_task:
         fig, ax = plt.subplots(figsize=(7, 3.2))
