@@ -294,16 +294,6 @@ class MultibodyModel:
             f = f + (e.k * e.model.dphi(deltas[..., i]))[..., None] * c["cc"][i]
         return f
 
-    def coupling_force(self, q: ArrayLike) -> Array:
-        """The coupling part of ``F_K`` alone (..., n), N m."""
-        q = np.asarray(q, dtype=np.float64)
-        c = self._cache
-        deltas = self.coupling_deltas(q)
-        f = np.zeros(q.shape)
-        for i, e in enumerate(self.couplings):
-            f = f + (e.k * e.model.dphi(deltas[..., i]))[..., None] * c["cc"][i]
-        return f
-
     def stiffness_hessian(self, q: ArrayLike) -> Array:
         """``K(q) = dF_K/dq`` (..., n, n), N m/rad."""
         q = np.asarray(q, dtype=np.float64)
@@ -433,12 +423,6 @@ class MultibodyModel:
         q, qd = x[:, :n], x[:, n:]
         return self.energy(q, qd), self.coupling_deltas(q), self.contact_force(q, qd)
 
-    def with_locked(self, locked: tuple[bool, ...]) -> MultibodyModel:
-        """A copy of this model with other joints locked."""
-        from dataclasses import replace
-
-        return replace(self, locked=tuple(bool(v) for v in locked), _cache={})
-
 
 def path_matrix(parent: tuple[int, ...]) -> Array:
     """``T`` (n, n) with ``T[j, k] = 1`` when joint ``k`` is on the path from the base to link
@@ -459,8 +443,3 @@ def _rk4_numpy(f, x: Array, h: float) -> Array:
     k3 = f(x + 0.5 * h * k2)
     k4 = f(x + h * k3)
     return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-def is_finite_state(x: Array) -> NDArray[np.bool_]:
-    """Row-wise finiteness of states (B, 2n)."""
-    return np.isfinite(x).all(axis=-1)
