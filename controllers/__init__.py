@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from .baselines import RandomPolicy, ZeroPolicy
 from .force import SensorlessForcePID
+from .gains import ForceGains, PDGains
 from .model import controller_model
 from .pd import COMPENSATIONS, CollocatedPD
 from .policy import ObservationLayout, Policy, as_gain_matrix
@@ -21,6 +22,8 @@ __all__ = [
     "CollocatedPD",
     "COMPENSATIONS",
     "SensorlessForcePID",
+    "PDGains",
+    "ForceGains",
     "ZeroPolicy",
     "RandomPolicy",
 ]

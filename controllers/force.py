@@ -21,27 +21,18 @@ For robots with one actuated and one unactuated joint, the latter touching the c
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.multibody import MultibodyModel
 
+from .gains import ForceGains
 from .model import controller_model
 from .policy import ObservationLayout, Policy
 
 __all__ = ["SensorlessForcePID"]
-
-
-def _nonneg(name: str, value: Any) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not np.isfinite(value)
-        or value < 0
-    ):
-        raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0")
-    return float(value)
 
 
 class SensorlessForcePID(Policy):
@@ -75,13 +66,16 @@ class SensorlessForcePID(Policy):
             )
         self.model = model
         self.layout = layout
-        self.r_c = _nonneg("contact_radius", contact_radius)
-        if self.r_c == 0:
-            raise ValueError("contact_radius=0 is invalid: expected the contact's radius in m > 0")
-        self.K_P = _nonneg("K_P", K_P)
-        self.K_I = _nonneg("K_I", K_I)
-        self.K_D = _nonneg("K_D", K_D)
-        self.integral_limit = _nonneg("integral_limit", integral_limit)
+        if (
+            isinstance(contact_radius, bool)
+            or not isinstance(contact_radius, (int, float))
+            or not (math.isfinite(contact_radius) and contact_radius > 0)
+        ):
+            raise ValueError(
+                f"contact_radius={contact_radius!r} is invalid: expected the contact's radius in m > 0"
+            )
+        self.r_c = float(contact_radius)
+        self.gains = ForceGains(K_P, K_I, K_D, integral_limit)
         self.clip = clip
         self.obs_dim = layout.dim
         self._a, self._u = layout.actuated[0], layout.unactuated[0]
@@ -119,6 +113,22 @@ class SensorlessForcePID(Policy):
             integral_limit=integral_limit,
             clip=clip,
         )
+
+    @property
+    def K_P(self) -> float:
+        return self.gains.K_P
+
+    @property
+    def K_I(self) -> float:
+        return self.gains.K_I
+
+    @property
+    def K_D(self) -> float:
+        return self.gains.K_D
+
+    @property
+    def integral_limit(self) -> float:
+        return self.gains.integral_limit
 
     def force_estimate(self, q: ArrayLike) -> NDArray:
         """``F_k(q)`` (...) in N from the controller's model."""

@@ -29,8 +29,9 @@ from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
 
+from .gains import PDGains
 from .model import controller_model
-from .policy import ObservationLayout, Policy, as_gain_matrix
+from .policy import ObservationLayout, Policy
 
 __all__ = ["CollocatedPD", "COMPENSATIONS"]
 
@@ -79,8 +80,7 @@ class CollocatedPD(Policy):
             raise TypeError(f"reference={reference!r}: expected None or a callable t -> qbar_a")
         self.model = model
         self.layout = layout
-        self.K_P = as_gain_matrix("K_P", K_P, layout.m)
-        self.K_D = as_gain_matrix("K_D", K_D, layout.m)
+        self.gains = PDGains.of(layout.m, K_P, K_D)
         self.compensation = compensation
         self.reference = reference
         self.clip = clip
@@ -121,6 +121,16 @@ class CollocatedPD(Policy):
             reference=reference,
             clip=clip,
         )
+
+    @property
+    def K_P(self) -> NDArray:
+        """(m, m) proportional gain, N m/rad."""
+        return self.gains.K_P
+
+    @property
+    def K_D(self) -> NDArray:
+        """(m, m) derivative gain, N m s/rad."""
+        return self.gains.K_D
 
     # ------------------------------------------------------------------ the law
     def target(self, obs: NDArray) -> NDArray:
