@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from softrigid.envs.equilibrium import static_contact_force
 from softrigid.envs.multibody import MultibodyModel
 
 from .gains import ForceGains
@@ -132,9 +133,7 @@ class SensorlessForcePID(Policy):
 
     def force_estimate(self, q: ArrayLike) -> NDArray:
         """``F_k(q)`` (...) in N from the controller's model."""
-        q = np.asarray(q, dtype=np.float64)
-        gen = self.model.gravity_force(q) + self.model.elastic_force(q)
-        return -gen[..., self._u] / self.r_c
+        return static_contact_force(self.model, q, self._u, self.r_c)
 
     def holding_torque(self, F_d: NDArray, q: NDArray) -> NDArray:
         """``tau_ff`` (B,) in N m: the elastic torque on the actuated link at the pose that holds

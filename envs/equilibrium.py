@@ -15,7 +15,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .multibody import MultibodyModel
 
-__all__ = ["EquilibriumError", "unactuated_equilibrium", "potential"]
+__all__ = [
+    "EquilibriumError",
+    "unactuated_equilibrium",
+    "potential",
+    "static_contact_force",
+    "wall_holding_pose",
+]
 
 
 class EquilibriumError(ValueError):
@@ -134,6 +140,17 @@ def _newton_or_gradient(H: NDArray, grad: NDArray) -> NDArray:
         curv = np.maximum(np.abs(eig[~pd]).max(axis=-1), 1e-9)
         step[~pd] = -grad[~pd] / curv[:, None]
     return step
+
+
+def static_contact_force(
+    model: MultibodyModel, q: ArrayLike, joint: int, radius: float
+) -> NDArray[np.float64]:
+    """The contact force (...) in N that holds joint ``joint`` at rest in ``q`` (..., n): its
+    gravity and elastic torques balanced by a push at ``radius`` (m),
+    ``F = -(G + dU_K/dq)[joint] / radius``. The coupling read as a force sensor."""
+    q = np.asarray(q, dtype=np.float64)
+    gen = model.gravity_force(q) + model.elastic_force(q)
+    return -gen[..., joint] / radius
 
 
 def wall_holding_pose(model: MultibodyModel, F_d: ArrayLike) -> tuple[NDArray, NDArray]:

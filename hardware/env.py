@@ -36,7 +36,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 from softrigid.envs.core import Task
-from softrigid.envs.equilibrium import unactuated_equilibrium
+from softrigid.envs.equilibrium import static_contact_force, unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.robots import TestbedParams, params_from
 
@@ -532,9 +532,10 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         return np.array([s[0], s[1], s[2], s[3], self.target])
 
     def _estimated_force(self) -> float:
-        q = self._state[:2]
-        gen = self._model.gravity_force(q) + self._model.elastic_force(q)
-        return float(-gen[1] / self._params.contact_radius)
+        """The contact force the nominal model reads from the coupling (no sensor on the bus)."""
+        return float(
+            static_contact_force(self._model, self._state[:2], 1, self._params.contact_radius)
+        )
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
