@@ -265,16 +265,21 @@ def rk4_serial(X, U, dt, nsub, fp, ip):
     _integrate_rows(X, U, 0, X.shape[0], dt, nsub, unpack(fp, ip))
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _chunk(c, nchunks, B):
+    """Rows ``[start, stop)`` of chunk ``c`` when ``B`` rows are split in ``nchunks``."""
+    size = (B + nchunks - 1) // nchunks
+    start = c * size
+    return start, min(B, start + size)
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def rk4_parallel(X, U, dt, nsub, fp, ip, nchunks):
     """:func:`rk4_serial` with the batch split in ``nchunks`` chunks over threads (rows are
     independent, so the result does not depend on the split)."""
     P = unpack(fp, ip)
-    B = X.shape[0]
-    size = (B + nchunks - 1) // nchunks
     for c in prange(nchunks):
-        start = c * size
-        stop = min(B, start + size)
+        start, stop = _chunk(c, nchunks, X.shape[0])
         if start < stop:
             _integrate_rows(X, U, start, stop, dt, nsub, P)
 
@@ -435,11 +440,8 @@ def env_step_parallel(X, act, ext, goal, ref, out, fp, ip, sp, nchunks):
     if not _actions_finite(act):
         return False
     P = unpack(fp, ip)
-    B = X.shape[0]
-    size = (B + nchunks - 1) // nchunks
     for c in prange(nchunks):
-        start = c * size
-        stop = min(B, start + size)
+        start, stop = _chunk(c, nchunks, X.shape[0])
         if start < stop:
             _env_rows(X, act, ext, goal, ref, out, P, sp, start, stop)
     return True
