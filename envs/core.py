@@ -166,7 +166,6 @@ class Simulation:
         self.target = np.tile(self.default_target, (B, 1))
         self.q_u_eq = np.zeros((B, len(self.unactuated)))
         self.q_a_eq = np.zeros((B, self.m))  # force task: the actuated angle that holds F_d
-        self.tau = np.zeros((B, self.m))
         import numba
 
         self.nchunks = max(1, min(B, 4 * numba.get_num_threads()))
@@ -192,22 +191,8 @@ class Simulation:
             return target * np.sin(2 * math.pi * self.task.frequency * t)[:, None]
         return target
 
-    def goal(self) -> NDArray:
-        kind = self.task.kind
-        if kind == "track":
-            phase = 2 * math.pi * self.task.frequency * self.t
-            return np.concatenate(
-                [
-                    self.reference(self.target, self.t),
-                    np.sin(phase)[:, None],
-                    np.cos(phase)[:, None],
-                ],
-                axis=1,
-            )
-        return self.target
-
     def observation(self) -> NDArray:
-        return np.concatenate([self.X, self.goal()], axis=1)
+        return np.concatenate([self.X, self._goal_and_ref(self.t)[0]], axis=1)
 
     def _equilibrium(self, qbar_a: NDArray, guess: NDArray | None = None) -> NDArray:
         """``q_u,eq(qbar_a)`` (B, n - m), warm-started from ``guess`` when given."""
@@ -290,7 +275,6 @@ class Simulation:
         self.X[rows, n:] = qd
         self.t[rows] = 0.0
         self.target[rows] = target
-        self.tau[rows] = 0.0
         self.update_equilibrium(rows, warm=False)
 
     # ------------------------------------------------------------------ step
