@@ -3,6 +3,8 @@
 A schedule is either a sequence of :class:`Pulse` (rectangular torque pulses; the paper disturbs the
 unactuated joint of its testbed this way) or a callable ``f(t) -> (n,)`` torque in N m for time
 ``t`` in s since reset. The torque is sampled at the start of each control step and held over it.
+Given at construction it applies to every episode; given as ``reset(options={"disturbance": ...})``
+it replaces that schedule from then on.
 """
 
 from __future__ import annotations

@@ -56,7 +56,8 @@ class FingerEnv(SoftRigidEnv):
     ``random_start=True`` (or ``options={"random_start": True}``) uniform noise of
     ``+-start_noise = (angle rad, rate rad/s)`` is added; with ``random_target=True`` the target is
     drawn uniformly in ``target_range`` (default ``((-1.5, -0.5), (0.0, 1.2))``). ``options`` may also
-    give ``q``, ``qd``, ``target`` and ``disturbance`` for one episode.
+    give ``q``, ``qd`` and ``target`` for that episode, and ``disturbance``, which replaces the
+    constructor's schedule from that reset on (a vector env shares one schedule across its copies).
 
     ## Episode End
 
