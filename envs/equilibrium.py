@@ -82,9 +82,7 @@ def unactuated_equilibrium(
     done = np.zeros(B, dtype=bool)
     grad = np.zeros_like(q_u)
     for _ in range(max_iter):
-        grad = (model.gravity_force(q) + model.elastic_force(q))[:, u_idx]
-        scale = 1.0 + np.abs(q_u).max(axis=-1)
-        done = np.linalg.norm(grad, axis=-1) <= tol * scale * max(1.0, _force_scale(model))
+        grad, done = _residual(model, q, q_u, u_idx, tol)
         if done.all():
             break
         Hfull = model.gravity_hessian(q) + model.stiffness_hessian(q)
@@ -106,9 +104,7 @@ def unactuated_equilibrium(
         q = _assemble(model, q_a, q_u)
         U = potential(model, q)
     else:
-        grad = (model.gravity_force(q) + model.elastic_force(q))[:, u_idx]
-        scale = 1.0 + np.abs(q_u).max(axis=-1)
-        done = np.linalg.norm(grad, axis=-1) <= tol * scale * max(1.0, _force_scale(model))
+        grad, done = _residual(model, q, q_u, u_idx, tol)
     if not done.all():
         i = int(np.flatnonzero(~done)[0])
         raise EquilibriumError(
@@ -117,6 +113,15 @@ def unactuated_equilibrium(
             f"q_u={q_u[i].tolist()}); the target may lie outside the coupling model's valid range"
         )
     return q_u.reshape(batch + (len(u_idx),))
+
+
+def _residual(
+    model: MultibodyModel, q: NDArray, q_u: NDArray, u_idx: list[int], tol: float
+) -> tuple[NDArray, NDArray]:
+    """``G_u + dU_K/dq_u`` (B, n - m) at ``q`` and which rows meet the (relative) tolerance."""
+    grad = (model.gravity_force(q) + model.elastic_force(q))[:, u_idx]
+    scale = 1.0 + np.abs(q_u).max(axis=-1)
+    return grad, np.linalg.norm(grad, axis=-1) <= tol * scale * max(1.0, _force_scale(model))
 
 
 def _force_scale(model: MultibodyModel) -> float:

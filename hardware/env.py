@@ -502,12 +502,12 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         alpha = 1.0 - math.exp(-2 * math.pi * self.velocity_cutoff_hz * dt)
         return float(self._state[3] + alpha * (raw - self._state[3]))
 
-    def _wait(self) -> tuple[bool, float]:
-        """Sleep to the next control deadline; ``(overrun, loop time in s)``."""
+    def _wait(self) -> bool:
+        """Sleep to the next control deadline; True when the deadline had already passed."""
         now = time.perf_counter()
         if self._deadline is None or self.period == 0:
             self._deadline = now + self.period
-            return False, 0.0
+            return False
         overrun = now > self._deadline
         if overrun:
             self._deadline = now + self.period  # do not try to catch up
@@ -517,7 +517,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 if remaining > 0.002:
                     time.sleep(remaining - 0.001)
             self._deadline += self.period
-        return overrun, self.period
+        return overrun
 
     # ------------------------------------------------------------------ safety wrapper
     def _fail(self, err: BaseException) -> None:
@@ -657,7 +657,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             )
         try:
             tau, units = self._send_torque(float(a[0]))  # a Python float from here on
-            overrun, _ = self._wait()
+            overrun = self._wait()
             extra = self._observe()
             self.steps += 1
             self.overruns += int(overrun)
