@@ -5,7 +5,8 @@ through ``gymnasium.make`` against a Gymnasium env through ``gymnasium.make``).
     python benchmarks/bench_envs.py [--quick]
 
 Prints one line per figure: both rates, their ratio and the target; ``MISSED`` beside a missed
-target. The exit status is non-zero only on a real error (an exception, or a reference that does
+target. Single-threaded rates are per second of the calling thread's CPU time (robust to other
+load on a shared machine); the threaded ones (batched) are per second of wall time. The exit status is non-zero only on a real error (an exception, or a reference that does
 not reproduce the project's dynamics), never on a missed target.
 
 - single env: ``Finger-v0`` steps/s divided by Gymnasium's ``Pendulum-v1`` steps/s, both through
@@ -45,6 +46,13 @@ import softrigid.envs as se
 from numba import njit
 
 
+# Single-threaded figures are timed in CPU time of the calling thread (the serial kernels run in
+# it): on a shared machine, wall time also counts the time other processes held the core, which
+# moves a ratio by tens of per cent between runs. The threaded figures (batched, MuJoCo's rollout)
+# need wall time and are the ones to re-run on a quiet machine.
+_cpu_clock = time.thread_time
+
+
 def _verdict(ok: bool, target: str) -> str:
     return f"(target {target})" + ("" if ok else "  MISSED")
 
@@ -61,12 +69,12 @@ def _best_rates(measures: dict, rounds: int) -> dict:
 
 # ----------------------------------------------------------------------------- single env
 def _single_rate(env: gym.Env, actions: np.ndarray) -> float:
-    start = time.perf_counter()
+    start = _cpu_clock()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    return len(actions) / (time.perf_counter() - start)
+    return len(actions) / (_cpu_clock() - start)
 
 
 def _single_measure(env_id: str, steps: int, **kwargs):
@@ -238,10 +246,10 @@ def _check_reference(model) -> float:
 def _kernel_rate(step, x, u, substeps: int, calls: int) -> float:
     """Sub-steps per second of ``calls`` calls of ``step(x, u, 0.001 * substeps, substeps)``."""
     dt = 0.001 * substeps
-    start = time.perf_counter()
+    start = _cpu_clock()
     for _ in range(calls):
         step(x, u, dt, substeps)
-    return substeps * calls / (time.perf_counter() - start)
+    return substeps * calls / (_cpu_clock() - start)
 
 
 def bench_kernel(quick: bool, rounds: int) -> float:

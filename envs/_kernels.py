@@ -9,7 +9,9 @@ Nothing here chooses between compiled and NumPy code: :mod:`softrigid.envs.dispa
 Everything a kernel needs about a robot is one :class:`KernelModel` (a NamedTuple of arrays, named
 after the model's symbols). It crosses from Python packed in two flat arrays, floats ``fp`` and
 integers ``ip`` (:func:`pack`; two arguments instead of twenty-three keep the call cheap), and
-:func:`unpack` turns them back into a ``KernelModel`` inside the kernels.
+:func:`unpack` turns them back into a ``KernelModel`` inside the kernels. A third argument,
+``tag`` (:func:`size_tag`), carries the joint count in its type, so that each tree size runs its
+own machine code with the loops over joints unrolled.
 """
 
 from __future__ import annotations
@@ -53,8 +55,9 @@ class KernelModel(NamedTuple):
 _INT_FIELDS = ("parent", "pair_i", "pair_j", "free", "ckind", "wlink")
 
 
-def pack(km: KernelModel) -> tuple[np.ndarray, np.ndarray]:
-    """Flatten ``km`` into ``(fp, ip)`` for the kernels (see :func:`unpack`)."""
+def pack(km: KernelModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flatten ``km`` into ``(fp, ip, tag)`` for the kernels: ``unpack(fp, ip)`` gives it back,
+    and ``tag`` is :func:`size_tag` of its joint count."""
     header = [len(km.parent), len(km.pair_i), km.cc.shape[0], len(km.wlink)]
     ints = [np.ravel(getattr(km, f)).astype(np.int64) for f in _INT_FIELDS]
     floats = [
@@ -64,7 +67,7 @@ def pack(km: KernelModel) -> tuple[np.ndarray, np.ndarray]:
     ]
     ip = np.concatenate([np.asarray(header, dtype=np.int64)] + ints)
     fp = np.concatenate(floats)
-    return fp, ip
+    return fp, ip, size_tag(len(km.parent))
 
 
 @njit(cache=True, error_model="numpy")
@@ -203,10 +206,11 @@ def _to_joint_space(P, W, r):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _absolute(P, q, qd, theta, omega):
-    """Absolute link angles and rates ``theta = T q``, ``omega = T q'`` (n,)."""
+def _absolute(P, q, qd, theta, omega, n):
+    """Absolute link angles and rates ``theta = T q``, ``omega = T q'`` of the first ``n``
+    joints."""
     parent = P.parent
-    for i in range(q.shape[0]):
+    for i in range(n):
         p = parent[i]
         if p >= 0:
             theta[i] = q[i] + theta[p]
@@ -217,47 +221,52 @@ def _absolute(P, q, qd, theta, omega):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cholesky_solve(W, r, out):
-    """Solve ``W out = r`` for a symmetric positive definite ``W`` (n, n), factored in place.
-    Returns False (and leaves ``out`` undefined) when ``W`` is not positive definite."""
-    n = r.shape[0]
+def _ldl_solve(W, r, out, n):
+    """Solve ``W out = r`` for a symmetric positive definite ``W`` (n, n) by ``W = L diag(d) L^T``,
+    factored in place (no square roots; the reciprocals ``1/d`` are kept on the diagonal, so the
+    solve divides only ``n`` times). Returns False (and leaves ``out`` undefined) when ``W`` is not
+    positive definite."""
     for j in range(n):
-        s = W[j, j]
+        d = W[j, j]
         for k in range(j):
-            s -= W[j, k] * W[j, k]
-        if not s > 0.0:
+            d -= W[j, k] * W[k, j]
+        if not d > 0.0:
             return False
-        ljj = math.sqrt(s)
-        W[j, j] = ljj
+        inv = 1.0 / d
+        W[j, j] = inv
         for i in range(j + 1, n):
             s = W[i, j]
             for k in range(j):
-                s -= W[i, k] * W[j, k]
-            W[i, j] = s / ljj
+                s -= W[i, k] * W[k, j]
+            W[j, i] = s  # the upper triangle keeps L_ij d_j
+            W[i, j] = s * inv  # the lower triangle L_ij
     for i in range(n):
         s = r[i]
         for k in range(i):
             s -= W[i, k] * out[k]
-        out[i] = s / W[i, i]
+        out[i] = s
     for i in range(n - 1, -1, -1):
-        s = out[i]
+        s = out[i] * W[i, i]
         for k in range(i + 1, n):
             s -= W[k, i] * out[k]
-        out[i] = s / W[i, i]
+        out[i] = s
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def accel(q, qd, u, P, qdd, theta, omega, W, r):
+@njit(cache=True, inline="always", error_model="numpy")
+def accel(q, qd, u, P, qdd, theta, omega, W, r, n=-1):
     """Joint accelerations ``qdd`` (n,) from ``M qdd = u - C qd - G - F_K - D qd + J_c^T f_c``.
 
     ``theta``, ``omega`` (n,), ``W`` (n, n) and ``r`` (n,) are scratch arrays. Locked joints
-    (``P.free[i] == False``) get ``qdd = 0``.
+    (``P.free[i] == False``) get ``qdd = 0``. ``n``: the joint count when the caller knows it
+    at compile time (see :func:`size_tag`), else -1 (``q.shape[0]``). Inlined into its callers,
+    so that a constant ``n`` unrolls its loops.
     """
-    n = q.shape[0]
+    if n < 0:
+        n = q.shape[0]
     h = P.h
     beta = P.beta
-    _absolute(P, q, qd, theta, omega)
+    _absolute(P, q, qd, theta, omega, n)
     # In absolute angles: H_ij = h_ij cos(theta_i - theta_j); the velocity product and gravity
     # terms are b_i = sum_j h_ij sin(theta_i - theta_j) omega_j^2 + beta_i cos(theta_i).
     # Only the pairs (i < j) with h_ij != 0 are visited.
@@ -325,63 +334,73 @@ def accel(q, qd, u, P, qdd, theta, omega, W, r):
                 W[i, j] = 0.0
                 W[j, i] = 0.0
             W[i, i] = 1.0
-    if not _cholesky_solve(W, r, qdd):
+    if not _ldl_solve(W, r, qdd, n):
         for i in range(n):
             qdd[i] = math.nan  # a mass matrix that is not positive definite: a diverged state
 
 
+MAX_UNROLLED = 8  # the largest tree with its own specialization (see size_tag)
+
+
+def size_tag(n: int) -> np.ndarray:
+    """The ``tag`` argument of the integrating kernels for a model of ``n`` joints: an empty array
+    whose number of dimensions is ``n`` (for ``n <= MAX_UNROLLED``; else 0). Numba compiles one
+    specialization per argument type, and an array's ``ndim`` is part of its type: so each tree
+    size gets its own machine code with ``n`` a constant, its loops unrolled (twice as fast for
+    the finger as the same code with ``n`` read at run time). Sizes above ``MAX_UNROLLED`` share
+    one specialization that reads ``n`` from the state."""
+    return np.empty((0,) * n if 0 < n <= MAX_UNROLLED else ())
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _size(tag, x):
+    """``n`` of a kernel call: the tag's (a compile-time constant) or, untagged, ``x.shape[0]``."""
+    return tag.ndim if tag.ndim > 0 else x.shape[0]
+
+
 @njit(cache=True, error_model="numpy")
-def _rk4_one(x, u, dt, nsub, P, S):
-    """``nsub`` RK4 steps of ``dt`` on one state ``x`` (2n,); ``S`` (6, max(n, 3), n) is scratch."""
-    n = u.shape[0]
-    q = S[0, 0]
-    theta = S[0, 2]
-    omega = S[1, 0]
-    r = S[1, 1]
+def _rk4_one(x, u, dt, nsub, P, S, tag):
+    """``nsub`` RK4 steps of ``dt`` on one state ``x`` (2n,); ``S`` (4, max(n, 3), n) is scratch;
+    ``tag`` from :func:`size_tag`. The four stages run in one loop, so that :func:`accel` is
+    inlined once (compile time), with weights 1, 2, 2, 1 and the next stage at dt/2, dt/2, dt."""
+    n = _size(tag, u)
+    q, v, a = S[0, 0], S[0, 1], S[0, 2]
+    theta, omega, r = S[1, 0], S[1, 1], S[1, 2]
     W = S[2]
-    a1 = S[3, 0]
-    a2 = S[3, 1]
-    a3 = S[3, 2]
-    a4 = S[4, 0]
-    v1 = S[4, 1]
-    v2 = S[4, 2]
-    v3 = S[5, 0]
-    v4 = S[5, 1]
+    sq, sv = S[3, 0], S[3, 1]  # the weighted sums of the stages' rates
     for _ in range(nsub):
         for i in range(n):
             q[i] = x[i]
-            v1[i] = x[n + i]
-        accel(q, v1, u, P, a1, theta, omega, W, r)
+            v[i] = x[n + i]
+            sq[i] = 0.0
+            sv[i] = 0.0
+        for stage in range(4):
+            accel(q, v, u, P, a, theta, omega, W, r, n)
+            w = 2.0 if stage == 1 or stage == 2 else 1.0
+            c = dt if stage == 2 else 0.5 * dt
+            for i in range(n):
+                sq[i] += w * v[i]
+                sv[i] += w * a[i]
+                q[i] = x[i] + c * v[i]
+                v[i] = x[n + i] + c * a[i]
         for i in range(n):
-            q[i] = x[i] + 0.5 * dt * v1[i]
-            v2[i] = x[n + i] + 0.5 * dt * a1[i]
-        accel(q, v2, u, P, a2, theta, omega, W, r)
-        for i in range(n):
-            q[i] = x[i] + 0.5 * dt * v2[i]
-            v3[i] = x[n + i] + 0.5 * dt * a2[i]
-        accel(q, v3, u, P, a3, theta, omega, W, r)
-        for i in range(n):
-            q[i] = x[i] + dt * v3[i]
-            v4[i] = x[n + i] + dt * a3[i]
-        accel(q, v4, u, P, a4, theta, omega, W, r)
-        for i in range(n):
-            x[i] += dt / 6.0 * (v1[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])
-            x[n + i] += dt / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+            x[i] += dt / 6.0 * sq[i]
+            x[n + i] += dt / 6.0 * sv[i]
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_rows(X, U, start, stop, dt, nsub, P):
+def _integrate_rows(X, U, start, stop, dt, nsub, P, tag):
     n = U.shape[1]
-    S = np.empty((6, max(n, 3), n))
+    S = np.empty((4, max(n, 3), n))
     for b in range(start, stop):
-        _rk4_one(X[b], U[b], dt, nsub, P, S)
+        _rk4_one(X[b], U[b], dt, nsub, P, S, tag)
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_serial(X, U, dt, nsub, fp, ip):
+def rk4_serial(X, U, dt, nsub, fp, ip, tag):
     """Advance every row of ``X`` (B, 2n) = (q, qd) by ``nsub`` RK4 steps of ``dt`` s, in place,
-    with the generalized input ``U`` (B, n) held constant."""
-    _integrate_rows(X, U, 0, X.shape[0], dt, nsub, unpack(fp, ip))
+    with the generalized input ``U`` (B, n) held constant; ``tag``: ``size_tag(n)``."""
+    _integrate_rows(X, U, 0, X.shape[0], dt, nsub, unpack(fp, ip), tag)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -393,19 +412,19 @@ def _chunk(c, nchunks, B):
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4_chunk(X, U, dt, nsub, fp, ip, c, nchunks):
+def _rk4_chunk(X, U, dt, nsub, fp, ip, tag, c, nchunks):
     start, stop = _chunk(c, nchunks, X.shape[0])
     if start < stop:
-        _integrate_rows(X, U, start, stop, dt, nsub, unpack(fp, ip))
+        _integrate_rows(X, U, start, stop, dt, nsub, unpack(fp, ip), tag)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def rk4_parallel(X, U, dt, nsub, fp, ip, nchunks):
+def rk4_parallel(X, U, dt, nsub, fp, ip, tag, nchunks):
     """:func:`rk4_serial` with the batch split in ``nchunks`` chunks over threads (rows are
     independent, so the result does not depend on the split). Each chunk unpacks the model
     itself: a NamedTuple does not cross into a parallel loop's body."""
     for c in prange(nchunks):
-        _rk4_chunk(X, U, dt, nsub, fp, ip, c, nchunks)
+        _rk4_chunk(X, U, dt, nsub, fp, ip, tag, c, nchunks)
 
 
 @njit(cache=True, error_model="numpy")
@@ -413,7 +432,7 @@ def _diag_row(x, P, theta, omega, delta, force):
     """Energy (J) of one state ``x`` (2n,); writes its coupling ``delta`` (E,) and wall
     ``force`` (W,)."""
     n = P.parent.shape[0]
-    _absolute(P, x[:n], x[n:], theta, omega)
+    _absolute(P, x[:n], x[n:], theta, omega, n)
     h, beta, kd, qrest = P.h, P.beta, P.kd, P.qrest
     e = 0.0
     for i in range(n):
@@ -443,7 +462,7 @@ def _diag_row(x, P, theta, omega, delta, force):
 
 
 @njit(cache=True, error_model="numpy")
-def diagnostics(X, fp, ip, energy, delta, force):
+def diagnostics(X, fp, ip, tag, energy, delta, force):
     """Per row of ``X`` (B, 2n): total mechanical ``energy`` (B,) in J (contact potential
     included), coupling ``delta`` (B, E) in rad, and wall normal ``force`` (B, W) in N."""
     P = unpack(fp, ip)
@@ -482,8 +501,8 @@ def pack_step(
 
 
 @njit(cache=True, error_model="numpy")
-def _env_rows(X, act, ext, goal, ref, out, P, sp, cols, start, stop):
-    n = X.shape[1] // 2
+def _env_rows(X, act, ext, goal, ref, out, P, sp, cols, tag, start, stop):
+    n = tag.ndim if tag.ndim > 0 else X.shape[1] // 2
     m = act.shape[1]
     E = P.cc.shape[0]
     dt = sp[0]
@@ -497,7 +516,7 @@ def _env_rows(X, act, ext, goal, ref, out, P, sp, cols, start, stop):
     c_force, c_delta, c_end = cols[8], cols[9], cols[10]
     vlo, vhi = P.clo, P.chi
     g = goal.shape[1]
-    S = np.empty((6, max(n, 3), n))
+    S = np.empty((4, max(n, 3), n))
     u = np.empty(n)
     prev = np.empty(2 * n)
     theta = np.empty(n)
@@ -515,7 +534,7 @@ def _env_rows(X, act, ext, goal, ref, out, P, sp, cols, start, stop):
             r_tau += (t / lim[k]) ** 2
         for i in range(2 * n):
             prev[i] = x[i]
-        _rk4_one(x, u, dt, nsub, P, S)
+        _rk4_one(x, u, dt, nsub, P, S, tag)
         force = row[c_force:c_delta]
         delta = row[c_delta:c_end]
         status = 0.0
@@ -565,30 +584,30 @@ def _actions_finite(act):
 
 
 @njit(cache=True, error_model="numpy")
-def env_step_serial(X, act, ext, goal, ref, out, fp, ip, sp, cols):
+def env_step_serial(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols):
     """One control step of every row (see the layout above). Returns False, touching nothing,
     when an action is not finite."""
     if not _actions_finite(act):
         return False
-    _env_rows(X, act, ext, goal, ref, out, unpack(fp, ip), sp, cols, 0, X.shape[0])
+    _env_rows(X, act, ext, goal, ref, out, unpack(fp, ip), sp, cols, tag, 0, X.shape[0])
     return True
 
 
 @njit(cache=True, error_model="numpy")
-def _env_chunk(X, act, ext, goal, ref, out, fp, ip, sp, cols, c, nchunks):
+def _env_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, c, nchunks):
     start, stop = _chunk(c, nchunks, X.shape[0])
     if start < stop:
-        _env_rows(X, act, ext, goal, ref, out, unpack(fp, ip), sp, cols, start, stop)
+        _env_rows(X, act, ext, goal, ref, out, unpack(fp, ip), sp, cols, tag, start, stop)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def env_step_parallel(X, act, ext, goal, ref, out, fp, ip, sp, cols, nchunks):
+def env_step_parallel(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, nchunks):
     """:func:`env_step_serial` with the rows split in ``nchunks`` chunks over threads (each chunk
     unpacks the model itself, as in :func:`rk4_parallel`)."""
     if not _actions_finite(act):
         return False
     for c in prange(nchunks):
-        _env_chunk(X, act, ext, goal, ref, out, fp, ip, sp, cols, c, nchunks)
+        _env_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, c, nchunks)
     return True
 
 
@@ -649,11 +668,53 @@ def _potential_derivatives(q, P, theta, grad, H):
 
 
 @njit(cache=True, error_model="numpy")
-def equilibrium(Q, uidx, fp, ip, tol, max_iter, converged):
-    """Newton for ``q_u,eq`` on every row of ``Q`` (B, n), whose actuated entries hold
-    ``qbar_a`` and unactuated entries ``uidx`` (k,) the start; solved in place. ``converged``
-    (B,) says which rows met ``|G_u + dU_K/dq_u| <= tol (1 + max |q_u|)``."""
-    P = unpack(fp, ip)
+def _newton_row(q, uidx, P, tol, max_iter, theta, grad, H, Hu, gu, step, qu0):
+    """Newton on the unactuated entries ``uidx`` (k,) of one ``q`` (n,), in place; True when
+    ``|G_u + dU_K/dq_u| <= tol (1 + max |q_u|)`` was met. The other arguments are scratch."""
+    k = uidx.shape[0]
+    U = _potential(q, P, theta)
+    if not math.isfinite(U):
+        return False
+    for _ in range(max_iter + 1):
+        _potential_derivatives(q, P, theta, grad, H)
+        norm = 0.0
+        scale = 0.0
+        for a in range(k):
+            gu[a] = grad[uidx[a]]
+            norm += gu[a] * gu[a]
+            scale = max(scale, abs(q[uidx[a]]))
+        if math.sqrt(norm) <= tol * (1.0 + scale):
+            return True
+        curv = 0.0
+        for a in range(k):
+            row = 0.0
+            for c in range(k):
+                Hu[a, c] = H[uidx[a], uidx[c]]
+                row += abs(Hu[a, c])
+            curv = max(curv, row)
+        if not _ldl_solve(Hu, gu, step, k):
+            # not positive definite: a gradient step scaled by the largest curvature bound
+            for a in range(k):
+                step[a] = gu[a] / max(curv, 1e-9)
+        slope = 0.0
+        for a in range(k):
+            step[a] = -step[a]
+            slope += grad[uidx[a]] * step[a]
+            qu0[a] = q[uidx[a]]
+        alpha = 1.0
+        for _ in range(60):
+            for a in range(k):
+                q[uidx[a]] = qu0[a] + alpha * step[a]
+            U_trial = _potential(q, P, theta)
+            if U_trial <= U + 1e-4 * alpha * slope + 1e-14 * (1.0 + abs(U)):
+                break
+            alpha *= 0.5
+        U = _potential(q, P, theta)
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_rows(Q, uidx, P, tol, max_iter, converged):
     n = Q.shape[1]
     k = uidx.shape[0]
     theta = np.empty(n)
@@ -664,44 +725,35 @@ def equilibrium(Q, uidx, fp, ip, tol, max_iter, converged):
     step = np.empty(k)
     qu0 = np.empty(k)
     for b in range(Q.shape[0]):
-        q = Q[b]
-        converged[b] = False
-        U = _potential(q, P, theta)
-        if not math.isfinite(U):
-            continue
-        for _ in range(max_iter + 1):
-            _potential_derivatives(q, P, theta, grad, H)
-            norm = 0.0
-            scale = 0.0
-            for a in range(k):
-                gu[a] = grad[uidx[a]]
-                norm += gu[a] * gu[a]
-                scale = max(scale, abs(q[uidx[a]]))
-            if math.sqrt(norm) <= tol * (1.0 + scale):
-                converged[b] = True
-                break
-            curv = 0.0
-            for a in range(k):
-                row = 0.0
-                for c in range(k):
-                    Hu[a, c] = H[uidx[a], uidx[c]]
-                    row += abs(Hu[a, c])
-                curv = max(curv, row)
-            if not _cholesky_solve(Hu, gu, step):
-                # not positive definite: a gradient step scaled by the largest curvature bound
-                for a in range(k):
-                    step[a] = gu[a] / max(curv, 1e-9)
-            slope = 0.0
-            for a in range(k):
-                step[a] = -step[a]
-                slope += grad[uidx[a]] * step[a]
-                qu0[a] = q[uidx[a]]
-            alpha = 1.0
-            for _ in range(60):
-                for a in range(k):
-                    q[uidx[a]] = qu0[a] + alpha * step[a]
-                U_trial = _potential(q, P, theta)
-                if U_trial <= U + 1e-4 * alpha * slope + 1e-14 * (1.0 + abs(U)):
-                    break
-                alpha *= 0.5
-            U = _potential(q, P, theta)
+        converged[b] = _newton_row(Q[b], uidx, P, tol, max_iter, theta, grad, H, Hu, gu, step, qu0)
+
+
+@njit(cache=True, error_model="numpy")
+def equilibrium(Q, uidx, fp, ip, tag, tol, max_iter, converged):
+    """Newton for ``q_u,eq`` on every row of ``Q`` (B, n), whose actuated entries hold
+    ``qbar_a`` and unactuated entries ``uidx`` (k,) the start; solved in place. ``converged``
+    (B,) says which rows met ``|G_u + dU_K/dq_u| <= tol (1 + max |q_u|)``."""
+    _newton_rows(Q, uidx, unpack(fp, ip), tol, max_iter, converged)
+
+
+@njit(cache=True, error_model="numpy")
+def refine_equilibrium(Q, qbar, q_u_eq, aidx, uidx, fp, ip, tag, tol, max_iter):
+    """A tracking step's warm start: row ``b`` of ``Q`` (B, n, scratch) gets ``qbar[b]`` (m,) at
+    ``aidx`` and ``q_u_eq[b]`` (k,) at ``uidx``, then :func:`equilibrium`'s Newton. When every
+    row converges, ``q_u_eq`` (B, k) takes the solutions and True is returned; else it is left
+    as it was and False is returned (the caller then runs the full solver)."""
+    B = Q.shape[0]
+    for b in range(B):
+        for a in range(aidx.shape[0]):
+            Q[b, aidx[a]] = qbar[b, a]
+        for a in range(uidx.shape[0]):
+            Q[b, uidx[a]] = q_u_eq[b, a]
+    converged = np.empty(B, dtype=np.bool_)
+    _newton_rows(Q, uidx, unpack(fp, ip), tol, max_iter, converged)
+    for b in range(B):
+        if not converged[b]:
+            return False
+    for b in range(B):
+        for a in range(uidx.shape[0]):
+            q_u_eq[b, a] = Q[b, uidx[a]]
+    return True

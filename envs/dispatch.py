@@ -31,6 +31,7 @@ __all__ = [
     "integrate",
     "diagnostics",
     "equilibrium_newton",
+    "refine_equilibrium",
     "make_env_step",
     "CompiledEnvStep",
     "NumpyEnvStep",
@@ -103,6 +104,28 @@ def equilibrium_newton(
     return converged
 
 
+def refine_equilibrium(
+    model: MultibodyModel,
+    Q: Array,
+    qbar: Array,
+    q_u_eq: Array,
+    aidx: NDArray[np.int64],
+    uidx: NDArray[np.int64],
+    tol: float,
+    max_iter: int,
+) -> bool:
+    """A tracking step's warm-started ``q_u,eq``, compiled (``_kernels.refine_equilibrium``):
+    True when every row of ``q_u_eq`` (B, k) settled from its last value for the new ``qbar``
+    (B, m) and took it; False, ``q_u_eq`` untouched, otherwise or when the model has no compiled
+    form (the caller then runs the full solver). ``Q`` (B, n) is scratch; ``aidx`` (m,) and
+    ``uidx`` (k,) the model's actuated and unactuated joints."""
+    if not use_compiled(model):
+        return False
+    return _kernels.refine_equilibrium(
+        Q, qbar, q_u_eq, aidx, uidx, *model.kernel_params, tol, max_iter
+    )
+
+
 class CompiledEnvStep:
     """One fused control step of every copy, compiled (``_kernels.env_step_*``)."""
 
@@ -114,7 +137,7 @@ class CompiledEnvStep:
         batch: int,
         parallel: bool,
     ) -> None:
-        self.fp, self.ip = model.kernel_params
+        self.fp, self.ip, self.tag = model.kernel_params
         self.sp, self.cols = sp, layout.offsets
         self.parallel = bool(parallel and batch > 1)
         self.nchunks = num_chunks(batch)
@@ -127,10 +150,21 @@ class CompiledEnvStep:
         (then nothing changed)."""
         if self.parallel:
             return _kernels.env_step_parallel(
-                X, act, ext, goal, ref, out, self.fp, self.ip, self.sp, self.cols, self.nchunks
+                X,
+                act,
+                ext,
+                goal,
+                ref,
+                out,
+                self.fp,
+                self.ip,
+                self.tag,
+                self.sp,
+                self.cols,
+                self.nchunks,
             )
         return _kernels.env_step_serial(
-            X, act, ext, goal, ref, out, self.fp, self.ip, self.sp, self.cols
+            X, act, ext, goal, ref, out, self.fp, self.ip, self.tag, self.sp, self.cols
         )
 
 
@@ -200,9 +234,9 @@ def make_env_step(
 
 
 def warm_up() -> float:
-    """Compile (or load from numba's disk cache) every compiled path once, on small models of the
-    three robots: integration, diagnostics, the env step (serial and threaded), the equilibrium
-    Newton. Returns the seconds it took. A cold compile takes some seconds; a process that must
+    """Compile (or load from numba's disk cache) every compiled path an env takes once, on small
+    models of the three robots: integration, diagnostics, the env step (serial and threaded), the
+    equilibrium Newton and its tracking form. Returns the seconds it took. A cold compile takes some seconds; a process that must
     answer promptly afterwards (an emulator, a timed test) calls this first."""
     import time
 
@@ -220,10 +254,13 @@ def warm_up() -> float:
         x = np.zeros((2, 2 * model.n))
         x[:, : model.n] = np.array(model.joint_rest)
         u = np.zeros((2, model.n))
-        integrate(model, x.copy(), u, 0.01, 2)
-        integrate(model, x.copy(), u, 0.01, 2, parallel=True)
+        integrate(model, x.copy(), u, 0.01, 2)  # (the threaded form: no env calls it)
         diagnostics(model, x)
         equilibrium_newton(model, x.copy(), 1e-12, 5)
+        aidx = np.array(model.actuated, dtype=np.int64)
+        uidx = np.array(model.unactuated, dtype=np.int64)
+        qbar, q_u = np.zeros((2, model.m)), np.zeros((2, len(uidx)))
+        refine_equilibrium(model, x[:, : model.n].copy(), qbar, q_u, aidx, uidx, 1e-12, 5)
         layout = StepLayout(
             n=model.n,
             m=model.m,

@@ -244,8 +244,9 @@ class MultibodyModel:
         return km
 
     @property
-    def kernel_params(self) -> tuple[Array, NDArray[np.int64]]:
-        """``(fp, ip)``: :attr:`kernel_model` packed for the compiled kernels (``_kernels.pack``)."""
+    def kernel_params(self) -> tuple[Array, NDArray[np.int64], NDArray[np.float64]]:
+        """``(fp, ip, tag)``: :attr:`kernel_model` packed for the compiled kernels
+        (``_kernels.pack``)."""
         packed = self._derived.get("packed")
         if packed is None:
             packed = _kernels.pack(self.kernel_model)

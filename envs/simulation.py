@@ -132,6 +132,10 @@ class Simulation:
             lay.column("reward_torque"),
         )
         self._eq_q = np.zeros((B, n))
+        self._eq_idx = (
+            np.array(self.actuated, dtype=np.int64),
+            np.array(self.unactuated, dtype=np.int64),
+        )
         self._eq_tol = 1e-12 * max(1.0, model.force_scale)  # as unactuated_equilibrium's
         # The default target's equilibrium is solved here, so an impossible one fails now.
         self.update_equilibrium(warm=False)
@@ -158,9 +162,16 @@ class Simulation:
         """The observations (B, obs_dim) of the current state."""
         return np.concatenate([self.X, self.task.goal_and_reference(self.target, self.t)[0]], 1)
 
-    def update_equilibrium(self, rows: NDArray | None = None, *, warm: bool = True) -> None:
+    def update_equilibrium(
+        self,
+        rows: NDArray | None = None,
+        *,
+        warm: bool = True,
+        qbar: NDArray[np.float64] | None = None,
+    ) -> None:
         """Refresh ``q_u_eq`` (and, for the force task, ``q_a_eq``) of the current goals;
-        ``warm`` starts Newton from the last equilibrium (a tracking step moves it a little)."""
+        ``warm`` starts Newton from the last equilibrium (a tracking step moves it a little);
+        ``qbar``: ``qbar_a`` of the copies ``rows`` now, when the caller has it already."""
         idx = slice(None) if rows is None else rows
         if self.task.kind == "force":
             try:
@@ -180,7 +191,8 @@ class Simulation:
                     except EquilibriumError:
                         self.q_a_eq[r] = self.q_u_eq[r] = np.nan
             return
-        qbar = self.qbar_a(idx)
+        if qbar is None:
+            qbar = self.qbar_a(idx)
         if warm and rows is None and self._refine_equilibrium(qbar):
             return
         if warm:
@@ -194,14 +206,9 @@ class Simulation:
     def _refine_equilibrium(self, qbar: NDArray[np.float64]) -> bool:
         """The tracking step's warm start, with no Python around the compiled Newton: True when
         every copy's ``q_u_eq`` settled from the last one (else the full solver runs)."""
-        Q = self._eq_q
-        Q[:, self.actuated] = qbar
-        Q[:, self.unactuated] = self.q_u_eq
-        converged = dispatch.equilibrium_newton(self.model, Q, self._eq_tol, 100)
-        if converged is None or not converged.all():
-            return False
-        self.q_u_eq[:] = Q[:, self.unactuated]
-        return True
+        return dispatch.refine_equilibrium(
+            self.model, self._eq_q, qbar, self.q_u_eq, *self._eq_idx, self._eq_tol, 100
+        )
 
     # ------------------------------------------------------------------ reset
     def reset_rows(
@@ -253,8 +260,8 @@ class Simulation:
                 f"within +-{self.torque_limit.tolist()}"
             )
         self.t = t_next
-        if self.task.kind == "track":
-            self.update_equilibrium()
+        if self.task.kind == "track" and not self._refine_equilibrium(ref):
+            self.update_equilibrium(qbar=ref)
 
     def _checked_action(self, action: Any) -> NDArray[np.float64]:
         """``action`` as a float64 (B, m) array; a ValueError for any other shape or a complex

@@ -62,6 +62,12 @@ class Task:
         """The observation's goal (B, g) and the reward's reference (B, m or 1) at times ``t``."""
         if self.kind != "track":
             return target, target
-        ref = self.qbar_a(target, t)
-        phase = 2 * math.pi * self.frequency * t
-        return np.concatenate([ref, np.sin(phase)[:, None], np.cos(phase)[:, None]], 1), ref
+        phase = (2 * math.pi * self.frequency) * t
+        sin = np.sin(phase)
+        ref = self.qbar_a(target, t) if self.reference is not None else target * sin[:, None]
+        m = ref.shape[1]
+        goal = np.empty((len(t), m + 2))
+        goal[:, :m] = ref
+        goal[:, m] = sin
+        goal[:, m + 1] = np.cos(phase)
+        return goal, ref

@@ -91,7 +91,7 @@ def test_compiled_kernel_equals_numpy_dynamics(robot_params, coupling):
     q, qd = _random_states(model, seed=5)
     u = np.random.default_rng(5).normal(size=q.shape)
     expected = model.forward_dynamics(q, qd, u)
-    P = _kernels.unpack(*model.kernel_params)
+    P = _kernels.unpack(*model.kernel_params[:2])
     n = model.n
     out, th, om, W, r = np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n)
     for b in range(q.shape[0]):

@@ -69,7 +69,7 @@ def test_accel_kernel_equals_forward_dynamics(model):
     q, qd = _states(model)
     u = np.random.default_rng(1).normal(size=q.shape)
     expected = model.forward_dynamics(q, qd, u)
-    P = _kernels.unpack(*model.kernel_params)
+    P = _kernels.unpack(*model.kernel_params[:2])
     n = model.n
     out, th, om, W, r = np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n)
     for b in range(q.shape[0]):
@@ -94,6 +94,38 @@ def test_rk4_serial_parallel_and_numpy_agree(model):
         np.testing.assert_allclose(
             results[label], results["numpy"], rtol=SAME_FORMULA, atol=SAME_FORMULA
         )
+
+
+def test_each_size_specialization_equals_the_generic_kernel(model):
+    """The integrator compiled with ``n`` a constant (``size_tag``: loops unrolled) and the one
+    that reads ``n`` at run time are the same arithmetic: their trajectories agree, the fused env
+    step included."""
+    q, qd = _states(model)
+    X = np.concatenate([q, qd], axis=1)
+    U = np.random.default_rng(3).normal(scale=0.05, size=q.shape)
+    fp, ip, tag = model.kernel_params
+    assert tag.ndim == model.n  # every shipped robot has its own specialization
+    generic = np.empty(())  # ndim 0: n read at run time
+    for kernel_tag in (tag, generic):
+        x = X.copy()
+        _kernels.rk4_serial(x, U, 0.001, 20, fp, ip, kernel_tag)
+        if kernel_tag is tag:
+            specialized = x
+    np.testing.assert_allclose(specialized, x, rtol=SAME_FORMULA, atol=SAME_FORMULA)
+    assert np.abs(specialized - X).max() > 1e-3  # it moved
+
+
+def test_a_tree_larger_than_the_unrolled_sizes_runs_the_generic_kernel():
+    params = se.FlipperParams(n_rays=5, ray_angles=(0.6, 0.3, 0.0, -0.3, -0.6))
+    model = params.build("neo_hookean")
+    assert model.n > _kernels.MAX_UNROLLED and model.kernel_params[2].ndim == 0
+    q, qd = _states(model)
+    X = np.concatenate([q, qd], axis=1)
+    U = np.random.default_rng(5).normal(scale=0.05, size=q.shape)
+    compiled, twin = X.copy(), X.copy()
+    model.step(compiled, U, 0.02, 20)
+    model.step(twin, U, 0.02, 20, compiled=False)
+    np.testing.assert_allclose(compiled, twin, rtol=SAME_FORMULA, atol=SAME_FORMULA)
 
 
 def test_diagnostics_kernel_equals_numpy(model):
@@ -293,10 +325,36 @@ def test_compiled_equilibrium_equals_the_numpy_newton():
             )
 
 
+def test_tracking_refinement_equals_the_solver_and_fails_without_touching():
+    """``dispatch.refine_equilibrium`` (a tracking step's compiled warm start) gives the full
+    solver's ``q_u_eq`` for a moved ``qbar``; when a row cannot settle in the iterations it is
+    given, it returns False and leaves every row of ``q_u_eq`` as it was."""
+    from softrigid.envs.equilibrium import unactuated_equilibrium
+
+    for robot in ROBOTS:
+        for coupling in COUPLINGS:
+            model = ROBOTS[robot]().build(coupling)
+            rng = np.random.default_rng(6)
+            rest = np.array(model.joint_rest)
+            qbar0 = rest[list(model.actuated)] + rng.uniform(-0.3, 0.3, (4, model.m))
+            qbar1 = qbar0 + 0.01  # one tracking step later
+            q_u = unactuated_equilibrium(model, qbar0)
+            expected = unactuated_equilibrium(model, qbar1)
+            aidx = np.array(model.actuated, dtype=np.int64)
+            uidx = np.array(model.unactuated, dtype=np.int64)
+            Q = np.zeros((4, model.n))
+            before = q_u.copy()
+            assert not dispatch.refine_equilibrium(model, Q, qbar1 + 0.5, q_u, aidx, uidx, 1e-12, 0)
+            np.testing.assert_array_equal(q_u, before, err_msg=f"{robot} {coupling}")
+            tol = 1e-12 * max(1.0, model.force_scale)
+            assert dispatch.refine_equilibrium(model, Q, qbar1, q_u, aidx, uidx, tol, 100)
+            np.testing.assert_allclose(q_u, expected, atol=1e-9, err_msg=f"{robot} {coupling}")
+
+
 def test_potential_gradient_and_hessian_kernel_equal_multibody(model):
     """What the compiled equilibrium Newton steps with: G + F_K and dG/dq + K."""
     q, _ = _states(model)
-    P = _kernels.unpack(*model.kernel_params)
+    P = _kernels.unpack(*model.kernel_params[:2])
     n = model.n
     theta, grad, H = np.empty(n), np.empty(n), np.empty((n, n))
     for b in range(q.shape[0]):
