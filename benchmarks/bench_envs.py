@@ -45,7 +45,6 @@ import numpy as np
 import softrigid.envs as se
 from numba import njit
 
-
 # Single-threaded figures are timed in CPU time of the calling thread (the serial kernels run in
 # it): on a shared machine, wall time also counts the time other processes held the core, which
 # moves a ratio by tens of per cent between runs. The threaded figures (batched, MuJoCo's rollout)

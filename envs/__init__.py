@@ -9,7 +9,17 @@ imports it and registers the ids (what rl-baselines3-zoo's ``--gym-packages soft
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+import os
+
+# The vector envs' threaded kernels run on numba's OpenMP layer, whose threads by default spin for a
+# while after each parallel step instead of sleeping. When another process holds a core (a sweep's
+# other workers, torch, a second env), the spinning thread and the working one fight for it: a
+# threaded step of 8 copies measured 37x slower than the serial one, and 4x at 256 copies. Passive
+# threads sleep at once; they cost nothing measurable at these step sizes. Set before numba loads
+# OpenMP; a value the user has set wins (OMP_WAIT_POLICY=ACTIVE brings the spinning back).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
 
 from .coupling import (
     CouplingModel,

@@ -19,6 +19,11 @@ from numpy.typing import NDArray
 from .robot_spec import RobotSpec, RobotView
 from .single_env import env_spaces
 
+# Fewer copies than this step on one thread: numba's threads (sleeping between steps, see
+# envs/__init__.py) cost more to wake than a chunk of a small batch takes (measured on 2 cores,
+# Finger-v0: 8 copies 9.7 us a copy serial, 10.6 threaded; 32 copies 7.5 and 5.3).
+MIN_THREADED_BATCH = 16
+
 __all__ = ["SoftRigidVectorEnv"]
 
 
@@ -64,7 +69,9 @@ class SoftRigidVectorEnv(RobotView, VectorEnv):
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
-        self._sim = self.robot.simulation(self.num_envs, parallel=True, **kwargs)
+        self._sim = self.robot.simulation(
+            self.num_envs, parallel=self.num_envs >= MIN_THREADED_BATCH, **kwargs
+        )
         self.single_observation_space, self.single_action_space = env_spaces(self._sim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
