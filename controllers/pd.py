@@ -16,6 +16,13 @@ For the linear coupling ``dU_K/dq_a = K_aa qbar_a + K_au qbar_u`` and this is th
 
 Tracking: the same law with ``qbar_a(t)`` (from the observation, or ``reference(t)``) and
 ``qbar_u(t) = q_u,eq(qbar_a(t))``.
+
+What depends on the target alone is computed once per target and cached row by row (a batch's
+rows change targets at their own resets): ``q_u,eq(qbar_a)`` (Theorem 1, so a regulation episode
+solves it once) and, for ``"feedforward"`` and ``"none"``, the elastic force ``dU_K/dq_a`` at the
+target. Each step then adds the terms that depend on the state, ``G_a(q)``, the PD terms and, for
+``"feedback"``, ``dU_K/dq_a(qbar_a, q_u)``. Gravity and elasticity are the controller's model's own
+functions (``gravity_force``, ``elastic_force``): the equations have one home, the model.
 """
 
 from __future__ import annotations
@@ -91,8 +98,12 @@ class CollocatedPD(Policy):
         self._u = list(layout.unactuated)
         self._limit = np.array(layout.torque_limit)
         self._t: NDArray | None = None
+        # Per target (a cache keyed by qbar_a, row by row): q_u,eq and, but for "feedback", the
+        # elastic force at the target (module docstring).
         self._eq_target: NDArray | None = None
         self._eq_value: NDArray | None = None
+        self._target_tau: NDArray | None = None
+        self._bounds: tuple[NDArray, NDArray] | None = None
 
     @classmethod
     def for_env(
@@ -149,29 +160,70 @@ class CollocatedPD(Policy):
         """``qbar_u`` (B, n - m) for the chosen compensation."""
         if self.compensation != "feedforward":
             return q[:, self._u]
+        self._update_targets(qbar_a)
+        return self._eq_value
+
+    def _update_targets(self, qbar_a: NDArray) -> None:
+        """Bring the per-target cache up to ``qbar_a`` (B, m): only the rows whose target changed
+        are solved (Theorem 1's ``q_u,eq``, warm-started from the row's last one, from the rest
+        pose when that fails or for a new batch size), so a regulation episode solves it once."""
         cached = self._eq_target is not None and self._eq_target.shape == qbar_a.shape
-        if cached and np.array_equal(self._eq_target, qbar_a):
-            return self._eq_value
-        guess = self._eq_value if cached else None
-        try:
-            value = unactuated_equilibrium(self.model, qbar_a, guess)
-        except ValueError:
-            value = unactuated_equilibrium(self.model, qbar_a)
-        self._eq_target, self._eq_value = qbar_a.copy(), value
-        return value
+        if cached:
+            changed = qbar_a != self._eq_target
+            if not changed.any():
+                return
+            rows: Any = np.flatnonzero(changed.any(axis=1))
+            target = qbar_a[rows]
+        else:
+            rows, target = slice(None), qbar_a.copy()
+        qbar = np.empty((target.shape[0], self.layout.n))
+        qbar[:, self._a] = target
+        if self.compensation == "feedforward":
+            guess = self._eq_value[rows] if cached else None
+            try:
+                qbar[:, self._u] = unactuated_equilibrium(self.model, target, guess)
+            except ValueError:
+                qbar[:, self._u] = unactuated_equilibrium(self.model, target)
+        else:  # "none": the coupling-free model's force on q_a does not depend on q_u
+            qbar[:, self._u] = np.array(self.model.joint_rest, dtype=np.float64)[self._u]
+        # "feedback" recomputes it every step at the measured q_u (see _act)
+        target_tau = self.compensation_model.elastic_force(qbar)[:, self._a]
+        # Only now, every target solved, the cache changes (an error leaves it as it was).
+        if cached:
+            self._eq_target[rows] = target
+            self._eq_value[rows] = qbar[:, self._u]
+            self._target_tau[rows] = target_tau
+        else:
+            self._eq_target, self._eq_value = target, qbar[:, self._u]
+            self._target_tau = target_tau
 
     def _act(self, obs: NDArray) -> NDArray:
         q, qd, _ = self.layout.split(obs)
         qbar_a = self.target(obs)
-        qbar = q.copy()
-        qbar[:, self._a] = qbar_a
-        qbar[:, self._u] = self.q_u_bar(qbar_a, q)
-        G_a = self.model.gravity_force(q)[:, self._a]
-        dUK_a = self.compensation_model.elastic_force(qbar)[:, self._a]
-        tau = G_a + dUK_a + (qbar_a - q[:, self._a]) @ self.K_P.T - qd[:, self._a] @ self.K_D.T
+        self._update_targets(qbar_a)
+        # a new C-contiguous (B, m) array (what the env's kernel takes without a copy)
+        tau = (qbar_a - q[:, self._a]) @ self.K_P.T
+        tau -= qd[:, self._a] @ self.K_D.T
+        tau += self.model.gravity_force(q)[:, self._a]
+        if self.compensation == "feedback":
+            qbar = q.copy()
+            qbar[:, self._a] = qbar_a
+            tau += self.compensation_model.elastic_force(qbar)[:, self._a]
+        else:
+            tau += self._target_tau
         if self.clip:
-            tau = np.clip(tau, -self._limit, self._limit)
+            low, high = self._clip_bounds(tau.shape)
+            np.minimum(tau, high, out=tau)
+            np.maximum(tau, low, out=tau)
         return tau
+
+    def _clip_bounds(self, shape: tuple[int, ...]) -> tuple[NDArray, NDArray]:
+        """``(-limit, limit)`` as arrays of ``shape`` (B, m): same-shape operands keep the
+        clipping one flat loop instead of B loops of m."""
+        if self._bounds is None or self._bounds[1].shape != shape:
+            high = np.broadcast_to(self._limit, shape).copy()
+            self._bounds = (-high, high)
+        return self._bounds
 
     def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
         if rows is None or self._t is None:

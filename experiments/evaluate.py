@@ -270,7 +270,11 @@ def rollout_vector(
     seed ``seed + i``: the same episodes, step for step, as :func:`rollout` with those seeds on
     the single env, with the policy called once a step on the whole batch. A copy whose episode
     has ended keeps being stepped (autoreset) until every copy has ended; its later steps are not
-    recorded. ``action_time`` is the wall time of one batched call divided by the batch size."""
+    recorded. ``action_time`` is the wall time of one batched call divided by the batch size.
+
+    Each step is written into arrays of the batch (copies, then steps) sized for the env's
+    ``max_episode_steps`` (doubled if an episode outlasts them), and each trajectory's arrays are
+    views of them: a step costs a few array writes, whatever the batch size."""
     from softrigid.controllers import ObservationLayout
 
     layout = ObservationLayout.from_env(venv)
@@ -278,58 +282,93 @@ def rollout_vector(
     B = int(venv.num_envs)
     obs, info = venv.reset(seed=seed, options=options)
     policy.reset()
-    obs_list, taus, rewards, times = [obs], [], [], [np.asarray(info["t"], float)]
-    forces = [np.asarray(info["contact_force"], float)] if "contact_force" in info else None
-    estimates: list[NDArray] = []
+    limit = getattr(venv, "max_episode_steps", None) or getattr(
+        venv.unwrapped, "max_episode_steps", None
+    )
+    record = _BatchRecord(B, (limit or 1023) + 1, obs, info, m)
     length = np.full(B, -1, dtype=np.int64)
     reasons = [""] * B
+    open_episodes = B
     policy_time = 0.0
-    steps = 0
-    while (length < 0).any():
+    k = 0  # steps taken
+    while open_episodes:
         t0 = time.perf_counter()
         action = policy(obs)
         policy_time += time.perf_counter() - t0
-        if getattr(policy, "last_force_estimate", None) is not None:
-            estimates.append(np.asarray(policy.last_force_estimate, float).reshape(B))
+        estimate = getattr(policy, "last_force_estimate", None)
         obs, reward, terminated, truncated, info = venv.step(action)
-        steps += 1
-        obs_list.append(obs)
-        taus.append(np.asarray(info["tau"], float))
-        rewards.append(np.asarray(reward, float))
-        times.append(np.asarray(info["t"], float))
-        if forces is not None:
-            forces.append(np.asarray(info["contact_force"], float))
-        ended = (np.asarray(terminated) | np.asarray(truncated)) & (length < 0)
-        for b in np.flatnonzero(ended):
-            length[b] = steps
-            if terminated[b] and "termination_reason" in info:
-                reasons[b] = str(info["termination_reason"][b])
-    O, TAU, R, TT = np.stack(obs_list), np.stack(taus), np.stack(rewards), np.stack(times)
-    F = np.stack(forces) if forces is not None else None
-    EST = np.stack(estimates) if estimates else None
-    action_time = policy_time / max(1, steps) / B
+        k += 1
+        record.write(k, obs, reward, info, estimate)
+        done = np.logical_or(terminated, truncated)
+        if done.any():
+            for b in np.flatnonzero(done & (length < 0)):
+                length[b] = k
+                open_episodes -= 1
+                if terminated[b] and "termination_reason" in info:
+                    reasons[b] = str(info["termination_reason"][b])
+    action_time = policy_time / max(1, k) / B
+    O, TT = record.obs, record.t
     out: list[Trajectory] = []
     for b in range(B):
         L = int(length[b])
-        Ob = O[: L + 1, b]
-        goal = Ob[:, 2 * n :]
+        Ob = O[b, : L + 1]
         traj = Trajectory(
-            t=TT[: L + 1, b].copy(),
-            q=Ob[:, :n].copy(),
-            qd=Ob[:, n : 2 * n].copy(),
-            qbar_a=(goal[:, :1] if task == "force" else goal[:, :m]).copy(),
-            tau=TAU[:L, b].copy(),
-            reward=R[:L, b].copy(),
+            t=TT[b, : L + 1],
+            q=Ob[:, :n],
+            qd=Ob[:, n : 2 * n],
+            qbar_a=Ob[:, 2 * n : 2 * n + 1] if task == "force" else Ob[:, 2 * n : 2 * n + m],
+            tau=record.tau[b, :L],
+            reward=record.reward[b, :L],
             termination_reason=reasons[b],
             actuated=layout.actuated,
             action_time=action_time,
         )
         if task == "force":
-            traj.contact_force = F[: L + 1, b].copy()
-            if EST is not None:
-                traj.force_estimate = np.append(EST[:L, b], np.nan)
+            traj.contact_force = record.force[b, : L + 1]
+            if record.estimate is not None:
+                traj.force_estimate = np.append(record.estimate[b, :L], np.nan)
         out.append(traj)
     return out
+
+
+class _BatchRecord:
+    """What :func:`rollout_vector` keeps of each step: arrays (B, capacity, ...) with the batch
+    first, so that each copy's episode is one contiguous block; observation ``k`` and step
+    ``k``'s torque, reward and time are written at ``k`` (and ``k - 1``)."""
+
+    def __init__(self, B: int, capacity: int, obs: NDArray, info: dict, m: int) -> None:
+        self.B = B
+        self.obs = np.empty((B, capacity, obs.shape[1]))
+        self.t = np.empty((B, capacity))
+        self.tau = np.empty((B, capacity, m))
+        self.reward = np.empty((B, capacity))
+        self.force = np.empty((B, capacity)) if "contact_force" in info else None
+        self.estimate: NDArray | None = None
+        self.obs[:, 0] = obs
+        self.t[:, 0] = info["t"]
+        if self.force is not None:
+            self.force[:, 0] = info["contact_force"]
+
+    def write(self, k: int, obs: NDArray, reward: NDArray, info: dict, estimate: Any) -> None:
+        if k >= self.obs.shape[1]:
+            self._grow()
+        self.obs[:, k] = obs
+        self.t[:, k] = info["t"]
+        self.tau[:, k - 1] = info["tau"]
+        self.reward[:, k - 1] = reward
+        if self.force is not None:
+            self.force[:, k] = info["contact_force"]
+        if estimate is not None:
+            if self.estimate is None:
+                self.estimate = np.full(self.reward.shape, np.nan)
+            # estimate k - 1 is of observation k - 1
+            self.estimate[:, k - 1] = np.asarray(estimate, float).reshape(self.B)
+
+    def _grow(self) -> None:
+        for name in ("obs", "t", "tau", "reward", "force", "estimate"):
+            arr = getattr(self, name)
+            if arr is not None:
+                setattr(self, name, np.concatenate([arr, np.full_like(arr, np.nan)], axis=1))
 
 
 def _tail(x: NDArray, fraction: float = 0.1) -> NDArray:

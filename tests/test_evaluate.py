@@ -1,0 +1,144 @@
+"""evaluate's vectorized rollout and the batched regulator law it calls each step: the same
+numbers as the sequential rollout and as the paper's formula, however the work is arranged."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import softrigid.envs  # noqa: F401  (registers the ids)
+from softrigid.controllers import CollocatedPD, Policy, SensorlessForcePID
+from softrigid.envs.equilibrium import unactuated_equilibrium
+from softrigid.experiments.evaluate import _BatchRecord, rollout, rollout_vector
+from tolerances import BATCHED, SAME_FORMULA
+
+FIELDS = ("t", "q", "qd", "qbar_a", "tau", "reward", "contact_force", "force_estimate")
+
+
+class _Push(Policy):
+    """A torque growing with the first joint's angle: the neo-Hookean coupling leaves its valid
+    range after a few steps, after different numbers of steps from different starts."""
+
+    def _act(self, obs):
+        return 0.5 + 0.3 * obs[:, :1]
+
+
+def _assert_same_episodes(tseq, tvec):
+    assert [len(t.t) for t in tseq] == [len(t.t) for t in tvec]
+    for a, b in zip(tseq, tvec):
+        assert a.termination_reason == b.termination_reason
+        for name in FIELDS:
+            x, y = getattr(a, name), getattr(b, name)
+            assert (x is None) == (y is None), name
+            if x is not None:
+                assert x.shape == y.shape, name
+                np.testing.assert_allclose(x, y, rtol=0, atol=BATCHED, err_msg=name)
+
+
+@pytest.mark.parametrize(
+    "env_id, make, kw",
+    [
+        (
+            "softrigid/Finger-v0",
+            lambda env: CollocatedPD.for_env(env, 1.0, 0.5, "feedforward"),
+            {"random_target": True, "max_episode_steps": 30},
+        ),
+        (
+            "softrigid/Flipper-v0",
+            lambda env: CollocatedPD.for_env(env, 2.0, 0.3, "feedback"),
+            {"task": "track", "max_episode_steps": 30},
+        ),
+        (
+            "softrigid/TestbedForce-v0",
+            SensorlessForcePID.for_env,
+            {"random_target": True, "max_episode_steps": 30},
+        ),
+        (
+            "softrigid/Testbed-v0",
+            lambda env: _Push(),
+            {
+                "coupling": "neo_hookean",
+                "model": {"coupling_stiffness": 1e-3, "dt": 0.05, "substeps": 1},
+                "random_start": True,
+                "max_episode_steps": 60,
+            },
+        ),
+    ],
+)
+def test_rollout_vector_records_the_sequential_episodes(env_id, make, kw):
+    env = gym.make(env_id, **kw)
+    venv = gym.make_vec(env_id, 5, vectorization_mode="vector_entry_point", **kw)
+    tvec = rollout_vector(venv, make(env), 3)
+    tseq = [rollout(env, make(env), 3 + i) for i in range(5)]
+    _assert_same_episodes(tseq, tvec)
+    if env_id == "softrigid/Testbed-v0":  # episodes of different lengths, each terminated
+        assert len({len(t.t) for t in tvec}) > 1 and all(t.termination_reason for t in tvec)
+
+
+def test_batch_record_grows_past_its_capacity():
+    B, m = 3, 2
+    obs = np.arange(B * 8.0).reshape(B, 8)
+    record = _BatchRecord(B, 2, obs, {"t": np.zeros(B)}, m)
+    for k in range(1, 6):
+        info = {"t": np.full(B, 0.1 * k), "tau": np.full((B, m), k)}
+        record.write(k, obs + k, np.full(B, -k), info, np.full(B, 2.0 * k))
+    assert record.obs.shape[1] >= 6
+    np.testing.assert_array_equal(record.obs[:, :6], obs[:, None] + np.arange(6)[None, :, None])
+    np.testing.assert_array_equal(record.t[1, :6], 0.1 * np.arange(6))
+    np.testing.assert_array_equal(record.tau[2, :5, 0], np.arange(1, 6))
+    np.testing.assert_array_equal(record.reward[0, :5], -np.arange(1, 6))
+    np.testing.assert_array_equal(record.estimate[0, :5], 2.0 * np.arange(1, 6))
+
+
+def _paper_law(policy, obs, qbar_a):
+    """docs/collocated_pd.md's table, term by term, on the model's own methods."""
+    n, a, u = policy.layout.n, list(policy.layout.actuated), list(policy.layout.unactuated)
+    q, qd = obs[:, :n], obs[:, n : 2 * n]
+    qbar = q.copy()
+    qbar[:, a] = qbar_a
+    if policy.compensation == "feedforward":
+        qbar[:, u] = unactuated_equilibrium(policy.model, qbar_a)
+    tau = (
+        policy.model.gravity_force(q)[:, a]
+        + policy.compensation_model.elastic_force(qbar)[:, a]
+        + (qbar_a - q[:, a]) @ policy.K_P.T
+        - qd[:, a] @ policy.K_D.T
+    )
+    limit = np.array(policy.layout.torque_limit)
+    return np.clip(tau, -limit, limit) if policy.clip else tau
+
+
+@pytest.mark.parametrize(
+    "env_id, kw",
+    [
+        ("softrigid/Finger-v0", {"coupling": "linear"}),
+        ("softrigid/Finger-v0", {"coupling": "distance"}),
+        ("softrigid/Finger-v0", {"coupling": "rejection"}),
+        ("softrigid/Finger-v0", {"coupling": "neo_hookean"}),
+        ("softrigid/Flipper-v0", {"task": "track"}),
+        ("softrigid/Testbed-v0", {}),
+    ],
+)
+@pytest.mark.parametrize("compensation", ["feedforward", "feedback", "none"])
+@pytest.mark.parametrize("with_reference", [False, True])
+def test_batched_law_equals_the_papers_formula(env_id, kw, compensation, with_reference):
+    env = gym.make(env_id, random_target=True, **kw)
+    m = env.unwrapped._sim.m
+    reference = (lambda t: np.full(m, 0.3 + 0.1 * t)) if with_reference else None
+    rng = np.random.default_rng(0)
+    for K_P, K_D, clip in [(1.0, 0.5, True), (np.linspace(0.5, 3.0, m), 0.3, False)]:
+        policy = CollocatedPD.for_env(env, K_P, K_D, compensation, reference=reference, clip=clip)
+        n = policy.layout.n
+        for B in (1, 5, 5, 1):  # a new batch size, the same targets again, new ones
+            obs = np.stack([env.reset(seed=int(rng.integers(1 << 30)))[0] for _ in range(B)])
+            obs[:, : 2 * n] += rng.normal(0.0, 0.05, (B, 2 * n))
+            for _ in range(2):  # the second call: the targets' terms from the cache
+                if with_reference:
+                    t = policy._t if policy._t is not None and len(policy._t) == B else [0.0] * B
+                    qbar_a = np.stack([reference(tb) for tb in t])
+                else:
+                    qbar_a = obs[:, 2 * n : 2 * n + m]
+                expected = _paper_law(policy, obs, qbar_a)
+                got = policy(obs[0]) if B == 1 else policy(obs)
+                np.testing.assert_allclose(got.reshape(B, m), expected, rtol=0, atol=SAME_FORMULA)
+                assert got.flags.c_contiguous
