@@ -28,6 +28,26 @@ the resolved file, the trials, versions, git commit), ``results.jsonl`` (one lin
 appended and flushed as each finishes), ``results.csv`` (rewritten after each), the plots, and
 ``trials/``. ``--resume DIR`` reruns only the trials without an ``ok`` line.
 
+A training trial is ``train(...)`` into its folder (``eval_freq``: its periodic evaluation, as
+``train --eval-freq``), then its final ``model.zip`` evaluated vectorized on ``eval_episodes``
+episodes of seeds 10000.. (random targets); the metrics add ``train_time_s`` and
+``trained_steps`` (what SB3 ran: whole rollouts, so at least ``timesteps``).
+
+Resources (:func:`trial_resources`): an evaluation trial asks Ray for 1 CPU. A training trial asks
+for ``torch_threads`` CPUs (default 1) and runs torch's intra-op pool and numba's kernel threads
+at that count: the two take turns (an env step, then the policy), so the process keeps that many
+cores busy. ``n_envs`` adds none: ``train`` steps every copy in its own process (the native
+batched env, one kernel call, or a ``DummyVecEnv``); it never starts a ``SubprocVecEnv``. A GPU is
+asked for with ``device: cuda`` (an error when the cluster has none) or ``auto`` when the cluster
+has one.
+
+Attempts (the ``attempts`` column): Ray reruns a task whose worker died, on any node, and tells
+only the core worker which attempt it runs; the trial reads that count (:func:`_attempt`). A trial
+whose worker died on every attempt is recorded ``failed`` with Ray's error and ``retries + 1``
+attempts. Not a marker file in the trial's folder: that folder is on the driver, which a worker's
+node need not share; not a counting actor: a task blocked in ``ray.get`` lends its CPUs out, and
+a second trial then runs on them (seen: two 2-CPU trials at once on 2 CPUs).
+
 Ray is imported only here, and only when a sweep runs: everything else works without it.
 """
 
@@ -46,6 +66,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from typing import Any
@@ -62,6 +83,7 @@ __all__ = [
     "validate_sweep",
     "expand_trials",
     "run_trial",
+    "trial_resources",
     "run_sweep",
     "read_results",
     "plot_sweep",
@@ -97,6 +119,7 @@ TRAIN_FIELDS = {
     "torch_threads": int,
     "eval_episodes": int,
     "eval_env_kwargs": dict,
+    "eval_freq": int,
 }
 EVALUATE_DEFAULTS: dict[str, Any] = {
     "policies": ["pd:feedforward"],
@@ -122,6 +145,7 @@ TRAIN_DEFAULTS: dict[str, Any] = {
     "torch_threads": 1,
     "eval_episodes": 8,
     "eval_env_kwargs": None,
+    "eval_freq": None,  # train's default: a tenth of the run
 }
 # fields whose values may be reached into with a dotted path (env_kwargs.model.coupling_stiffness)
 _NESTED = ("env_kwargs", "gains", "controller", "overrides", "eval_env_kwargs")
@@ -256,6 +280,8 @@ def validate_sweep(
     if "env_id" not in fields:
         raise SweepError(f"{where}: job.{kind}: the field 'env_id' is required")
     job = copy.deepcopy(defaults) | copy.deepcopy(fields)
+    if job.get("hyperparams") is not None:
+        job["hyperparams"] = _absolute(job["hyperparams"])
     for key, t in known.items():
         if key in job:
             job[key] = _check_type(where, f"job.{kind}.{key}", job[key], t)
@@ -336,9 +362,12 @@ def validate_sweep(
             raise SweepError(f"{where}: {at}.name: expected a non-empty string")
         if any(a["name"] == name_ for a in axes):
             raise SweepError(f"{where}: {at}: the axis name {name_!r} is used twice")
+        if field == "hyperparams":  # read by the worker: a path that does not hang on its cwd
+            values = [_absolute(v) for v in values]
         axes.append({"field": field, "name": name_, "values": values})
 
-    allowed = EPISODE_METRICS + DERIVED_METRICS + (TRAIN_METRICS if kind == "train" else ())
+    # converged, certified, ...: computed by evaluation trials only
+    allowed = EPISODE_METRICS + (TRAIN_METRICS if kind == "train" else DERIVED_METRICS)
     metrics = raw.get("metrics", ["steady_state_error"])
     if not isinstance(metrics, list) or not metrics:
         raise SweepError(f"{where}: metrics: expected a non-empty list of metric names")
@@ -363,6 +392,10 @@ def validate_sweep(
     return sweep
 
 
+def _absolute(path: Any) -> Any:
+    return str(pathlib.Path(path).resolve()) if isinstance(path, str) else path
+
+
 def _describe(trial: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in trial["point"].items()) or "the base job"
 
@@ -383,11 +416,24 @@ def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
             check_controller(job["controller"])
             check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
         else:
+            from softrigid.controllers.sb3_agent import ALGORITHMS
+
             from .checks import check_env_id
+            from .train import TrainError, load_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
+            algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
+            if algo not in ALGORITHMS:
+                raise UsageError(
+                    f"algo={job['algo']!r} is not an algorithm; choose one of: "
+                    + ", ".join(ALGORITHMS)
+                )
+            try:
+                load_hyperparams(algo, job["env_id"], job["hyperparams"])
+            except TrainError as err:
+                raise UsageError(f"hyperparams: {err}") from None
             check_number("seed", job["seed"], low=0, integer=True)
-            for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes"):
+            for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
                 if job.get(key) is not None:
                     check_number(key, job[key], low=1, integer=True)
             if job["device"] not in ("cpu", "cuda", "auto"):
@@ -501,12 +547,8 @@ def _evaluate_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) 
 
 def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> dict:
     from .evaluate import evaluate
-    from .train import train
+    from .train import EVAL_SEED, train
 
-    if job["torch_threads"]:
-        import torch
-
-        torch.set_num_threads(int(job["torch_threads"]))
     t0 = time.perf_counter()
     train(
         job["env_id"],
@@ -519,10 +561,12 @@ def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> 
         overrides=job["overrides"] or None,
         env_kwargs=job["env_kwargs"] or None,
         device=job["device"],
+        eval_freq=job.get("eval_freq"),
         progress=False,
         argv=argv,
     )
     train_time = time.perf_counter() - t0
+    # the final model (the run folder would give best_model.zip); its vecnormalize.pkl beside it
     spec = f"sb3:{job['algo']}:{out / 'model.zip'}"
     eval_kwargs = job["eval_env_kwargs"]
     if eval_kwargs is None:
@@ -531,7 +575,7 @@ def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> 
         job["env_id"],
         [spec],
         episodes=job["eval_episodes"],
-        seed=10000,
+        seed=EVAL_SEED,
         env_kwargs=eval_kwargs,
         progress=False,
         vectorized=True,
@@ -539,20 +583,57 @@ def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> 
     m = dict(results[spec])
     m.setdefault("terminated_episodes", 0)
     m["train_time_s"] = train_time
-    record = yaml.safe_load((out / "run.yml").read_text()) if (out / "run.yml").exists() else {}
-    m["trained_steps"] = (record or {}).get("trained_steps", job["timesteps"])
+    record = yaml.safe_load((out / "run.yml").read_text(encoding="utf-8")) or {}
+    m["trained_steps"] = int(record["args"]["trained_timesteps"])
     atomic_write_text(out / "eval-metrics.json", json.dumps(json_safe(results), indent=2) + "\n")
     return {job["algo"]: m}
 
 
-def run_trial(kind: str, trial: Mapping[str, Any], sweep_name: str) -> dict[str, Any]:
+def _attempt() -> int | None:
+    """Which start of its Ray task this is (1, then 2, ... after a dying worker's retries): Ray's
+    own count, which Ray gives the task's worker but no public API (the core worker's
+    ``get_current_task_attempt_number``, kept for its task logs); None when it is not there."""
+    try:
+        from ray._private.worker import global_worker
+
+        return int(global_worker.core_worker.get_current_task_attempt_number()) + 1
+    except Exception:  # noqa: BLE001 - another Ray version: the count is unknown, not an error
+        return None
+
+
+def _set_threads(n: int) -> dict[str, int]:
+    """Run torch's intra-op pool and numba's kernels on ``n`` threads (numba: at most the worker's
+    ``NUMBA_NUM_THREADS``, which the sweep sets per task); the counts in effect."""
+    import numba
+    import torch
+
+    # numba first: starting its OpenMP threading layer resets torch's count (sb3_vec_env)
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    torch.set_num_threads(n)
+    return {"torch": torch.get_num_threads(), "numba": numba.get_num_threads()}
+
+
+def run_trial(
+    kind: str, trial: Mapping[str, Any], sweep_name: str, on_ray: bool = False
+) -> dict[str, Any]:
     """Run one trial in a temporary folder; return ``{"id", "status", "metrics" ({policy:
     {metric: value}}), "error", "wall_time_s", "files" ({relative path: bytes}), "host",
-    "pid"}``. An error of the trial itself is caught and returned as ``status: failed`` (it would
-    fail again: it is not retried); a dying worker is Ray's to retry."""
+    "pid", "attempts", "resources", "threads", "start_unix", "end_unix"}``. An error of the
+    trial itself is caught and returned as ``status: failed`` (it would fail again: it is not
+    retried); a dying worker is Ray's to retry. ``on_ray``: run as a Ray task, whose
+    ``attempts`` (:func:`_attempt`) and ``resources`` (what Ray assigned it) are recorded; else
+    ``attempts`` is 1. ``threads``: torch's and numba's thread counts of a training trial."""
     import platform
 
     started = time.perf_counter()
+    result: dict[str, Any] = {"id": trial["id"], "host": platform.node(), "pid": os.getpid()}
+    result["start_unix"] = time.time()
+    result["attempts"] = 1
+    if on_ray:
+        import ray
+
+        result["attempts"] = _attempt()
+        result["resources"] = ray.get_runtime_context().get_assigned_resources()
     pid_dir = os.environ.get(_PID_DIR_ENV)
     if pid_dir:
         pathlib.Path(pid_dir, f"{trial['id']}.{os.getpid()}.pid").write_text(str(os.getpid()))
@@ -562,11 +643,11 @@ def run_trial(kind: str, trial: Mapping[str, Any], sweep_name: str) -> dict[str,
     argv = ["softrigid", "sweep", sweep_name, "--trial", trial["id"]]
     tmp = pathlib.Path(tempfile.mkdtemp(prefix=f"softrigid-sweep-{trial['id']}-"))
     out = tmp / trial["id"]
-    result: dict[str, Any] = {"id": trial["id"], "host": platform.node(), "pid": os.getpid()}
     try:
         if kind == "evaluate":
             metrics = _evaluate_trial(trial["job"], out, argv)
         else:
+            result["threads"] = _set_threads(_trial_cpus(kind, trial["job"]))
             metrics = _train_trial(trial["job"], out, argv)
         result |= {"status": "ok", "metrics": json_safe(metrics), "error": ""}
     except Exception as err:  # the trial's own failure: recorded, the sweep goes on
@@ -580,6 +661,7 @@ def run_trial(kind: str, trial: Mapping[str, Any], sweep_name: str) -> dict[str,
     shutil.rmtree(tmp, ignore_errors=True)
     result["files"] = files
     result["wall_time_s"] = time.perf_counter() - started
+    result["end_unix"] = time.time()
     return result
 
 
@@ -626,7 +708,7 @@ def _write_csv(out: pathlib.Path, sweep: Mapping[str, Any], trials: list[dict], 
     if not metric_cols:
         metric_cols = list(sweep["metrics"])
     header = ["trial", *[a["name"] for a in sweep["axes"]], *metric_cols]
-    header += ["status", "wall_time_s", "error"]
+    header += ["status", "attempts", "wall_time_s", "error"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
@@ -636,7 +718,8 @@ def _write_csv(out: pathlib.Path, sweep: Mapping[str, Any], trials: list[dict], 
         ]
         w.writerow(
             [trial["id"], *axis_values, *[cols.get(c, math.nan) for c in metric_cols]]
-            + [res["status"], f"{res['wall_time_s']:.3f}", res.get("error", "")]
+            + [res["status"], res.get("attempts") if res.get("attempts") is not None else ""]
+            + [f"{res['wall_time_s']:.3f}", res.get("error", "")]
         )
     atomic_write_text(out / "results.csv", buf.getvalue())
 
@@ -737,8 +820,9 @@ def plot_sweep(
 ) -> list[pathlib.Path]:
     """Plots of ``results.csv`` chosen from the axes, one figure per metric
     (``plot-<metric>.png``): one axis (besides a ``seed`` axis): the metric against it, the mean
-    over seeds with a band (min to max); two: a heatmap of the mean; three: a row of heatmaps,
-    one per value of the third. More axes: no plot."""
+    over seeds with a band (min to max), or for a categorical axis (``algo``) every trial a dot
+    and the mean with a min-max bar; two: a heatmap of the mean; three: a row of heatmaps, one
+    per value of the third. More axes: no plot."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -752,7 +836,8 @@ def plot_sweep(
     axes = [a for a in sweep["axes"] if a["field"] != "seed" and not a["field"].endswith(".seed")]
     if not rows or not 1 <= len(axes) <= 3:
         return []
-    metric_cols = [c for c in rows[0] if c not in {"trial", "status", "wall_time_s", "error"}]
+    not_metrics = {"trial", "status", "attempts", "wall_time_s", "error"}
+    metric_cols = [c for c in rows[0] if c not in not_metrics]
     metric_cols = [c for c in metric_cols if c not in {a["name"] for a in sweep["axes"]}]
     labels = [[_label(v) for v in a["values"]] for a in axes]
 
@@ -790,10 +875,26 @@ def plot_sweep(
                 if _numeric(axes[0]["values"])
                 else np.arange(len(xs))
             )
-            ax.plot(pos, mean, "o-")
-            ax.fill_between(pos, lo, hi, alpha=0.25, label="min-max over seeds")
-            if not _numeric(axes[0]["values"]):
+            if _numeric(axes[0]["values"]):
+                ax.plot(pos, mean, "o-")
+                ax.fill_between(pos, lo, hi, alpha=0.25, label="min-max over seeds")
+            else:  # categories: no line between them; every trial a dot, the mean a bar
+                for p, v in zip(pos, vals):
+                    ax.plot(np.full(len(v), p), v, "o", color="C0", alpha=0.5, ms=5)
+                ax.plot([], [], "o", color="C0", alpha=0.5, label="a trial (seed)")
+                ax.errorbar(
+                    pos,
+                    mean,
+                    yerr=[mean - lo, hi - mean],
+                    fmt="_",
+                    ms=24,
+                    mew=2,
+                    color="C1",
+                    capsize=5,
+                    label="mean, min-max over seeds",
+                )
                 ax.set_xticks(pos, xs)
+                ax.set_xlim(pos[0] - 0.5, pos[-1] + 0.5)
             ax.set_xlabel(axes[0]["name"])
             ax.set_ylabel(col)
             ax.legend(fontsize=8)
@@ -838,23 +939,64 @@ def plot_sweep(
 
 
 # --------------------------------------------------------------------------------- the engine
-def _resources(sweep: Mapping[str, Any], gpus_available: float) -> dict[str, Any]:
-    """What one trial asks Ray for: an evaluation 1 CPU; training its torch threads (the native
-    batched env steps its ``n_envs`` copies in the same process), and a GPU with ``device:
-    cuda`` (or ``auto`` when the cluster has one)."""
-    job = sweep["job"]
-    if sweep["kind"] == "evaluate":
-        return {"num_cpus": 1}
-    res: dict[str, Any] = {"num_cpus": max(1, int(job.get("torch_threads") or 1))}
+def _trial_cpus(kind: str, job: Mapping[str, Any]) -> int:
+    """The CPUs one trial keeps busy (module docstring): 1 for an evaluation, ``torch_threads``
+    for training."""
+    return 1 if kind == "evaluate" else max(1, int(job.get("torch_threads") or 1))
+
+
+def trial_resources(kind: str, job: Mapping[str, Any], gpus_available: float) -> dict[str, Any]:
+    """What the trial of ``job`` asks Ray for on a cluster with ``gpus_available`` GPUs:
+    ``{"num_cpus"}`` (:func:`_trial_cpus`), and ``"num_gpus": 1`` for training with ``device:
+    cuda``, or ``auto`` when the cluster has a GPU. A :class:`SweepError` for ``cuda`` on a
+    cluster without one."""
+    res: dict[str, Any] = {"num_cpus": _trial_cpus(kind, job)}
+    if kind == "evaluate":
+        return res
     if job["device"] == "cuda":
         if gpus_available < 1:
-            raise UsageError(
-                "job.train.device=cuda, but the Ray cluster has no GPU; use device: cpu or auto"
+            raise SweepError(
+                f"job.train.device=cuda, but the Ray cluster has {gpus_available:g} GPUs; use "
+                "device: cpu (or auto: a GPU when there is one), or run on a cluster with a GPU "
+                "(--address)"
             )
         res["num_gpus"] = 1
     elif job["device"] == "auto" and gpus_available >= 1:
         res["num_gpus"] = 1
     return res
+
+
+def _plan_resources(
+    sweep: Mapping[str, Any], todo: Sequence[Mapping[str, Any]], ray: Any, local: bool
+) -> dict[str, dict[str, Any]]:
+    """Each trial's Ray options (:func:`trial_resources`), checked against the cluster before
+    anything runs. A training trial whose CPUs differ from the workers' numba thread count gets
+    its own ``NUMBA_NUM_THREADS`` (a task-level ``runtime_env``, merged with the sweep's)."""
+    total = ray.cluster_resources()
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    biggest = max((n["Resources"].get("CPU", 0) for n in nodes), default=total.get("CPU", 0))
+    job_env = (ray.get_runtime_context().runtime_env or {}).get("env_vars") or {}
+    numba_threads = job_env.get("NUMBA_NUM_THREADS")  # None: the workers' own default
+    plan = {}
+    for trial in todo:
+        where = f"trial {trial['id']} ({_describe(trial)})"
+        try:
+            res = trial_resources(sweep["kind"], trial["job"], total.get("GPU", 0))
+        except SweepError as err:
+            raise SweepError(f"{where}: {err}") from None
+        if res["num_cpus"] > biggest:
+            text = (
+                f"{where}: job.train.torch_threads={res['num_cpus']} asks Ray for "
+                f"{res['num_cpus']} CPUs a trial, but the largest node of the cluster has "
+                f"{biggest:g}"
+            )
+            if local:  # a local instance does not grow: the trial would wait forever
+                raise SweepError(f"{text}; lower torch_threads or raise --num-cpus")
+            warnings.warn(f"{text}: it waits until a node that big joins", stacklevel=2)
+        if sweep["kind"] == "train" and str(res["num_cpus"]) != numba_threads:
+            res["runtime_env"] = {"env_vars": {"NUMBA_NUM_THREADS": str(res["num_cpus"])}}
+        plan[trial["id"]] = res
+    return plan
 
 
 def run_sweep(
@@ -911,9 +1053,6 @@ def run_sweep(
         # rows of failed trials are dropped: they run again
         all_rows = read_results(out_dir)
         done = {k: v for k, v in all_rows.items() if v["status"] == "ok"}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "trials").mkdir(exist_ok=True)
-
     try:
         import ray
     except ImportError:
@@ -930,7 +1069,10 @@ def run_sweep(
         kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
         kwargs["runtime_env"] = {"env_vars": env_vars}
         if address is None:
-            kwargs |= {"num_cpus": num_cpus or os.cpu_count() or 1, "include_dashboard": False}
+            # "local": a new instance even when RAY_ADDRESS is set or a `ray start` cluster runs
+            # on this machine (ray.init() would join it, and refuse num_cpus)
+            kwargs |= {"address": "local", "include_dashboard": False}
+            kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
         else:
             kwargs["address"] = address
         try:
@@ -948,6 +1090,14 @@ def run_sweep(
         "cluster_gpus": ray.cluster_resources().get("GPU", 0),
         "ray_version": ray.__version__,
     }
+    try:  # before the folder is made: a trial the cluster cannot run stops the sweep here
+        plan = _plan_resources(sweep, todo, ray, local=address is None)
+    except SweepError:
+        if ours:
+            ray.shutdown()
+        raise
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "trials").mkdir(exist_ok=True)
     status = "running"
     _record(
         out_dir,
@@ -965,9 +1115,11 @@ def run_sweep(
         f"({info['address']}, {info['cluster_cpus']:g} CPUs) -> {out_dir}"
     )
     try:
-        res = _resources(sweep, info["cluster_gpus"])
-        task = ray.remote(max_retries=sweep["retries"], retry_exceptions=False, **res)(run_trial)
-        pending = {task.remote(sweep["kind"], t, sweep["name"]): t for t in todo}
+        task = ray.remote(max_retries=sweep["retries"], retry_exceptions=False)(run_trial)
+        pending = {
+            task.options(**plan[t["id"]]).remote(sweep["kind"], t, sweep["name"], True): t
+            for t in todo
+        }
         t0 = time.perf_counter()
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
@@ -977,11 +1129,15 @@ def run_sweep(
                     result = ray.get(ref)
                 except ray.exceptions.RayError as err:
                     text = " ".join(f"{type(err).__name__}: {err}".split())[:2000]
+                    # a worker that died on every attempt: Ray gave up after its retries;
+                    # another error (a runtime env that failed to set up, ...): not known
+                    crashed = isinstance(err, ray.exceptions.WorkerCrashedError)
                     result = {
                         "id": trial["id"],
                         "status": "failed",
                         "metrics": {},
                         "error": text,
+                        "attempts": sweep["retries"] + 1 if crashed else None,
                         "wall_time_s": time.perf_counter() - t0,
                     }
                 line = _write_result(out_dir, result)

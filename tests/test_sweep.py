@@ -1,8 +1,10 @@
 """softrigid sweep: vectorized evaluate, the sweep file's checks, and sweeps on Ray (a local
-instance, a real head node started with ``ray start``, a killed worker, Ctrl-C and --resume)."""
+instance, a real head node started with ``ray start``, a killed worker, Ctrl-C and --resume,
+training trials and the resources they ask for)."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -18,7 +20,14 @@ import numpy as np
 import pytest
 import yaml
 from softrigid.experiments.evaluate import evaluate
-from softrigid.experiments.sweep import SweepError, read_results, run_sweep, validate_sweep
+from softrigid.experiments.sweep import (
+    SweepError,
+    plot_sweep,
+    read_results,
+    run_sweep,
+    trial_resources,
+    validate_sweep,
+)
 
 ENV_KW = {"random_target": True, "max_episode_steps": 150}
 SWEEP = {
@@ -116,6 +125,49 @@ def test_random_axis_is_seeded():
     assert all(0.1 <= v <= 10 for v in a["axes"][1]["values"])
 
 
+TRAIN_JOB = {
+    "env_id": "softrigid/Finger-v0",
+    "algo": "ppo",
+    "timesteps": 300,  # two rollouts of n_steps x n_envs = 256: SB3 trains 512 steps
+    "n_envs": 2,
+    "torch_threads": 2,
+    "eval_freq": 512,
+    "eval_episodes": 4,
+    "env_kwargs": {"max_episode_steps": 150},
+    "overrides": {"n_steps": 128, "batch_size": 128},
+}
+TRAIN_SWEEP = {
+    "name": "rl",
+    "job": {"train": TRAIN_JOB},
+    "axes": [{"field": "seed", "values": [0, 1]}],
+    "metrics": ["train_time_s", "trained_steps", "steady_state_error", "return"],
+    "plots": False,
+}
+
+
+def test_trial_resources_cpus_and_gpus():
+    job = validate_sweep(TRAIN_SWEEP)["job"]
+    assert trial_resources("evaluate", SWEEP["job"]["evaluate"], 4) == {"num_cpus": 1}
+    assert trial_resources("train", job | {"torch_threads": 3}, 4) == {"num_cpus": 3}
+    assert trial_resources("train", job | {"device": "auto"}, 0) == {"num_cpus": 2}
+    assert trial_resources("train", job | {"device": "auto"}, 1) == {"num_cpus": 2, "num_gpus": 1}
+    assert trial_resources("train", job | {"device": "cuda"}, 2) == {"num_cpus": 2, "num_gpus": 1}
+    with pytest.raises(SweepError, match=r"job\.train\.device=cuda.* has 0 GPUs"):
+        trial_resources("train", job | {"device": "cuda"}, 0)
+
+
+def test_plots_are_of_the_metrics_only(tmp_path):
+    axes = [{"field": "algo", "values": ["ppo", "a2c"]}, {"field": "seed", "values": [0, 1]}]
+    sweep = validate_sweep(TRAIN_SWEEP | {"axes": axes, "metrics": ["return", "train_time_s"]})
+    lines = ["trial,algo,seed,return,train_time_s,status,attempts,wall_time_s,error"]
+    for i, (algo, seed) in enumerate([("ppo", 0), ("ppo", 1), ("a2c", 0), ("a2c", 1)]):
+        lines.append(f"t{i:04d},{algo},{seed},{-100 - i},{1 + i},ok,{1 + (i == 2)},2.5,")
+    (tmp_path / "results.csv").write_text("\n".join(lines) + "\n")
+    written = plot_sweep(tmp_path, sweep)  # one categorical axis besides the seeds
+    assert sorted(p.name for p in written) == ["plot-return.png", "plot-train_time_s.png"]
+    assert all(p.stat().st_size > 0 for p in written)
+
+
 # ------------------------------------------------------------------ Ray
 ray = pytest.importorskip("ray")
 
@@ -156,7 +208,8 @@ def test_local_sweep_equals_evaluate_one_by_one(local_run):
         assert (local_run / "trials" / t["id"] / "run.yml").is_file()
     csv_lines = (local_run / "results.csv").read_text().splitlines()
     assert len(csv_lines) == 5 and csv_lines[0].startswith("trial,policy,gains.K_P,")
-    assert "status,wall_time_s" in csv_lines[0]
+    assert "status,attempts,wall_time_s" in csv_lines[0]
+    assert all(r["attempts"] == 1 for r in rows.values())
 
 
 def _free_port():
@@ -216,7 +269,49 @@ def test_killed_worker_trial_is_retried(head, tmp_path, monkeypatch):
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows.values())
     attempts = sorted(pids.glob("t0001.*.pid"))
     assert len(attempts) == 2 and str(killed[0]) in attempts[0].name + attempts[1].name
-    assert len((folder / "results.csv").read_text().splitlines()) == 5
+    assert {tid: r["attempts"] for tid, r in rows.items()} == {
+        "t0000": 1,
+        "t0001": 2,
+        "t0002": 1,
+        "t0003": 1,
+    }
+    table = list(csv.DictReader((folder / "results.csv").open()))
+    assert len(table) == 4 and [r["attempts"] for r in table] == ["1", "2", "1", "1"]
+
+
+def test_trial_killed_on_every_attempt_is_failed_with_attempts(head, tmp_path, monkeypatch):
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    monkeypatch.setenv("SOFTRIGID_SWEEP_PID_DIR", str(pids))
+    monkeypatch.setenv("SOFTRIGID_SWEEP_TRIAL_DELAY", "2")
+    killed: list[int] = []
+    done = threading.Event()
+
+    def killer():  # every attempt of the one trial, mid-trial
+        while not done.is_set():
+            for p in pids.glob("t0000.*.pid"):
+                pid = int(p.read_text())
+                if pid not in killed:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+            time.sleep(0.05)
+
+    sweep = json.loads(json.dumps(SWEEP)) | {"retries": 1}
+    sweep["axes"] = [{"field": "policy", "values": ["pd:feedforward"]}]
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    try:
+        folder = run_sweep(_write(tmp_path, sweep), out=tmp_path / "out", address=head, quiet=True)
+    finally:
+        done.set()
+        thread.join(5)
+    assert len(killed) == 2  # the first run and its one retry
+    row = read_results(folder)["t0000"]
+    assert row["status"] == "failed" and row["attempts"] == 2
+    assert "WorkerCrashedError" in row["error"]
+    (line,) = csv.DictReader((folder / "results.csv").open())
+    assert (line["status"], line["attempts"]) == ("failed", "2")
+    assert "WorkerCrashedError" in line["error"]
 
 
 def test_interrupt_then_resume_skips_finished(head, tmp_path, monkeypatch):
@@ -253,3 +348,118 @@ def test_interrupt_then_resume_skips_finished(head, tmp_path, monkeypatch):
     for tid in first:
         assert rows[tid]["finished"] == first[tid]["finished"]
     assert not math.isnan(rows["t0000"]["metrics"]["pd:feedforward"]["steady_state_error"])
+
+
+# ------------------------------------------------------------------ training trials
+TRAIN_FILES = {
+    "config.yml",
+    "run.yml",
+    "model.zip",
+    "vecnormalize.pkl",
+    "best_model.zip",
+    "best_vecnormalize.pkl",
+    "evaluations.csv",
+    "progress.csv",
+    "monitor.csv",
+    "training.png",
+    "eval-metrics.json",
+}
+
+
+@pytest.fixture(scope="module")
+def train_run(tmp_path_factory):
+    """Two PPO trials of 2 CPUs each (torch_threads: 2) on a local 2-CPU instance."""
+    tmp = tmp_path_factory.mktemp("train")
+    folder = run_sweep(_write(tmp, TRAIN_SWEEP), out=tmp / "out", num_cpus=2, quiet=True)
+    assert not ray.is_initialized()
+    return folder
+
+
+def test_train_sweep_writes_train_run_folders_and_metrics(train_run):
+    rows = read_results(train_run)
+    assert sorted(rows) == ["t0000", "t0001"]
+    for tid, seed in (("t0000", 0), ("t0001", 1)):
+        folder = train_run / "trials" / tid
+        assert TRAIN_FILES <= {p.name for p in folder.iterdir()}, sorted(folder.iterdir())
+        assert any((folder / "checkpoints").iterdir())
+        config = yaml.safe_load((folder / "config.yml").read_text())
+        assert (config["algo"], config["seed"], config["resolved"]["n_envs"]) == ("ppo", seed, 2)
+        record = yaml.safe_load((folder / "run.yml").read_text())
+        assert record["command"] == "train" and record["args"]["trained_timesteps"] == 512
+    table = list(csv.DictReader((train_run / "results.csv").open()))
+    assert [r["trial"] for r in table] == ["t0000", "t0001"]
+    assert [r["seed"] for r in table] == ["0", "1"]
+    for r in table:
+        assert (r["status"], r["attempts"], r["error"]) == ("ok", "1", "")
+        assert r["trained_steps"] == "512"  # what SB3 ran (whole rollouts), not timesteps
+        assert float(r["train_time_s"]) > 0
+        assert math.isfinite(float(r["steady_state_error"])) and float(r["return"]) < 0
+    assert table[0]["return"] != table[1]["return"]  # the seed axis reached the trials
+
+
+def test_train_trial_gets_the_cpus_it_asks_for(train_run):
+    rows = sorted(read_results(train_run).values(), key=lambda r: r["start_unix"])
+    for r in rows:
+        assert r["resources"] == {"CPU": 2.0}
+        assert r["threads"] == {"torch": 2, "numba": 2}
+    # 2 + 2 CPUs on a 2-CPU instance: Ray runs them one after the other
+    assert rows[1]["start_unix"] >= rows[0]["end_unix"]
+
+
+_DIRECT = """
+import json, sys
+from softrigid.experiments.cli import main
+from softrigid.experiments.evaluate import evaluate
+out, seed = sys.argv[1], sys.argv[2]
+assert main(["train", "softrigid/Finger-v0", "--algo", "ppo", "--timesteps", "300",
+             "--n-envs", "2", "--seed", seed, "--eval-freq", "512",
+             "--set", "n_steps=128", "--set", "batch_size=128",
+             "--env-kwargs", "max_episode_steps=150", "--out", out, "--no-progress"]) == 0
+spec = f"sb3:ppo:{out}/model.zip"
+res, _ = evaluate("softrigid/Finger-v0", [spec], episodes=4, seed=10000, progress=False,
+                  env_kwargs={"random_target": True, "max_episode_steps": 150}, vectorized=True)
+print(json.dumps(res[spec]))
+"""
+
+
+def test_train_trial_equals_train_then_evaluate(train_run, tmp_path):
+    """The trial of seed 1 against `softrigid train` and the same vectorized evaluation of its
+    model.zip, in a process with the trial's threads (torch and numba 2: torch's sums depend
+    on its thread count, at about 1e-10 here). Equal but the wall times."""
+    env = os.environ | {"OMP_NUM_THREADS": "2", "NUMBA_NUM_THREADS": "2"}
+    out = tmp_path / "direct"
+    proc = subprocess.run(
+        [sys.executable, "-c", _DIRECT, str(out), "1"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    direct = json.loads(proc.stdout.strip().splitlines()[-1])
+    got = read_results(train_run)["t0001"]["metrics"]["ppo"]
+    assert got["trained_steps"] == 512
+    _close(direct, got, tol=0)  # bit for bit (NaN where NaN), but the policy's call time
+    trial = train_run / "trials" / "t0001"
+    curve = [r[:-1] for r in csv.reader((trial / "evaluations.csv").open())]
+    assert curve == [r[:-1] for r in csv.reader((out / "evaluations.csv").open())]
+    ours, theirs = (yaml.safe_load((d / "config.yml").read_text()) for d in (trial, out))
+    assert ours["resolved"] == theirs["resolved"] and ours["seed"] == theirs["seed"] == 1
+
+
+def test_train_sweep_refuses_what_the_cluster_cannot_give(tmp_path):
+    ray.init(address="local", num_cpus=2, num_gpus=0, include_dashboard=False)
+    try:
+        for change, words in (
+            ({"device": "cuda"}, ["trial t0000 (seed=0)", "job.train.device=cuda", "0 GPUs"]),
+            ({"torch_threads": 3}, ["torch_threads=3", "largest node", "has 2"]),
+        ):
+            sweep = json.loads(json.dumps(TRAIN_SWEEP))
+            sweep["job"]["train"].update(change)
+            with pytest.raises(SweepError) as err:
+                run_sweep(_write(tmp_path, sweep), out=tmp_path / "out", quiet=True)
+            for w in words:
+                assert w in str(err.value)
+            assert not (tmp_path / "out").exists()  # refused before any folder or trial
+    finally:
+        ray.shutdown()
