@@ -192,9 +192,9 @@ class NativeVecEnv(VecEnv):
                     seed=seed if k == 0 else None, options={**opts, "reset_mask": mask}
                 )
                 obs[mask] = np.asarray(o)[mask]
-                parts = _split_info(info, n)
-                for i in np.flatnonzero(mask):
-                    self.reset_infos[i] = parts[i]
+                rows = np.flatnonzero(mask)
+                for i, part in zip(rows, _split_info(info, n, rows)):
+                    self.reset_infos[i] = part
         self._reset_seeds()
         self._reset_options()
         _restore_torch_threads(threads)
@@ -211,23 +211,23 @@ class NativeVecEnv(VecEnv):
             actions = self._rescale(np.asarray(actions))
         threads = torch.get_num_threads()
         obs, rewards, terminated, truncated, info = self.vector_env.step(actions)
-        n = self.num_envs
+        # A copy: SB3 keeps the array as the next step's observation, and the finished copies'
+        # rows are overwritten below (a vector env may also reuse its output buffer).
         obs = np.array(obs, dtype=self.observation_space.dtype)
         terminated = np.asarray(terminated, dtype=bool)
         truncated = np.asarray(truncated, dtype=bool)
         dones = terminated | truncated
-        infos = _split_info(info, n)
-        for d, flag in zip(infos, (truncated & ~terminated).tolist()):
-            d["TimeLimit.truncated"] = flag
+        infos = _split_info(
+            info, self.num_envs, extra=("TimeLimit.truncated", (truncated & ~terminated).tolist())
+        )
         if dones.any():
             rows = np.flatnonzero(dones)
             for i in rows:
                 infos[i]["terminal_observation"] = obs[i].copy()
             reset_obs, reset_info = self.vector_env.reset(options={"reset_mask": dones})
             obs[rows] = np.asarray(reset_obs)[rows]
-            parts = _split_info(reset_info, n)
-            for i in rows:
-                self.reset_infos[i] = parts[i]
+            for i, part in zip(rows, _split_info(reset_info, self.num_envs, rows)):
+                self.reset_infos[i] = part
         _restore_torch_threads(threads)
         return obs, np.asarray(rewards, dtype=np.float32), dones, infos
 
@@ -295,8 +295,9 @@ class NativeVecEnv(VecEnv):
             mask[idx] = True
             options = {**(method_kwargs.get("options") or {}), "reset_mask": mask}
             obs, info = self.vector_env.reset(options=options)
-            parts = _split_info(info, self.num_envs)
-            return [(np.array(obs[i], dtype=self.observation_space.dtype), parts[i]) for i in idx]
+            parts = _split_info(info, self.num_envs, np.array(idx, dtype=np.intp))
+            dtype = self.observation_space.dtype
+            return [(np.array(obs[i], dtype=dtype), part) for i, part in zip(idx, parts)]
         result = _lookup(self.vector_env, method_name)(*method_args, **method_kwargs)
         return [result for _ in idx]
 
@@ -388,40 +389,56 @@ def _lookup(venv: VectorEnv, name: str) -> Any:
             env = env.env
 
 
-def _split_info(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
+def _split_info(
+    info: dict[str, Any],
+    n: int,
+    rows: NDArray[np.intp] | None = None,
+    extra: tuple[str, list[Any]] | None = None,
+) -> list[dict[str, Any]]:
     """A Gymnasium vector info (arrays with a leading copy axis, masks ``"_key"``) as one dict
-    per copy, holding the keys its mask marks for that copy (nested dicts split alike)."""
-    full_keys: list[str] = []
-    full_parts: list[Sequence[Any]] = []
-    partial: list[tuple[str, Sequence[Any], Any]] = []
+    per copy, holding the keys its mask marks for that copy (nested dicts split alike).
+
+    ``rows`` (copy indices) gives the dicts of those copies only, in that order. ``extra``,
+    ``(key, values)`` with one value per copy (per row with ``rows``), adds a key to every dict.
+    """
+    count = n if rows is None else len(rows)
+    keys: list[str] = []
+    columns: list[Sequence[Any]] = []
+    partial: list[tuple[str, Sequence[Any], NDArray[np.bool_]]] = []
     all_set: dict[int, bool] = {}  # by mask object: the vector envs share one mask array
     for key, value in info.items():
         if key.startswith("_") and key[1:] in info:
             continue  # a mask
         if isinstance(value, dict):
-            parts: Sequence[Any] = _split_info(value, n)
+            column: Sequence[Any] = _split_info(value, n, rows)
         elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n:
-            parts = value.tolist() if value.ndim == 1 else list(value)
+            if rows is not None:
+                value = value[rows]
+            # Python numbers, as the single env gives them; arrays stay arrays (rows of one).
+            column = value.tolist() if value.ndim == 1 else list(value)
         else:
-            parts = [value] * n
+            column = [value] * count
         mask = info.get("_" + key)
-        full = True
         if mask is not None:
             full = all_set.get(id(mask))
             if full is None:
                 full = all_set[id(mask)] = bool(np.asarray(mask).all())
-        if full:
-            full_keys.append(key)
-            full_parts.append(parts)
-        else:
-            partial.append((key, parts, mask))
-    if full_keys:
-        out = [dict(zip(full_keys, values)) for values in zip(*full_parts)]
+            if not full:
+                mask = np.asarray(mask, dtype=bool)
+                partial.append((key, column, mask if rows is None else mask[rows]))
+                continue
+        keys.append(key)
+        columns.append(column)
+    if extra is not None:
+        keys.append(extra[0])
+        columns.append(extra[1])
+    if keys:
+        out = [dict(zip(keys, values)) for values in zip(*columns)]
     else:
-        out = [{} for _ in range(n)]
-    for key, parts, mask in partial:
-        for i in np.flatnonzero(mask):
-            out[i][key] = parts[i]
+        out = [{} for _ in range(count)]
+    for key, column, mask in partial:
+        for j in np.flatnonzero(mask):
+            out[j][key] = column[j]
     return out
 
 

@@ -359,6 +359,40 @@ def test_render_and_get_images():
         assert no_mode.get_images() == [None, None]
 
 
+def test_info_split_per_copy():
+    """The vector info as per-copy dicts: masks honoured (nested dicts too), arrays as rows,
+    numbers as Python numbers, any string as a key, a subset of copies, an extra key."""
+    from softrigid.experiments.sb3_vec_env import _split_info
+
+    some = np.array([True, False, True, False])
+    odd = 'it\'s {a} "key"\n'
+    info = {
+        "x": np.arange(4.0),
+        "_x": np.ones(4, bool),
+        odd: np.arange(8).reshape(4, 2),
+        "_" + odd: np.ones(4, bool),
+        "reason": np.array(["a", "", "c", ""], dtype=object),
+        "_reason": some,
+        "episode": {"r": np.arange(4.0) + 0.5, "_r": some},
+        "_episode": some,
+        "shared": 7,
+    }
+    out = _split_info(info, 4, extra=("flag", [True, False, False, True]))
+    assert [sorted(d) for d in out] == [
+        sorted(["x", odd, "reason", "episode", "shared", "flag"]),
+        sorted(["x", odd, "shared", "flag"]),
+    ] * 2
+    assert out[2]["x"] == 2.0 and type(out[2]["x"]) is float and out[3]["flag"] is True
+    np.testing.assert_array_equal(out[1][odd], [2, 3])
+    assert out[2]["reason"] == "c" and out[2]["episode"] == {"r": 2.5}
+    assert out[0]["shared"] == 7
+    rows = np.array([2, 1])
+    part = _split_info(info, 4, rows)
+    assert [d["x"] for d in part] == [2.0, 1.0]
+    assert "reason" in part[0] and "reason" not in part[1]
+    assert part[0]["episode"] == {"r": 2.5}
+
+
 # ------------------------------------------------------------------------------ SB3 on top
 def test_vec_normalize_and_monitor_on_top(tmp_path):
     venv = VecNormalize(VecMonitor(_native(FINGER, 4, 0, 20, **RANDOM)), gamma=0.9)
