@@ -166,18 +166,18 @@ def parse_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
 
 def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Policy:
     """The agent of ``sb3:PATH`` / ``sb3:ALGO:PATH`` (a ``softrigid train`` run folder or a
-    ``.zip``) as a policy for ``env``; a run trained with a residual base gets that base back
-    (from its ``config.yml``). Loading runs pickle: only load files you trust."""
+    ``.zip``) as a policy for ``env``; a run trained with a residual base gets that base back,
+    and its actions the torque range it was trained in, from the run's ``config.yml`` (beside a
+    ``.zip`` too: ``RUN/model.zip`` is the run's final model, ``RUN`` its best). Loading runs
+    pickle: only load files you trust."""
     from softrigid.controllers import SB3Agent
 
     algo, path = parse_agent_spec(spec)
     base = limit = None
-    config = path / "config.yml" if path.is_dir() else None
-    if config is not None and config.is_file():
-        import yaml
-
-        run = yaml.safe_load(config.read_text(encoding="utf-8")) or {}
-        resolved = run.get("resolved", {})
+    config = path / "config.yml" if path.is_dir() else path.parent / "config.yml"
+    run = _train_config(config) if config.is_file() else None
+    if run is not None:
+        resolved = run["resolved"]
         for name, kwargs in resolved.get("env_wrapper", []):
             if name.endswith("rl_wrappers.ResidualAction"):
                 base = make_policy((kwargs or {}).get("base", "pd:none"), env, gains)
@@ -188,6 +188,20 @@ def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Poli
         if run.get("env_id"):
             limit = gym.make(run["env_id"], **kwargs).unwrapped.action_space.high
     return SB3Agent.load(path, env, algo=algo, base=base, torque_limit=limit)
+
+
+def _train_config(path: pathlib.Path) -> dict[str, Any] | None:
+    """A ``softrigid train`` run's ``config.yml``, or None for another program's file of that
+    name (rl-baselines3-zoo writes one too, in a format of its own)."""
+    import yaml
+
+    try:
+        run = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError):
+        return None
+    if not isinstance(run, dict) or not isinstance(run.get("resolved"), dict):
+        return None
+    return run
 
 
 @dataclass

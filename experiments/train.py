@@ -28,6 +28,7 @@ DIR`` continues from the last checkpoint with the run's own config.
 from __future__ import annotations
 
 import csv
+import datetime
 import importlib
 import math
 import pathlib
@@ -456,6 +457,7 @@ def train(
     from .run_record import package_versions, write_run_record
 
     started_wall = time.perf_counter()
+    started_at = datetime.datetime.now(datetime.timezone.utc)
     out = pathlib.Path(out)
     algo = algo.lower()
     if device not in ("cpu", "cuda", "auto"):
@@ -581,6 +583,7 @@ def train(
             "wall_time_s": round(time.perf_counter() - started_wall, 3),
         },
         outputs=sorted(p for p in out.iterdir() if p.is_file()),
+        started=started_at,
     )
     train_env.close()
     eval_env.close()

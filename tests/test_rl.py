@@ -275,8 +275,16 @@ def test_train_residual_and_resume(tmp_path):
         "train", "softrigid/Finger-v0", "--resume", str(out), "--timesteps", "512", "--no-progress"
     )
     assert r.returncode == 0, r.stderr
-    after = yaml.safe_load((out / "run.yml").read_text())["args"]["trained_timesteps"]
+    record = yaml.safe_load((out / "run.yml").read_text())
+    after = record["args"]["trained_timesteps"]
     assert after >= 512 > steps
+    assert record["duration_s"] > 0  # the run's own time, not 0
+    # The run's final model.zip, named by its path, gets the run's residual base back too.
+    from softrigid.experiments.evaluate import load_agent
+
+    env = gym.make("softrigid/Finger-v0")
+    final = load_agent(f"sb3:{out / 'model.zip'}", env)
+    assert final.base is not None and final.base.compensation == "none"
     ev = _softrigid(
         "evaluate", "softrigid/Finger-v0", "--policy", f"sb3:{out}", "--episodes", "1",
         "--env-kwargs", "max_episode_steps=20", "--out", str(tmp_path / "ev"),
