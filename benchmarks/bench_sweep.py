@@ -9,7 +9,9 @@ episodes): the compiled env step (the kernel), the env's Python around it, the p
 rollout's bookkeeping, the metrics; and the same split of one sequential step. ``kernel-only
 bound`` is the ratio the vectorized path would reach if nothing but its kernel took time: what
 is left to win outside the env. ``--quick`` runs 64 episodes instead of 256; ``--no-sweep``
-skips the Ray sweep."""
+skips the Ray sweep. The sweep figure: 16 trials of 256 episodes (32 with ``--quick``) against
+the same trials one by one in this process on one core (what each worker has), and on all cores.
+Exit status 1 when a target is missed."""
 
 from __future__ import annotations
 
@@ -221,13 +223,42 @@ def bench_evaluate(n: int) -> bool:
     return ok
 
 
-def bench_sweep() -> bool:
+def _in_process(trials: list[dict], threads: int) -> float:
+    """Seconds to run ``trials`` one after another in this process, numba on ``threads``."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        t0 = time.perf_counter()
+        for t in trials:
+            j = t["job"]
+            evaluate(
+                j["env_id"],
+                j["policies"],
+                episodes=j["episodes"],
+                seed=j["seed"],
+                env_kwargs=j["env_kwargs"],
+                gains=j["gains"],
+                progress=False,
+                vectorized=True,
+            )
+        return time.perf_counter() - t0
+    finally:
+        numba.set_num_threads(before)
+
+
+def bench_sweep(episodes: int) -> bool:
+    """16 trials (4 policies x 4 K_P) of ``episodes`` episodes each. The reference runs them in
+    this process on one numba thread, as each of the sweep's workers does (an evaluation trial
+    asks Ray for 1 CPU and its worker runs numba on 1 thread): the ratio is what Ray's workers
+    gain over one core, start-up included. The same trials in this process on numba's threads
+    (every core, through the threaded kernel) are printed too: on one machine a large vectorized
+    evaluate already uses its cores, and a local sweep adds Ray's overhead to that."""
     sweep = {
         "name": "bench",
         "job": {
             "evaluate": {
                 "env_id": ENV_ID,
-                "episodes": 32,
+                "episodes": episodes,
                 "env_kwargs": dict(ENV_KW),
                 "trial_plots": False,
             }
@@ -243,35 +274,30 @@ def bench_sweep() -> bool:
         path = pathlib.Path(tmp, "bench.yml")
         path.write_text(yaml.safe_dump(sweep))
         trials = expand_trials(load_sweep(path))
-        t0 = time.perf_counter()
-        for t in trials:
-            j = t["job"]
-            evaluate(
-                j["env_id"],
-                j["policies"],
-                episodes=j["episodes"],
-                seed=j["seed"],
-                env_kwargs=j["env_kwargs"],
-                gains=j["gains"],
-                progress=False,
-                vectorized=True,
-            )
-        t_one = time.perf_counter() - t0
+        t_one = _in_process(trials, 1)
+        t_threads = _in_process(trials, numba.get_num_threads())
         t0 = time.perf_counter()
         folder = run_sweep(path, out=pathlib.Path(tmp, "out"), num_cpus=2, quiet=True)
         t_ray = time.perf_counter() - t0
         state = yaml.safe_load((folder / "sweep.yml").read_text())["ray"]
         rows = read_results(folder)
         per_trial = np.mean([r["wall_time_s"] for r in rows.values()])
+    n = len(trials)
     print(
-        f"{len(trials)} evaluation trials: one process {t_one:.2f} s, local Ray sweep on 2 "
-        f"cores {t_ray:.2f} s (Ray start {state['init_s']:.2f} s, trials {state['trials_s']:.2f} s)"
+        f"{n} evaluation trials of {episodes} episodes: one process on 1 numba thread "
+        f"{t_one:.2f} s, on {numba.get_num_threads()} threads {t_threads:.2f} s; local Ray sweep "
+        f"on 2 cores {t_ray:.2f} s (Ray start {state['init_s']:.2f} s, trials "
+        f"{state['trials_s']:.2f} s)"
     )
-    ok = report("local sweep (2 cores) / sequential in one process", t_one / t_ray, 1.6)
-    overhead = (state["trials_s"] * 2 - len(trials) * t_one / len(trials)) / len(trials)
+    ok = report("local sweep (2 cores) / the trials one by one on one core", t_one / t_ray, 1.6)
     print(
-        f"Ray start-up {state['init_s']:.2f} s; mean trial wall time in the worker "
-        f"{per_trial:.3f} s against {t_one / len(trials):.3f} s in one process; per-trial "
+        f"local sweep (2 cores) / the trials one by one on numba's {numba.get_num_threads()} "
+        f"threads: {t_threads / t_ray:.2f}x (no target)"
+    )
+    overhead = state["trials_s"] * 2 / n - t_one / n
+    print(
+        f"Ray start-up {state['init_s']:.2f} s; mean trial wall time in a worker "
+        f"{per_trial:.3f} s against {t_one / n:.3f} s in this process on one thread; per-trial "
         f"overhead (2 x trials time / n - in-process time) {overhead:.3f} s"
     )
     return ok
@@ -279,12 +305,14 @@ def bench_sweep() -> bool:
 
 def main() -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--quick", action="store_true", help="64 episodes instead of 256")
+    parser.add_argument(
+        "--quick", action="store_true", help="64 episodes instead of 256 (and 32 a trial)"
+    )
     parser.add_argument("--no-sweep", action="store_true", help="skip the Ray sweep figures")
     args = parser.parse_args()
     ok = bench_evaluate(64 if args.quick else 256)
     if not args.no_sweep:
-        ok &= bench_sweep()
+        ok &= bench_sweep(32 if args.quick else 256)
     return 0 if ok else 1
 
 
