@@ -334,10 +334,12 @@ class Simulation:
         if self.task.kind == "force":
             info["contact_force"] = out[:, lay.force][:, 0].copy()
             info["q_a_eq"] = self.q_a_eq.copy()
-        if (out[:, self._c_status] != STATUS_OK).any():
-            info["termination_reason"] = np.array(
-                [self.termination_reason(r) for r in range(self.B)], dtype=object
-            )
+        ended = out[:, self._c_status] != STATUS_OK
+        if ended.any():
+            reasons = np.full(self.B, "", dtype=object)
+            for r in np.flatnonzero(ended):  # only these: a reason costs microseconds a copy
+                reasons[r] = self.termination_reason(r)
+            info["termination_reason"] = reasons
         return info
 
     def reset_info(self, rows: NDArray) -> dict[str, Any]:

@@ -186,6 +186,31 @@ def test_leaving_the_valid_range_terminates_with_a_reason():
     assert np.all(np.isfinite(obs))
 
 
+def test_vector_env_gives_the_reason_of_the_copies_that_ended_only():
+    """Copies pushed out of the neo-Hookean model's range end with the single env's reason; the
+    others, on the same step, have an empty one."""
+    kw = dict(coupling="neo_hookean", model={"coupling_stiffness": 1e-6, "dt": 0.05, "substeps": 1})
+    venv = gym.make_vec(
+        "softrigid/Testbed-v0", num_envs=4, vectorization_mode="vector_entry_point", **kw
+    )
+    venv.reset(seed=0)
+    push = np.array([[2.0], [0.0], [2.0], [0.0]])
+    for _ in range(200):
+        _, _, terminated, _, info = venv.step(push)
+        if terminated.any():
+            break
+    assert terminated.tolist() == [True, False, True, False]
+    reasons = info["termination_reason"]
+    assert reasons[1] == reasons[3] == ""
+    env = gym.make("softrigid/Testbed-v0", **kw)
+    env.reset(seed=0)
+    for _ in range(200):
+        *_, single_terminated, _, single_info = env.step(np.array([2.0]))
+        if single_terminated:
+            break
+    assert reasons[0] == reasons[2] == single_info["termination_reason"] != ""
+
+
 def test_nan_action_is_refused_and_changes_nothing():
     env = gym.make("softrigid/Finger-v0")
     env.reset(seed=0)
