@@ -236,8 +236,9 @@ def make_env_step(
 def warm_up() -> float:
     """Compile (or load from numba's disk cache) every compiled path an env takes once, on small
     models of the three robots: integration, diagnostics, the env step (serial and threaded), the
-    equilibrium Newton and its tracking form. Returns the seconds it took. A cold compile takes some seconds; a process that must
-    answer promptly afterwards (an emulator, a timed test) calls this first."""
+    equilibrium Newton and its tracking form. Returns the seconds it took. A cold compile takes
+    about a minute of CPU (each robot size has its own code); a process that must answer promptly
+    afterwards (an emulator, a timed test) calls this first."""
     import time
 
     from .robots import FingerParams, FlipperParams, TestbedParams

@@ -260,7 +260,7 @@ class Simulation:
                 f"within +-{self.torque_limit.tolist()}"
             )
         self.t = t_next
-        if self.task.kind == "track" and not self._refine_equilibrium(ref):
+        if self.task.kind == "track":
             self.update_equilibrium(qbar=ref)
 
     def _checked_action(self, action: Any) -> NDArray[np.float64]:

@@ -49,12 +49,22 @@ class Task:
         """``qbar_a(t)`` (B, m) in rad of targets (B, m) at times ``t`` (B,) in s."""
         if self.kind != "track":
             return target
-        if self.reference is not None:
-            m = target.shape[1]
-            return np.array(
-                [np.asarray(self.reference(float(tb)), float).reshape(m) for tb in t]
-            ).reshape(len(t), m)
-        return target * np.sin(2 * math.pi * self.frequency * t)[:, None]
+        return self._reference(target, t, np.sin(self._phase(t)))
+
+    def _phase(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (2 * math.pi * self.frequency) * t
+
+    def _reference(
+        self, target: NDArray[np.float64], t: NDArray[np.float64], sin: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``qbar_a(t)`` of ``track`` given ``sin = sin(2 pi f t)``: ``target * sin``, or the
+        user's ``reference(t)``."""
+        if self.reference is None:
+            return target * sin[:, None]
+        m = target.shape[1]
+        return np.array(
+            [np.asarray(self.reference(float(tb)), float).reshape(m) for tb in t]
+        ).reshape(len(t), m)
 
     def goal_and_reference(
         self, target: NDArray[np.float64], t: NDArray[np.float64]
@@ -62,9 +72,9 @@ class Task:
         """The observation's goal (B, g) and the reward's reference (B, m or 1) at times ``t``."""
         if self.kind != "track":
             return target, target
-        phase = (2 * math.pi * self.frequency) * t
+        phase = self._phase(t)
         sin = np.sin(phase)
-        ref = self.qbar_a(target, t) if self.reference is not None else target * sin[:, None]
+        ref = self._reference(target, t, sin)
         m = ref.shape[1]
         goal = np.empty((len(t), m + 2))
         goal[:, :m] = ref
