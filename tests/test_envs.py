@@ -438,3 +438,20 @@ def test_typed_package_markers_ship():
         "softrigid.experiments",
     ):
         assert importlib.resources.files(pkg).joinpath("py.typed").is_file()
+
+
+def test_importing_the_envs_makes_openmp_threads_wait_passively_unless_told_otherwise():
+    """numba's threaded kernels run on OpenMP, whose spinning threads made the threaded step many
+    times slower than the serial one on a busy machine (docs/models.md); a user's own setting
+    wins."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, softrigid.envs; print(os.environ['OMP_WAIT_POLICY'])"
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "PASSIVE", out.stderr
+    env["OMP_WAIT_POLICY"] = "ACTIVE"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "ACTIVE", out.stderr
