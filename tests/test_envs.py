@@ -455,3 +455,13 @@ def test_importing_the_envs_makes_openmp_threads_wait_passively_unless_told_othe
     env["OMP_WAIT_POLICY"] = "ACTIVE"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "ACTIVE", out.stderr
+
+
+def test_small_batches_step_on_one_thread_large_ones_on_numba_threads():
+    from softrigid.envs.vector_env import MIN_THREADED_BATCH
+
+    for num_envs, threaded in ((MIN_THREADED_BATCH - 1, False), (MIN_THREADED_BATCH, True)):
+        venv = gym.make_vec(
+            "softrigid/Finger-v0", num_envs=num_envs, vectorization_mode="vector_entry_point"
+        )
+        assert venv.unwrapped._sim._step.parallel is threaded
