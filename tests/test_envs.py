@@ -464,4 +464,4 @@ def test_small_batches_step_on_one_thread_large_ones_on_numba_threads():
         venv = gym.make_vec(
             "softrigid/Finger-v0", num_envs=num_envs, vectorization_mode="vector_entry_point"
         )
-        assert venv.unwrapped._sim._step.parallel is threaded
+        assert venv.unwrapped.simulation._step.parallel is threaded
