@@ -19,9 +19,9 @@ AGENTS = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "agents"
 # name: (env id, metric, the agent's mean return measured on seeds 0..9 (random targets), the
 # threshold it must beat). Measured alongside: zero -2146 / random -3012 on Finger-v0, pd:none -149
 # (so the residual agent's threshold also says it improves on its base), zero -1951 / random -7968 on
-# TestbedForce-v0; the 2-episode means were -632, -90 and -51.
+# TestbedForce-v0; the 2-episode means were -131, -90 and -51.
 CASES = {
-    "finger-ppo": ("softrigid/Finger-v0", "return", -724.0, -1000.0),
+    "finger-ppo": ("softrigid/Finger-v0", "return", -233.0, -400.0),
     "finger-residual-ppo": ("softrigid/Finger-v0", "return", -91.6, -120.0),
     "testbedforce-ppo": ("softrigid/TestbedForce-v0", "return", -49.7, -100.0),
 }

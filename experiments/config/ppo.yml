@@ -29,9 +29,21 @@ default: &default
         min_action: -1.0
         max_action: 1.0
 
+# The finger's episodes are 2000 steps of 10 ms, so a longer horizon (gamma 0.995), long rollouts
+# (16 x 512 steps, 10 epochs of batches of 2048) and a smaller start noise (std e^-3): the best
+# checkpoint of 2M steps halved the default's error (0.22 rad against 0.49 on 20 random targets;
+# docs/rl.md). PPO stays unstable here: the final model of the same run was worse (0.75 rad), so the
+# agent kept is the best periodic evaluation (best_model.zip, what sb3:RUN loads).
 softrigid/Finger-v0:
   <<: *default
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 2e6
+  n_steps: 512
+  batch_size: 2048
+  gamma: 0.995
+  n_epochs: 10
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 softrigid/Flipper-v0:
   <<: *default

@@ -9,14 +9,12 @@ argv:
 - ppo
 - --seed
 - '0'
-- --timesteps
-- '1000000'
 - --out
-- experiments/agents/finger-ppo
+- /tmp/finger-ppo-new
 - --no-progress
 cwd: /work/main
-time: '2026-12-14T06:42:59+00:00'
-duration_s: 0.0
+time: '2026-12-18T08:36:19+00:00'
+duration_s: 194.223
 env_id: softrigid/Finger-v0
 env_kwargs:
   random_target: true
@@ -31,15 +29,15 @@ seeds:
 - 10004
 args:
   algo: ppo
-  timesteps: 1000000
+  timesteps: 2000000
   n_envs: 16
   device: cpu
   residual: null
   randomize: {}
   resume: false
   interrupted: false
-  trained_timesteps: 1003520
-  wall_time_s: 84.6
+  trained_timesteps: 2007040
+  wall_time_s: 194.223
 outputs:
 - best_model.zip
 - best_vecnormalize.pkl
@@ -50,7 +48,7 @@ outputs:
 - progress.csv
 - training.png
 - vecnormalize.pkl
-git_commit: eaa5700a9f7229fadd19ec2fc99e5bf6d39e299a
+git_commit: 724325ba7e6c4c2f4143c527b8afe318a08443ad
 git_dirty: true
 versions:
   python: 3.11.7
@@ -59,8 +57,8 @@ versions:
   gymnasium: 1.4.0
   scipy: 1.17.1
   numba: 0.68.1
-  pyyaml: 6.0.4
+  pyyaml: 6.0.5
   stable-baselines3: 2.9.2
   torch: 2.13.0+cpu
   dynamixel-sdk: 4.1.0
-platform: Linux-6.18.44-fc-v1607-x86_64-with-glibc2.36
+platform: Linux-6.18.44-fc-v2836-x86_64-with-glibc2.36
