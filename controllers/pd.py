@@ -186,7 +186,6 @@ class CollocatedPD(Policy):
                 qbar[:, self._u] = unactuated_equilibrium(self.model, target)
         else:  # "none": the coupling-free model's force on q_a does not depend on q_u
             qbar[:, self._u] = np.array(self.model.joint_rest, dtype=np.float64)[self._u]
-        # "feedback" recomputes it every step at the measured q_u (see _act)
         target_tau = self.compensation_model.elastic_force(qbar)[:, self._a]
         # Only now, every target solved, the cache changes (an error leaves it as it was).
         if cached:
@@ -200,7 +199,8 @@ class CollocatedPD(Policy):
     def _act(self, obs: NDArray) -> NDArray:
         q, qd, _ = self.layout.split(obs)
         qbar_a = self.target(obs)
-        self._update_targets(qbar_a)
+        if self.compensation != "feedback":  # feedback's elastic term is per step (below)
+            self._update_targets(qbar_a)
         # a new C-contiguous (B, m) array (what the env's kernel takes without a copy)
         tau = (qbar_a - q[:, self._a]) @ self.K_P.T
         tau -= qd[:, self._a] @ self.K_D.T
