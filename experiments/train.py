@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .zoo_expressions import ExpressionError, parse_expression
+
 __all__ = [
     "TrainError",
     "load_hyperparams",
@@ -126,23 +128,19 @@ def _schedule(key: str, value: Any) -> Any:
     return value
 
 
-def _policy_kwargs(value: Any) -> dict[str, Any]:
+def _policy_kwargs(value: Any, key: str = "policy_kwargs") -> dict[str, Any]:
     if value is None:
         return {}
     if isinstance(value, dict):
         return dict(value)
-    if isinstance(value, str):  # the zoo writes "dict(net_arch=[64, 64], ...)"
-        import torch.nn as nn
-
+    if isinstance(value, str):  # the zoo writes "dict(net_arch=[64, 64], ...)": read as data
         try:
-            out = eval(value, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307
-        except Exception as err:  # a typo in a hyperparameter file
-            raise TrainError(
-                f"policy_kwargs={value!r} is not a dict(...) expression: {err}"
-            ) from err
+            out = parse_expression(value, key)
+        except ExpressionError as err:
+            raise TrainError(str(err)) from None
         if isinstance(out, dict):
             return out
-    raise TrainError(f"policy_kwargs={value!r}: expected a mapping or a 'dict(...)' string")
+    raise TrainError(f"{key}={value!r}: expected a mapping or a 'dict(...)' string")
 
 
 def _wrapper_entries(value: Any) -> list[tuple[str, dict[str, Any]]]:
@@ -228,6 +226,10 @@ def _algo_kwargs(raw: Mapping[str, Any]) -> dict[str, Any]:
         if key in kw:
             kw[key] = _schedule(key, kw[key])
     kw["policy_kwargs"] = _policy_kwargs(kw.get("policy_kwargs"))
+    if "replay_buffer_kwargs" in kw:
+        kw["replay_buffer_kwargs"] = _policy_kwargs(
+            kw["replay_buffer_kwargs"], "replay_buffer_kwargs"
+        )
     if "train_freq" in kw and isinstance(kw["train_freq"], list):
         kw["train_freq"] = tuple(kw["train_freq"])
     return kw
@@ -483,6 +485,7 @@ def train(
             residual=residual,
             randomize=randomize,
         )
+        _algo_kwargs(resolved["algo_kwargs"])  # refuse a bad expression before the first file
         out.mkdir(parents=True, exist_ok=True)
         config = {
             "env_id": env_id,
