@@ -6,7 +6,7 @@ from dataclasses import replace
 from typing import Any
 
 from softrigid.envs.multibody import MultibodyModel
-from softrigid.envs.robots import RobotParams, params_from
+from softrigid.envs.robot_params import RobotParams, params_from
 
 __all__ = ["controller_model"]
 

@@ -37,7 +37,7 @@ from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_
 from .finger import FingerEnv, FingerVectorEnv
 from .flipper import FlipperEnv, FlipperVectorEnv
 from .multibody import CouplingElement, MultibodyModel, Wall
-from .robots import FingerParams, FlipperParams, RobotParams, TestbedParams
+from .robot_params import FingerParams, FlipperParams, RobotParams, TestbedParams
 from .testbed import TestbedEnv, TestbedForceEnv, TestbedForceVectorEnv, TestbedVectorEnv
 
 __all__ = [

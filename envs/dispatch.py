@@ -241,7 +241,7 @@ def warm_up() -> float:
     afterwards (an emulator, a timed test) calls this first."""
     import time
 
-    from .robots import FingerParams, FlipperParams, TestbedParams
+    from .robot_params import FingerParams, FlipperParams, TestbedParams
     from .step_contract import REWARD_WEIGHTS
 
     start = time.perf_counter()

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .robot_spec import RobotSpec
-from .robots import FlipperParams
+from .env_spec import RobotSpec
+from .robot_params import FlipperParams
 from .single_env import SoftRigidEnv
 from .task import Task
 from .vector_env import SoftRigidVectorEnv

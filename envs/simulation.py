@@ -25,7 +25,7 @@ from .disturbance import Schedule, as_schedule, disturbance_torque
 from .episode import EpisodeStarts, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
-from .robots import RobotParams
+from .robot_params import RobotParams
 from .step_contract import STATUS_OK, StepLayout, termination_reason
 from .step_contract import reward_weights as contract_weights
 from .task import Task

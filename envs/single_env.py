@@ -1,7 +1,7 @@
 """The Gymnasium single env shared by every simulated robot: one copy of its simulation.
 
 A robot's env subclasses :class:`SoftRigidEnv`, sets ``robot`` (its
-:class:`~softrigid.envs.robot_spec.RobotSpec`) and documents itself in its docstring.
+:class:`~softrigid.envs.env_spec.RobotSpec`) and documents itself in its docstring.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from .robot_spec import RobotSpec, RobotView
+from .env_spec import RobotSpec, RobotView
 from .simulation import Simulation
 from .step_contract import STATUS_OK
 

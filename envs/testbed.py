@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from .robot_spec import RobotSpec
-from .robots import TestbedParams
+from .env_spec import RobotSpec
+from .robot_params import TestbedParams
 from .single_env import SoftRigidEnv
 from .task import Task
 from .vector_env import SoftRigidVectorEnv

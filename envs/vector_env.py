@@ -2,7 +2,7 @@
 simulation stepped by one kernel call.
 
 A robot's vector env subclasses :class:`SoftRigidVectorEnv` and sets the same ``robot``
-(:class:`~softrigid.envs.robot_spec.RobotSpec`) as its single env.
+(:class:`~softrigid.envs.env_spec.RobotSpec`) as its single env.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from .robot_spec import RobotSpec, RobotView
+from .env_spec import RobotSpec, RobotView
 from .single_env import env_spaces
 
 # Fewer copies than this step on one thread: numba's threads (sleeping between steps, see

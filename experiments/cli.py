@@ -262,7 +262,7 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from softrigid.hardware.calibrate import calibrate
+    from softrigid.hardware.calibration_procedure import calibrate
 
     out = check_output_file(args.out, force=args.force, suffixes=(".toml",), record=False)
     calibrate(

@@ -10,7 +10,7 @@ SB3 takes only its own :class:`~stable_baselines3.common.vec_env.VecEnv`, not a 
     model = PPO("MlpPolicy", venv)
 
 What SB3 sees is what ``DummyVecEnv([lambda: RescaleAction(gymnasium.make(id), -1, 1), ...])``
-gives with the same seeds (``tests/test_sb3_vec_env.py`` checks it step by step):
+gives with the same seeds (``tests/experiments/test_sb3_vec_env.py`` checks it step by step):
 
 - ``reset()`` returns the observations ``(n_envs, d)`` in the observation space's dtype (float64
   for the project's envs) and applies, once, the seeds of :meth:`seed` (copy ``i`` gets

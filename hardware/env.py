@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from softrigid.envs import step_contract
 from softrigid.envs.equilibrium import static_contact_force, unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
-from softrigid.envs.robots import TestbedParams, params_from
+from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.step_contract import reward_terms
 from softrigid.envs.testbed import TESTBED_TASKS
 

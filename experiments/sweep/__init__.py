@@ -74,8 +74,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .checks import UsageError, atomic_write_text, check_number, check_output_dir, number_type
-from .run_record import json_safe, write_run_record
+from ..checks import UsageError, atomic_write_text, check_number, check_output_dir, number_type
+from ..run_record import json_safe, write_run_record
 
 __all__ = [
     "SweepError",
@@ -403,7 +403,7 @@ def _describe(trial: Mapping[str, Any]) -> str:
 def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
     try:
         if kind == "evaluate":
-            from .evaluate import check_controller, check_evaluation
+            from ..evaluate import check_controller, check_evaluation
 
             check_evaluation(
                 job["env_id"],
@@ -418,8 +418,8 @@ def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
         else:
             from softrigid.controllers.sb3_agent import ALGORITHMS
 
-            from .checks import check_env_id
-            from .train import TrainError, load_hyperparams
+            from ..checks import check_env_id
+            from ..train import TrainError, load_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
             algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
@@ -468,7 +468,7 @@ def _certify(job: Mapping[str, Any]) -> dict[str, Any]:
     import gymnasium as gym
     from softrigid.controllers.stability import check_stability
 
-    from .evaluate import policy_gains
+    from ..evaluate import policy_gains
 
     env = gym.make(job["env_id"], **job["env_kwargs"])
     try:
@@ -501,7 +501,7 @@ def _certify(job: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _evaluate_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> dict:
-    from .evaluate import evaluate
+    from ..evaluate import evaluate
 
     results, trajectories = evaluate(
         job["env_id"],
@@ -546,8 +546,8 @@ def _evaluate_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) 
 
 
 def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> dict:
-    from .evaluate import evaluate
-    from .train import EVAL_SEED, train
+    from ..evaluate import evaluate
+    from ..train import EVAL_SEED, train
 
     t0 = time.perf_counter()
     train(
@@ -741,7 +741,7 @@ def _record(
     ``--resume`` reads) and the run record ``run.yml`` every command writes."""
     import platform
 
-    from .run_record import _yaml_safe, git_commit, package_versions
+    from ..run_record import _yaml_safe, git_commit, package_versions
 
     job = sweep["job"]
     counts = {s: sum(1 for r in done.values() if r["status"] == s) for s in STATUSES}

@@ -63,10 +63,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from softrigid.envs.robots import TestbedParams, params_from
+from softrigid.envs.robot_params import TestbedParams, params_from
 
-from .calibration import Calibration
-from .control_table import (
+from ..calibration import Calibration
+from ..control_table import (
     BAUD_RATES,
     BUS_WATCHDOG_TRIPPED,
     CURRENT_UNIT_A,
@@ -84,7 +84,7 @@ from .control_table import (
     Item,
     rad_to_ticks,
 )
-from .protocol import (
+from ..protocol import (
     BROADCAST_ID,
     Error,
     Instruction,

@@ -14,7 +14,7 @@ import softrigid.envs  # noqa: F401
 from softrigid.controllers import RandomPolicy, ZeroPolicy
 from softrigid.experiments.evaluate import episode_metrics, load_agent, rollout
 
-AGENTS = pathlib.Path(__file__).resolve().parents[1] / "experiments" / "agents"
+AGENTS = pathlib.Path(__file__).resolve().parents[2] / "experiments" / "agents"
 
 # name: (env id, metric, the agent's mean return measured on seeds 0..9 (random targets), the
 # threshold it must beat). Measured alongside: zero -2146 / random -3012 on Finger-v0, pd:none -149

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .multibody import MultibodyModel
-from .robots import RobotParams, params_from
+from .robot_params import RobotParams, params_from
 from .simulation import Simulation
 from .task import Task
 

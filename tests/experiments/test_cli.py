@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 # DEFAULT_GAINS of softrigid.experiments.evaluate before it became config/gains.yml
 GAINS_BEFORE = {

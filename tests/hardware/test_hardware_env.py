@@ -358,7 +358,7 @@ def test_calibration_round_trip(tmp_path):
 
 
 def test_calibrate_walks_the_user_through_zero_and_directions(tmp_path):
-    from softrigid.hardware.calibrate import calibrate
+    from softrigid.hardware.calibration_procedure import calibrate
 
     device = Calibration(motor_zero=1500, encoder_zero=3000, encoder_direction=-1)
     with Emulator(calibration=device) as emu:

@@ -64,14 +64,14 @@ from numpy.typing import NDArray
 from softrigid.controllers import CollocatedPD
 from softrigid.controllers.stability import StabilityReport
 
-from .checks import (
+from ..checks import (
     UsageError,
     atomic_write_text,
     check_number,
     check_output_dir,
     number_type,
 )
-from .run_record import json_safe, package_versions, write_run_record
+from ..run_record import json_safe, package_versions, write_run_record
 
 __all__ = [
     "PARTS",
@@ -93,7 +93,7 @@ __all__ = [
 
 PARTS = ("finger", "flipper", "identification", "force", "disturbance", "stability", "hil", "rl")
 DEFAULT_OUT = pathlib.Path("runs") / "reproduce"
-AGENTS_DIR = pathlib.Path(__file__).resolve().parent / "agents"
+AGENTS_DIR = pathlib.Path(__file__).resolve().parents[1] / "agents"
 
 FINGER = "softrigid/Finger-v0"
 FLIPPER = "softrigid/Flipper-v0"
@@ -267,7 +267,7 @@ def _layout(env: Any) -> Any:
 
 def _metrics(env: Any, traj: Any) -> dict[str, Any]:
     """``evaluate.episode_metrics`` of one episode on ``env``."""
-    from .evaluate import episode_metrics
+    from ..evaluate import episode_metrics
 
     layout = _layout(env)
     return episode_metrics(traj, layout.actuated, layout.task, layout.dt)
@@ -310,7 +310,7 @@ def part_finger(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any
     """Fig. 3: trajectories and torques of the compensated regulator and both uncompensated PDs."""
     import gymnasium as gym
 
-    from .evaluate import evaluate, rollout
+    from ..evaluate import evaluate, rollout
 
     kw = finger_settings(s)
     metrics, trajs = evaluate(**kw, progress=False)
@@ -381,7 +381,7 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, An
     """Fig. 4: regulation and tracking, ours against ``pd:none``, and rendered snapshots."""
     import gymnasium as gym
 
-    from .evaluate import evaluate, make_policy, policy_gains
+    from ..evaluate import evaluate, make_policy, policy_gains
 
     result: dict[str, Any] = {"env_id": FLIPPER, "gains": policy_gains("pd:feedforward", FLIPPER)}
     trajs: dict[str, Any] = {}
@@ -476,8 +476,8 @@ def _static(data: Any, static_velocity: float) -> Any:
 
 def part_identification(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]:
     """Fig. 5 and the R^2 ranking: ``collect`` then ``identify`` on a neo-Hookean testbed."""
-    from .collect import collect
-    from .identify import identify, load_trials
+    from ..collect import collect
+    from ..identify import identify, load_trials
 
     kw = identification_settings(s)
     c, fit_kw = kw["collect"], kw["identify"]
@@ -537,7 +537,7 @@ def part_identification(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[
         result["seed_r2"] = r2s
     bar.update("seeds")
 
-    from .claims import PAPER_R2
+    from ..claims import PAPER_R2
 
     plt = _pyplot()
     models = list(PAPER_R2)
@@ -587,7 +587,7 @@ def part_force(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]
     import gymnasium as gym
     from softrigid.controllers import SensorlessForcePID
 
-    from .evaluate import evaluate, policy_gains, rollout
+    from ..evaluate import evaluate, policy_gains, rollout
 
     kw = force_settings(s)
     gains = policy_gains("force-pid", FORCE)
@@ -683,7 +683,7 @@ def part_force(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]
 # ----------------------------------------------------------------------------------- disturbance
 def part_disturbance(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]:
     """Fig. 7: feedforward, feedback and no compensation with pulses on the unactuated link."""
-    from .evaluate import evaluate
+    from ..evaluate import evaluate
 
     kw = disturbance_settings(s)
     metrics, trajs = evaluate(**kw, progress=False)
@@ -828,7 +828,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]:
     pty, lock step), beside ``Testbed-v0`` with the same 5 ms step."""
     from softrigid.hardware import Calibration, Emulator
 
-    from .evaluate import evaluate
+    from ..evaluate import evaluate
 
     kw = hil_settings(s)
     spec, steps, dt = kw["spec"], kw["steps"], kw["dt"]
@@ -950,8 +950,8 @@ def _agent_beside_controllers(folder: pathlib.Path, seed: int) -> dict[str, Any]
     controllers of that task."""
     import yaml
 
-    from .checks import is_force_task
-    from .evaluate import evaluate
+    from ..checks import is_force_task
+    from ..evaluate import evaluate
 
     config = yaml.safe_load((folder / "config.yml").read_text(encoding="utf-8"))
     env_id = config["env_id"]
@@ -1121,7 +1121,7 @@ def reproduce(
     settings = Settings(quick=bool(quick), seed=seed, argv=tuple(argv))
     entries = _run_parts(names, folder, settings, jobs, progress)
 
-    from .claims import differences, judge_claims
+    from ..claims import differences, judge_claims
 
     results = {n: e["results"] for n, e in entries.items() if e["ok"]}
     claims = judge_claims(results, entries)

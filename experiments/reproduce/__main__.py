@@ -1,0 +1,8 @@
+"""``python -m softrigid.experiments.reproduce``: the command on its own."""
+
+import sys
+
+from . import main
+
+if __name__ == "__main__":
+    sys.exit(main())
