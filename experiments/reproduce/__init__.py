@@ -40,7 +40,6 @@ part ran. The claims and their tolerances are :mod:`softrigid.experiments.claims
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import contextlib
 import importlib.util
@@ -69,7 +68,6 @@ from ..checks import (
     atomic_write_text,
     check_number,
     check_output_dir,
-    number_type,
 )
 from ..run_record import json_safe, package_versions, write_run_record
 
@@ -78,8 +76,6 @@ __all__ = [
     "PART_FUNCTIONS",
     "Settings",
     "reproduce",
-    "add_parser",
-    "run",
     "finger_settings",
     "flipper_settings",
     "identification_settings",
@@ -88,7 +84,6 @@ __all__ = [
     "stability_settings",
     "hil_settings",
     "NoKauFeedforward",
-    "main",
 ]
 
 PARTS = ("finger", "flipper", "identification", "force", "disturbance", "stability", "hil", "rl")
@@ -1268,105 +1263,3 @@ def _beyond(summary: dict[str, Any]) -> list[str]:
             ]
             lines.append(f"| {name} | {agent['env_id']} | {policy} | " + " | ".join(cells) + " |")
     return [*lines, ""]
-
-
-# ----------------------------------------------------------------------------------- command line
-def add_parser(subparsers: Any, **kwargs: Any) -> argparse.ArgumentParser:
-    """Add the ``reproduce`` subcommand to ``subparsers`` (``parser.add_subparsers()``); ``kwargs``
-    go to its ``add_parser`` (e.g. ``formatter_class``). It runs :func:`run`."""
-    p = subparsers.add_parser(
-        "reproduce",
-        help="the paper's results on the simulated robots, and where we differ (summary.md)",
-        description="Run the paper's experiments (Figs. 3-7, the identification table, Theorem 2) "
-        "on the simulated robots, a hardware-in-the-loop run on the emulator and the committed RL "
-        "agents; write each part's plots and numbers, and summary.md / summary.json: every claim "
-        "of the paper against ours with its tolerance, and where we differ. Parts: "
-        + ", ".join(PARTS)
-        + ".",
-        **kwargs,
-    )
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output folder, new or empty (default: runs/reproduce, numbered -2, -3, ... when taken)",
-    )
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="fewer samples and shorter runs, the same claims (default: off, the full run)",
-    )
-    p.add_argument(
-        "--only",
-        default=None,
-        metavar="NAME[,NAME...]",
-        help=f"run only these parts, of {', '.join(PARTS)} (default: all)",
-    )
-    p.add_argument(
-        "--jobs",
-        type=number_type(1, integer=True),
-        default=1,
-        help="parts run in this many processes (default: 1)",
-    )
-    p.add_argument(
-        "--seed",
-        type=number_type(0, integer=True),
-        default=0,
-        help="base seed of every episode, trial order, noise and sample (default: 0)",
-    )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files, replacing those of the same names "
-        "(default: off; without it such a folder is refused)",
-    )
-    p.set_defaults(func=run)
-    return p
-
-
-def run(args: argparse.Namespace) -> int:
-    """The ``reproduce`` command: 0 when every part ran, 1 when one failed (reported in the
-    summary); a refusal of the options is a :class:`~.checks.UsageError` (the CLI's status 2)."""
-    argv = ["softrigid", *getattr(args, "_argv", ["reproduce", *sys.argv[2:]])]
-    summary = reproduce(
-        args.out,
-        quick=args.quick,
-        only=args.only,
-        jobs=args.jobs,
-        seed=args.seed,
-        force=args.force,
-        argv=argv,
-    )
-    claims = summary["claims"]
-    width = max((len(c["id"]) for c in claims), default=10)
-    for c in claims:
-        mark = "agrees  " if c["agrees"] else "DIFFERS "
-        print(f"{mark} {c['id']:{width}s}  {_ours(c['ours'])}")
-    failed = {n: e["error"] for n, e in summary["parts"].items() if not e["ok"]}
-    for name, error in failed.items():
-        print(f"softrigid reproduce: part {name} failed: {error}", file=sys.stderr)
-    agree = sum(c["agrees"] for c in claims)
-    print(
-        f"\n{agree} of {len(claims)} claims agree; {len(summary['parts']) - len(failed)} of "
-        f"{len(summary['parts'])} parts ran in {summary['wall_time_s']:.1f} s; wrote "
-        f"{summary['out']}/summary.md, summary.json and each part's folder"
-    )
-    return 0 if not failed else 1
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m softrigid.experiments.reproduce [options]``: the command without the rest of
-    the ``softrigid`` command line (same options, same exit status; a refusal is status 2)."""
-    parser = argparse.ArgumentParser(prog="softrigid")
-    add_parser(parser.add_subparsers(dest="command"))
-    given = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(["reproduce", *given])
-    args._argv = ["reproduce", *given]
-    try:
-        return run(args)
-    except UsageError as err:
-        print(f"softrigid reproduce: error: {err}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

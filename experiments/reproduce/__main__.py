@@ -1,8 +1,6 @@
-"""``python -m softrigid.experiments.reproduce``: the command on its own."""
+"""``python -m softrigid.experiments.reproduce``: ``softrigid reproduce``, with the same options and exit statuses."""
 
-import sys
-
-from . import main
+from softrigid.experiments.cli import run_module
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_module("reproduce")

@@ -53,7 +53,6 @@ Ray is imported only here, and only when a sweep runs: everything else works wit
 
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import io
@@ -63,7 +62,6 @@ import math
 import os
 import pathlib
 import shutil
-import sys
 import tempfile
 import time
 import warnings
@@ -74,7 +72,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..checks import UsageError, atomic_write_text, check_number, check_output_dir, number_type
+from ..checks import UsageError, atomic_write_text, check_number, check_output_dir
 from ..run_record import json_safe, write_run_record
 
 __all__ = [
@@ -87,8 +85,6 @@ __all__ = [
     "run_sweep",
     "read_results",
     "plot_sweep",
-    "add_parser",
-    "run",
 ]
 
 SWEEP_KEYS = ("name", "description", "job", "axes", "metrics", "retries", "seed", "plots")
@@ -1181,89 +1177,3 @@ def run_sweep(
         if status == "interrupted":
             say(f"sweep {sweep['name']}: interrupted; continue with --resume {out_dir}")
     return out_dir
-
-
-# --------------------------------------------------------------------------------- the command
-def add_parser(subparsers: Any, **kwargs: Any) -> argparse.ArgumentParser:
-    """Add the ``sweep`` subcommand to ``subparsers``; ``kwargs`` go to its ``add_parser``. It
-    runs :func:`run`."""
-    p = subparsers.add_parser(
-        "sweep",
-        help="a grid of evaluation or training trials on Ray (results.csv, plots)",
-        description="Run every point of a sweep file's axes as one trial (an evaluate or train "
-        "job) on Ray: a local instance on this machine's cores, or a cluster with --address. "
-        "Writes results.csv, sweep.yml, plots and one run folder a trial; see docs/sweeps.md.",
-        **kwargs,
-    )
-    p.add_argument("sweep_file", nargs="?", default=None, help="the sweep file (YAML)")
-    p.add_argument(
-        "--address",
-        default=None,
-        help="a Ray cluster to run on: auto, or HOST:PORT of its head (default: a local Ray "
-        "instance started here)",
-    )
-    p.add_argument(
-        "--out",
-        default=None,
-        help="output folder, new or empty (default: runs/sweep-<name>, numbered when taken)",
-    )
-    p.add_argument(
-        "--resume",
-        default=None,
-        metavar="DIR",
-        help="continue the sweep in DIR: run only the trials not finished there (default: off)",
-    )
-    p.add_argument(
-        "--num-cpus",
-        type=number_type(1, integer=True),
-        default=None,
-        help="CPUs of the local Ray instance (default: all of this machine's)",
-    )
-    p.add_argument("--force", action="store_true", help="write into a folder that holds files")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.set_defaults(func=run)
-    return p
-
-
-def run(args: argparse.Namespace) -> int:
-    """The ``sweep`` command (:func:`add_parser`)."""
-    argv = ["softrigid", *getattr(args, "_argv", ["sweep", *sys.argv[1:]])]
-    if args.sweep_file is None and args.resume is None:
-        raise UsageError("give a sweep file, or --resume DIR")
-    folder = run_sweep(
-        args.sweep_file,
-        out=args.out,
-        resume=args.resume,
-        address=args.address,
-        num_cpus=args.num_cpus,
-        force=args.force,
-        argv=argv,
-        quiet=args.quiet,
-    )
-    done = read_results(folder)
-    failed = sum(1 for r in done.values() if r["status"] == "failed")
-    if not args.quiet:
-        print(f"sweep: {len(done)} trials, {failed} failed: {folder / 'results.csv'}")
-    return 1 if failed else 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m softrigid.experiments.sweep ...``: the command without the rest of the CLI."""
-    parser = argparse.ArgumentParser(prog="softrigid")
-    sub = parser.add_subparsers(dest="command")
-    add_parser(sub)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(["sweep", *argv])
-    args._argv = ["sweep", *argv]
-    try:
-        return run(args)
-    except KeyboardInterrupt:
-        print("softrigid sweep: interrupted", file=sys.stderr)
-        return 130
-    except (UsageError, ValueError, OSError) as err:
-        print(f"softrigid sweep: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -49,7 +49,6 @@ Use it as a context manager (``with Emulator() as emu: emu.port``), ``softrigid 
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import select
@@ -101,9 +100,6 @@ __all__ = [
     "Faults",
     "parse_ids",
     "id_or_none",
-    "add_arguments",
-    "run",
-    "main",
 ]
 
 #: s, the emulated servo's control period. ROBOTIS does not publish it; the e-Manual says the gain
@@ -1370,96 +1366,7 @@ def parse_ids(text: Sequence[int] | str) -> list[int]:
 
 def id_or_none(text: str) -> int | None:
     """``"2"`` -> 2, ``"none"`` -> None (a bus without the encoder board); ``ValueError`` else."""
-    return _id_or_none(text)
-
-
-def _id_or_none(text: str) -> int | None:
     if text.lower() in ("none", "-", ""):
         return None
     (value,) = parse_ids(text)
     return value
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``softrigid emulate`` (and of ``python -m softrigid.hardware.emulator``)."""
-
-    def ids(text: str) -> list[int]:
-        try:
-            return parse_ids(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
-
-    def encoder(text: str) -> int | None:
-        try:
-            return _id_or_none(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
-
-    parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    parser.add_argument("--lockstep-dt", type=float, default=0.005, help="s of physics per cycle")
-    parser.add_argument("--baudrate", type=int, default=1_000_000, help="bit/s of the bus")
-    parser.add_argument("--coupling", default="linear", help="the emulated silicone's coupling")
-    parser.add_argument(
-        "--motor-ids", type=ids, default=None, help="the servos' ids, e.g. 1,3 (default 1)"
-    )
-    parser.add_argument("--motor-id", type=int, default=None, help="one servo's id (default 1)")
-    parser.add_argument(
-        "--encoder-id", type=encoder, default=2, help="the encoder board's id, or none (default 2)"
-    )
-    parser.add_argument("--calibration", default=None, help="a calibration TOML file")
-    parser.add_argument(
-        "--no-encoder-velocity", action="store_true", help="the encoder board reports velocity 0"
-    )
-    parser.add_argument("--delay", type=float, default=0.0, help="s before every reply (a fault)")
-    parser.add_argument("--drop", type=int, default=0, help="drop this many replies first")
-
-
-def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> int:
-    """Serve an emulator made from parsed :func:`add_arguments` options until Ctrl-C."""
-    say = out or (lambda line: print(line, flush=True))
-    motor_ids = getattr(args, "motor_ids", None)
-    emu = Emulator(
-        coupling=args.coupling,
-        motor_ids=motor_ids,
-        motor_id=None if motor_ids else getattr(args, "motor_id", None),  # --motor-ids wins
-        encoder_id=getattr(args, "encoder_id", 2),
-        baudrate=args.baudrate,
-        mode=args.mode,
-        lockstep_dt=args.lockstep_dt,
-        calibration=getattr(args, "calibration", None),
-        encoder_velocity=not args.no_encoder_velocity,
-    )
-    emu.set_delay(args.delay)
-    emu.drop_next(args.drop)
-    from softrigid.envs import warm_up
-
-    warm_up()  # compile the physics now (a cold cache takes seconds), not on the first packet
-    port = emu.open()
-    say(f"device ready at {port}")
-    motors = ",".join(str(m.id) for m in emu.motors)
-    board = "no encoder board" if emu.encoder is None else f"encoder board ID {emu.encoder.id}"
-    say(f"  XM430-W350 ID {motors}, {board}, {args.baudrate} baud, {args.mode}; Ctrl-C stops")
-    try:
-        emu.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emu.stop()
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m softrigid.hardware.emulator [options]``: :func:`run` from the command line."""
-    parser = argparse.ArgumentParser(
-        prog="python -m softrigid.hardware.emulator", description=__doc__.split("\n\n")[0]
-    )
-    add_arguments(parser)
-    try:
-        return run(parser.parse_args(argv))
-    except ValueError as err:
-        parser.error(str(err))
-        return 2
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

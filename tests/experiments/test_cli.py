@@ -195,7 +195,8 @@ def test_certify_refuses_an_existing_report_and_replaces_it_with_force(tmp_path)
     refused = subprocess.run(argv, capture_output=True, text=True)
     assert refused.returncode == 2 and "r.json already exists" in refused.stderr
     assert "gamma_1" not in refused.stdout and report.read_text() == "{}"
-    subprocess.run([*argv, "--force"], capture_output=True, text=True, check=True)
+    forced = subprocess.run([*argv, "--force"], capture_output=True, text=True)
+    assert forced.returncode == 1, forced.stderr  # written; the default gains fail the check
     assert json.loads(report.read_text())["samples"] >= 50  # the report replaced the old one
     assert (tmp_path / "r.run.yml").is_file()
 
@@ -332,8 +333,8 @@ def test_certify_prints_bounds_and_verdict(tmp_path):
         ],
         capture_output=True,
         text=True,
-        check=True,
     )
+    assert out.returncode == 1, out.stderr  # a check that ran and failed
     assert "gamma_1 > (eq. gamma)" in out.stdout
     assert "NOT SATISFIED" in out.stdout and "sufficient, not necessary" in out.stdout
     assert (tmp_path / "r.json").exists()
@@ -363,7 +364,7 @@ def test_certify_records_default_gains_and_env_kwargs(tmp_path):
     out = tmp_path / "cert" / "finger.json"
     argv = ["certify", "softrigid/Finger-v0", "--kd", "0.7", "--samples", "200"]
     argv += ["--env-kwargs", "coupling=distance", "--out", str(out)]
-    assert main(argv) == 0
+    assert main(argv) == 1  # NOT SATISFIED: a failed check, the report still written
     record = read_run_record(tmp_path / "cert" / "finger.run.yml")
     assert record["argv"] == ["softrigid", *argv]
     assert record["gains"] == {"K_P": 1.0, "K_D": 0.7}

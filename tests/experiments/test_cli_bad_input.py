@@ -26,7 +26,8 @@ from softrigid.experiments.checks import (
     check_policy_for_env,
     next_free_dir,
 )
-from softrigid.experiments.cli import main, parse_env_kwargs
+from softrigid.experiments.cli import main
+from softrigid.experiments.commands.common import parse_env_kwargs
 
 HW = "softrigid/TestbedHardware-v0"
 LOG_HEADER = "t,q1,q2,dq1,dq2,tau,held,trial\n"

@@ -1,0 +1,46 @@
+"""``softrigid calibrate``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..checks import check_output_file, number_type
+from .common import add_force
+
+HELP = "walk through the testbed's calibration and write the TOML file"
+DESCRIPTION = None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid calibrate``."""
+    parser.add_argument("--port", required=True, help="e.g. /dev/ttyUSB0 (required, no default)")
+    parser.add_argument(
+        "--out", default="calibration.toml", help="the calibration file, a .toml name"
+    )
+    add_force(parser, "replace an existing --out")
+    parser.add_argument(
+        "--baudrate", type=number_type(1, integer=True), default=1_000_000, help="bit/s of the bus"
+    )
+    parser.add_argument(
+        "--motor-id", type=number_type(0, 252, integer=True), default=1, help="the XM430's bus ID"
+    )
+    parser.add_argument(
+        "--encoder-id",
+        type=number_type(0, 252, integer=True),
+        default=2,
+        help="the encoder board's bus ID",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from softrigid.hardware.calibration_procedure import calibrate
+
+    out = check_output_file(args.out, force=args.force, suffixes=(".toml",), record=False)
+    calibrate(
+        args.port,
+        out=out,
+        baudrate=args.baudrate,
+        motor_id=args.motor_id,
+        encoder_id=args.encoder_id,
+    )
+    return 0

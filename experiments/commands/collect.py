@@ -1,0 +1,88 @@
+"""``softrigid collect``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..checks import number_type
+from .common import add_env_kwargs, add_force, argv_of, parse_env_kwargs
+
+HELP = "run the paper's model-validation protocol and write a trial log"
+DESCRIPTION = (
+    "Set points across the angle range with link 2 free or held (clamp in "
+    "simulation, a hand on hardware), each held until static; every sample logged. Serves "
+    "softrigid/Testbed-v0 and softrigid/TestbedHardware-v0. The log is written to a "
+    "temporary file beside --out and renamed when every trial has run."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid collect``."""
+    parser.add_argument(
+        "env_id", metavar="ENV_ID", help="softrigid/Testbed-v0 or softrigid/TestbedHardware-v0"
+    )
+    parser.add_argument(
+        "--trials",
+        type=number_type(2, integer=True),
+        default=90,
+        help="trials, half with link 2 free and half held",
+    )
+    parser.add_argument(
+        "--out",
+        default="trials.csv",
+        help="the trial log, a .csv name; its run record goes beside it (trials.run.yml)",
+    )
+    add_force(parser, "replace an existing --out and its run record")
+    add_env_kwargs(parser)
+    parser.add_argument(
+        "--range",
+        type=number_type(),
+        nargs=2,
+        default=(-1.2, 1.2),
+        metavar=("LOW", "HIGH"),
+        help="set points, rad, LOW < HIGH",
+    )
+    parser.add_argument(
+        "--held-angle",
+        type=number_type(),
+        default=0.0,
+        help="where link 2 is held (simulation), rad",
+    )
+    parser.add_argument(
+        "--noise-q",
+        type=number_type(0),
+        default=0.0,
+        help="measurement noise on q1, q2 (simulation), rad",
+    )
+    parser.add_argument(
+        "--noise-tau",
+        type=number_type(0),
+        default=0.0,
+        help="measurement noise on tau (simulation), N m",
+    )
+    parser.add_argument(
+        "--seed",
+        type=number_type(0, integer=True),
+        default=0,
+        help="trial order and noise; trial i is reset with S + i",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..collect import collect
+
+    report = collect(
+        args.env_id,
+        trials=args.trials,
+        out=args.out,
+        force=args.force,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        angle_range=tuple(args.range),
+        held_angle=args.held_angle,
+        noise_q=args.noise_q,
+        noise_tau=args.noise_tau,
+        seed=args.seed,
+        argv=argv_of(args),
+    )
+    print(report.summary())
+    return 0

@@ -1,0 +1,124 @@
+"""``softrigid emulate``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+from ..checks import number_type
+
+
+def _bus_ids(text: str) -> list[int]:
+    from softrigid.hardware.emulator import parse_ids
+
+    try:
+        return parse_ids(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _encoder_id(text: str) -> int | None:
+    from softrigid.hardware.emulator import id_or_none
+
+    try:
+        return id_or_none(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+HELP = "serve an emulated XM430-W350 and encoder board on a pty (prints the device path)"
+DESCRIPTION = (
+    "A software testbed on a pseudo-terminal: Protocol 2.0, the two devices' control "
+    "tables and the testbed's physics. Connect to the printed path as to /dev/ttyUSB0."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid emulate``."""
+    parser.add_argument(
+        "--mode",
+        choices=["lockstep", "realtime"],
+        default="lockstep",
+        help="physics advanced per goal write, or with the wall clock",
+    )
+    parser.add_argument(
+        "--lockstep-dt",
+        type=number_type(0, low_open=True),
+        default=0.005,
+        help="s of physics per goal write (lockstep)",
+    )
+    parser.add_argument(
+        "--baudrate", type=number_type(1, integer=True), default=1_000_000, help="bit/s of the bus"
+    )
+    parser.add_argument(
+        "--coupling", default="linear", help="the emulated silicone's coupling model"
+    )
+    parser.add_argument(
+        "--motor-id", type=number_type(0, 252, integer=True), default=1, help="the XM430's bus ID"
+    )
+    parser.add_argument(
+        "--motor-ids",
+        type=_bus_ids,
+        default=None,
+        help="several servos' bus IDs, e.g. 1,3 (overrides --motor-id; default: --motor-id)",
+    )
+    parser.add_argument(
+        "--encoder-id",
+        type=_encoder_id,
+        default=2,
+        help="the encoder board's bus ID, or none for a bus without one",
+    )
+    parser.add_argument(
+        "--calibration",
+        default=None,
+        help="a calibration TOML file the emulator reports its physics through (default: the "
+        "datasheet defaults)",
+    )
+    parser.add_argument(
+        "--no-encoder-velocity", action="store_true", help="the encoder board reports velocity 0"
+    )
+    parser.add_argument(
+        "--delay", type=number_type(0), default=0.0, help="s before every reply (a fault)"
+    )
+    parser.add_argument(
+        "--drop",
+        type=number_type(0, integer=True),
+        default=0,
+        help="drop this many replies first (a fault)",
+    )
+
+
+def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> int:
+    """Serve an emulator made from parsed :func:`add_arguments` options until Ctrl-C."""
+    from softrigid.envs import warm_up
+    from softrigid.hardware.emulator import Emulator
+
+    say = out or (lambda line: print(line, flush=True))
+    motor_ids = args.motor_ids
+    emu = Emulator(
+        coupling=args.coupling,
+        motor_ids=motor_ids,
+        motor_id=None if motor_ids else args.motor_id,  # --motor-ids wins
+        encoder_id=args.encoder_id,
+        baudrate=args.baudrate,
+        mode=args.mode,
+        lockstep_dt=args.lockstep_dt,
+        calibration=args.calibration,
+        encoder_velocity=not args.no_encoder_velocity,
+    )
+    emu.set_delay(args.delay)
+    emu.drop_next(args.drop)
+
+    warm_up()  # compile the physics now (a cold cache takes seconds), not on the first packet
+    port = emu.open()
+    say(f"device ready at {port}")
+    motors = ",".join(str(m.id) for m in emu.motors)
+    board = "no encoder board" if emu.encoder is None else f"encoder board ID {emu.encoder.id}"
+    say(f"  XM430-W350 ID {motors}, {board}, {args.baudrate} baud, {args.mode}; Ctrl-C stops")
+    try:
+        emu.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+    return 0

@@ -1,0 +1,103 @@
+"""``softrigid evaluate``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+
+from ..checks import number_type
+from ..evaluate import POLICY_SPECS
+from .common import add_env_kwargs, add_force, argv_of, default_out, gain, out_dir, parse_env_kwargs
+
+HELP = "run policies on an env; print a metrics table, write metrics.json and plots"
+DESCRIPTION = (
+    "Run each --policy on the same episodes of ENV_ID (episode i: seed S + i) and "
+    "report steady-state error, settling time, overshoot, tracking error, effort, torque and "
+    "return (force errors for the force task)."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid evaluate``."""
+    parser.add_argument("env_id", metavar="ENV_ID", help="an id of `softrigid list`")
+    parser.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        metavar="SPEC",
+        help=f"one of {', '.join(POLICY_SPECS)}, or sb3:PATH / sb3:ALGO:PATH (a `softrigid "
+        "train` run folder or an SB3 .zip; loading runs pickle: only files you trust); repeat "
+        "to compare (force-pid: the force task, TestbedForce-v0 or TestbedHardware-v0 with "
+        "task=force; pd:*: the others). Required, no default",
+    )
+    parser.add_argument(
+        "--episodes", type=number_type(1, integer=True), default=1, help="episodes per policy"
+    )
+    parser.add_argument(
+        "--seed",
+        type=number_type(0, integer=True),
+        default=0,
+        help="episode i is reset with seed S + i",
+    )
+    add_env_kwargs(parser)
+    parser.add_argument(
+        "--kp",
+        type=gain,
+        help="K_P, a number or a comma-separated diagonal (default: the env's, config/gains.yml)",
+    )
+    parser.add_argument("--kd", type=gain, help="K_D (default: the env's, config/gains.yml)")
+    parser.add_argument(
+        "--ki",
+        type=number_type(0),
+        help="K_I of force-pid (default: TestbedForce-v0's, config/gains.yml)",
+    )
+    parser.add_argument(
+        "--out",
+        help="output folder, new or empty (default: runs/evaluate-ENV, numbered -2, -3, ... when "
+        "taken)",
+    )
+    add_force(
+        parser, "write into an --out folder that holds files, replacing those of the same names"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..evaluate import check_evaluation, evaluate, format_table, write_evaluation
+
+    started = datetime.now(timezone.utc)
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    gains = {"K_P": args.kp, "K_D": args.kd, "K_I": args.ki}
+    check_evaluation(
+        args.env_id,
+        args.policy,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        gains=gains,
+    )
+    out = out_dir(args, default_out("evaluate", args.env_id.split("/")[-1]))
+    results, trajectories = evaluate(
+        args.env_id,
+        args.policy,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        gains=gains,
+    )
+    print(format_table(results), flush=True)  # printed before anything is written
+    write_evaluation(
+        out,
+        args.env_id,
+        args.policy,
+        results,
+        trajectories,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        gains=gains,
+        force=args.force,
+        argv=argv_of(args),
+        started=started,
+    )
+    print(f"\nwrote {out / 'metrics.json'}, the plots and the run record run.yml in {out}/")
+    return 0

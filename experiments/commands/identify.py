@@ -1,0 +1,102 @@
+"""``softrigid identify``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import warnings
+
+from ..checks import number_type
+from .common import add_force, argv_of, default_out, out_dir
+
+HELP = "fit the coupling models to a trial log by least squares (table, JSON, plot)"
+DESCRIPTION = (
+    "OLS of the static torque balance of link 1, tau = k_d1 q1 + k phi'(q1 - q2), for "
+    "every coupling model; k, its standard error, coupling_stiffness, R^2, cross-validated R^2. "
+    "Data that cannot determine a fit (one trial, link 2 never held, or held at one angle in "
+    "every trial) is refused, and nothing is written."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid identify``."""
+    parser.add_argument("trials", metavar="TRIALS_CSV", help="a trial log (softrigid collect)")
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        default=None,
+        help="coupling models to fit (default: linear distance rejection neo_hookean)",
+    )
+    parser.add_argument(
+        "--joint-stiffness",
+        type=number_type(0),
+        default=None,
+        help="fix k_d1 (N m/rad, >= 0) instead of fitting it (default: fitted)",
+    )
+    parser.add_argument(
+        "--static-velocity",
+        type=number_type(0, low_open=True),
+        default=0.01,
+        help="rad/s below which a sample is static",
+    )
+    parser.add_argument(
+        "--link-lengths",
+        type=number_type(0, low_open=True),
+        nargs=2,
+        default=(0.08, 0.08),
+        metavar=("L1", "L2"),
+        help="m, for the geometric models",
+    )
+    parser.add_argument(
+        "--folds",
+        type=number_type(2, integer=True),
+        default=5,
+        help="cross-validation folds (by trial), >= 2",
+    )
+    parser.add_argument(
+        "--delta-max",
+        type=number_type(0, low_open=True),
+        default=None,
+        help="fit only |q1 - q2| <= this, rad (default: every static sample)",
+    )
+    parser.add_argument(
+        "--out",
+        help="output folder, new or empty (default: runs/identify-<name>, numbered -2, -3, ... "
+        "when taken)",
+    )
+    add_force(
+        parser, "write into an --out folder that holds files, replacing those of the same names"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..identify import IdentificationWarning, format_fits, identify
+
+    out = out_dir(args, default_out("identify", pathlib.Path(args.trials).stem))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentificationWarning)  # printed below, one line each
+        fits, summary = identify(
+            args.trials,
+            args.models,
+            joint_stiffness=args.joint_stiffness,
+            static_velocity=args.static_velocity,
+            link_lengths=tuple(args.link_lengths),
+            folds=args.folds,
+            delta_max=args.delta_max,
+            out=out,
+            force=args.force,
+            argv=argv_of(args),
+        )
+    print(format_fits(fits, summary))
+    for text in [*summary["warnings"], *(w for f in fits.values() for w in f.warnings)]:
+        print(f"softrigid identify: warning: {text}", file=sys.stderr)
+    written = [f for f in fits.values() if not f.problems]
+    best = max(written, key=lambda f: f.r2)
+    print(
+        f"\nwrote {out / 'identify.json'}, {out / 'identify.png'}, fitted-<model>.toml parameter files and the run record run.yml;"
+    )
+    print(
+        f'use one with gym.make("softrigid/Testbed-v0", coupling="{best.model}", model="{out / f"fitted-{best.model}.toml"}")'
+    )
+    return 0

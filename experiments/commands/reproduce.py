@@ -1,0 +1,88 @@
+"""``softrigid reproduce``: the command's options and its run (the work: :mod:`..reproduce`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..checks import number_type
+from ..reproduce import PARTS, _ours, reproduce
+from .common import argv_of
+
+HELP = "the paper's results on the simulated robots, and where we differ (summary.md)"
+DESCRIPTION = (
+    "Run the paper's experiments (Figs. 3-7, the identification table, Theorem 2) "
+    "on the simulated robots, a hardware-in-the-loop run on the emulator and the committed RL "
+    "agents; write each part's plots and numbers, and summary.md / summary.json: every claim "
+    "of the paper against ours with its tolerance, and where we differ. Parts: "
+    + ", ".join(PARTS)
+    + "."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid reproduce``."""
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="output folder, new or empty (default: runs/reproduce, numbered -2, -3, ... when taken)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer samples and shorter runs, the same claims (default: off, the full run)",
+    )
+    parser.add_argument(
+        "--only",
+        default=None,
+        metavar="NAME[,NAME...]",
+        help=f"run only these parts, of {', '.join(PARTS)} (default: all)",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=number_type(1, integer=True),
+        default=1,
+        help="parts run in this many processes (default: 1)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=number_type(0, integer=True),
+        default=0,
+        help="base seed of every episode, trial order, noise and sample (default: 0)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that holds files, replacing those of the same names "
+        "(default: off; without it such a folder is refused)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``reproduce`` command: 0 when every part ran, 1 when one failed (reported in the
+    summary); a refusal of the options is a :class:`~.checks.UsageError` (the CLI's status 2)."""
+    argv = argv_of(args)
+    summary = reproduce(
+        args.out,
+        quick=args.quick,
+        only=args.only,
+        jobs=args.jobs,
+        seed=args.seed,
+        force=args.force,
+        argv=argv,
+    )
+    claims = summary["claims"]
+    width = max((len(c["id"]) for c in claims), default=10)
+    for c in claims:
+        mark = "agrees  " if c["agrees"] else "DIFFERS "
+        print(f"{mark} {c['id']:{width}s}  {_ours(c['ours'])}")
+    failed = {n: e["error"] for n, e in summary["parts"].items() if not e["ok"]}
+    for name, error in failed.items():
+        print(f"softrigid reproduce: part {name} failed: {error}", file=sys.stderr)
+    agree = sum(c["agrees"] for c in claims)
+    print(
+        f"\n{agree} of {len(claims)} claims agree; {len(summary['parts']) - len(failed)} of "
+        f"{len(summary['parts'])} parts ran in {summary['wall_time_s']:.1f} s; wrote "
+        f"{summary['out']}/summary.md, summary.json and each part's folder"
+    )
+    return 0 if not failed else 1

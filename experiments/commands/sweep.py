@@ -1,0 +1,68 @@
+"""``softrigid sweep``: the command's options and its run (the work: :mod:`..sweep`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..checks import UsageError, number_type
+from ..sweep import read_results, run_sweep
+from .common import argv_of
+
+HELP = "a grid of evaluation or training trials on Ray (results.csv, plots)"
+DESCRIPTION = (
+    "Run every point of a sweep file's axes as one trial (an evaluate or train "
+    "job) on Ray: a local instance on this machine's cores, or a cluster with --address. "
+    "Writes results.csv, sweep.yml, plots and one run folder a trial; see docs/sweeps.md."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid sweep``."""
+    parser.add_argument("sweep_file", nargs="?", default=None, help="the sweep file (YAML)")
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="a Ray cluster to run on: auto, or HOST:PORT of its head (default: a local Ray "
+        "instance started here)",
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="output folder, new or empty (default: runs/sweep-<name>, numbered when taken)",
+    )
+    parser.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue the sweep in DIR: run only the trials not finished there (default: off)",
+    )
+    parser.add_argument(
+        "--num-cpus",
+        type=number_type(1, integer=True),
+        default=None,
+        help="CPUs of the local Ray instance (default: all of this machine's)",
+    )
+    parser.add_argument("--force", action="store_true", help="write into a folder that holds files")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``sweep`` command (:func:`add_parser`)."""
+    argv = argv_of(args)
+    if args.sweep_file is None and args.resume is None:
+        raise UsageError("give a sweep file, or --resume DIR")
+    folder = run_sweep(
+        args.sweep_file,
+        out=args.out,
+        resume=args.resume,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        force=args.force,
+        argv=argv,
+        quiet=args.quiet,
+    )
+    done = read_results(folder)
+    failed = sum(1 for r in done.values() if r["status"] == "failed")
+    if not args.quiet:
+        print(f"sweep: {len(done)} trials, {failed} failed: {folder / 'results.csv'}")
+    return 1 if failed else 0

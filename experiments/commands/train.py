@@ -1,0 +1,142 @@
+"""``softrigid train``: the command's options and its run."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+from ..checks import UsageError, check_env_id, number_type
+from .common import add_env_kwargs, add_force, argv_of, default_out, out_dir, parse_env_kwargs
+
+HELP = (
+    "train a stable-baselines3 agent (PPO, SAC, TD3, A2C; TQC, RecurrentPPO with "
+    "sb3-contrib) on an env"
+)
+DESCRIPTION = (
+    "Train ALGO on ENV_ID with rl-baselines3-zoo-format hyperparameters "
+    "(config/ALGO.yml keyed by env id) on the native batched env; the run folder holds the "
+    "model, its config, logs, evaluations and training.png. See docs/rl.md."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``softrigid train``."""
+    parser.add_argument("env_id", metavar="ENV_ID", nargs="?", default="softrigid/Finger-v0",
+                   help="an id of `softrigid list`")  # fmt: skip
+    parser.add_argument("--algo", default="ppo", help="ppo, sac, td3, a2c, ddpg, tqc, recurrentppo")
+    parser.add_argument(
+        "--timesteps",
+        type=number_type(1, integer=True),
+        help="training steps (default: the file's n_timesteps)",
+    )
+    parser.add_argument(
+        "--n-envs",
+        type=number_type(1, integer=True),
+        help="copies stepped together (default: the file's n_envs)",
+    )
+    parser.add_argument(
+        "--seed", type=number_type(0, integer=True), default=0, help="the run's seed"
+    )
+    parser.add_argument(
+        "--hyperparams",
+        metavar="FILE",
+        help="a zoo-format YAML file keyed by env id (default: the shipped config/ALGO.yml)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one hyperparameter, the value read as YAML (e.g. learning_rate=lin_1e-3); "
+        "repeatable (default: none)",
+    )
+    add_env_kwargs(parser)
+    parser.add_argument(
+        "--residual",
+        metavar="SPEC",
+        help="learn a residual on top of this controller's torque, e.g. pd:none (default: none)",
+    )
+    parser.add_argument(
+        "--randomize",
+        nargs="*",
+        metavar="NAME=RANGE",
+        help="domain randomization per episode: coupling_stiffness=LOW:HIGH (N m/rad), "
+        "link_mass=LOW:HIGH (factors), coupling=linear,neo_hookean, seed=N (default: none)",
+    )
+    parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda or auto")
+    parser.add_argument(
+        "--out",
+        help="run folder, new or empty (default: runs/train-ENV-ALGO, numbered when taken)",
+    )
+    parser.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="continue the run in DIR from its last checkpoint with its own config (default: "
+        "a new run)",
+    )
+    parser.add_argument(
+        "--eval-freq",
+        type=number_type(1, integer=True),
+        help="steps between evaluations (default: a tenth of the run)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=number_type(1, integer=True),
+        default=5,
+        help="deterministic evaluation episodes on the fixed seeds 10000, 10001, ...",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(parser, "write into an --out folder that holds files")
+
+
+def run(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
+        raise UsageError("train needs stable-baselines3 and torch: pip install 'softrigid[rl]'")
+    from softrigid.controllers.sb3_agent import algorithm_class
+
+    from ..rl_wrappers import parse_randomize
+    from ..train import parse_set, train
+
+    if args.resume:
+        folder = pathlib.Path(args.resume)
+        if not (folder / "config.yml").is_file():
+            raise UsageError(f"--resume {folder}: not a softrigid train run folder (no config.yml)")
+        out = folder
+        env_id = args.env_id
+    else:
+        env_id = args.env_id
+        check_env_id(env_id, command="train")
+        algorithm_class(args.algo)  # an unknown name, or sb3-contrib missing: say so now
+        overrides = parse_set(args.set or [])
+        randomize = parse_randomize(args.randomize or [])
+        if args.residual is not None and not (
+            args.residual.startswith("pd:") or args.residual in ("zero", "force-pid")
+        ):
+            raise UsageError(
+                f"--residual {args.residual!r}: expected a controller spec (pd:none, "
+                "pd:feedforward, pd:feedback, force-pid)"
+            )
+        out = out_dir(args, default_out("train", f"{env_id.split('/')[-1]}-{args.algo}"))
+    train(
+        env_id,
+        args.algo,
+        out=out,
+        seed=args.seed,
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        hyperparams=args.hyperparams,
+        overrides=None if args.resume else overrides,
+        env_kwargs=None if args.resume else parse_env_kwargs(args.env_kwargs),
+        residual=None if args.resume else args.residual,
+        randomize=None if args.resume else randomize,
+        device=args.device,
+        resume=bool(args.resume),
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        progress=not args.no_progress,
+        argv=argv_of(args),
+    )
+    print(f"wrote the run to {out}/ (model.zip, config.yml, evaluations.csv, training.png)")
+    print(f"evaluate it: softrigid evaluate {env_id} --policy sb3:{out} --policy pd:feedforward")
+    return 0
