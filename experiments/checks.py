@@ -30,13 +30,14 @@ and what is accepted, and the command line turns it into exit status 2 without a
 from __future__ import annotations
 
 import difflib
-import math
-import numbers
 import os
 import pathlib
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
+
+from softrigid.envs.validation import check_number as _check_number
+from softrigid.envs.validation import expected_number, number_problem
 
 __all__ = [
     "UsageError",
@@ -144,47 +145,6 @@ def check_policy_for_env(
 
 
 # ------------------------------------------------------------------------------------- numbers
-def expected_number(
-    low: float | None = None,
-    high: float | None = None,
-    *,
-    low_open: bool = False,
-    integer: bool = False,
-) -> str:
-    """What :func:`check_number` accepts, in words: ``"a number > 0"``, ``"an integer >= 1"``."""
-    bounds = []
-    if low is not None:
-        bounds.append(f"{'>' if low_open else '>='} {low:g}")
-    if high is not None:
-        bounds.append(f"<= {high:g}")
-    return ("an integer" if integer else "a finite number") + (
-        " " + " and ".join(bounds) if bounds else ""
-    )
-
-
-def number_problem(
-    value: Any,
-    low: float | None = None,
-    high: float | None = None,
-    *,
-    low_open: bool = False,
-    integer: bool = False,
-) -> str | None:
-    """None if ``value`` passes :func:`check_number`, else what is wrong with it (no name)."""
-    ok_type = isinstance(value, numbers.Integral if integer else numbers.Real) and not isinstance(
-        value, bool
-    )
-    if not ok_type:
-        return "not an integer" if integer else "not a number"
-    if not integer and not math.isfinite(float(value)):
-        return "not finite"
-    below = low is not None and (value <= low if low_open else value < low)
-    above = high is not None and value > high
-    if below or above:
-        return "out of range"
-    return None
-
-
 def number_type(
     low: float | None = None,
     high: float | None = None,
@@ -221,15 +181,10 @@ def check_number(
     low_open: bool = False,
     integer: bool = False,
 ) -> Any:
-    """``value`` if it is a finite real number (an integer with ``integer``; never a bool) with
-    ``low <= value <= high`` (``low < value`` with ``low_open``); else a :class:`UsageError`
-    ``"{name}={value!r} is not finite; expected a finite number >= 0"``. Returns a float (an int
-    with ``integer``)."""
-    problem = number_problem(value, low, high, low_open=low_open, integer=integer)
-    if problem is not None:
-        expected = expected_number(low, high, low_open=low_open, integer=integer)
-        raise UsageError(f"{name}={value!r} is {problem}; expected {expected}")
-    return int(value) if integer else float(value)
+    """:func:`softrigid.envs.validation.check_number` with the command line's :class:`UsageError`."""
+    return _check_number(
+        name, value, low=low, high=high, low_open=low_open, integer=integer, error=UsageError
+    )
 
 
 # ------------------------------------------------------------------------------------- outputs
