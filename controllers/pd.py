@@ -13,6 +13,10 @@ For the linear coupling ``dU_K/dq_a = K_aa qbar_a + K_au qbar_u`` and this is th
 - ``"none"``: the same law computed with the coupling removed from the controller's model (the
   paper's "identical PD regulator without the coupling compensation"): joint springs and gravity
   are still compensated, the coupling is not.
+- ``"no_kau"``: the other reading of that phrase, eq. (controller) without its ``K_au qbar_u`` term
+  only: ``tau = G_a(q) + dU_K/dq_a(qbar) - K_au qbar_u + K_P (qbar_a - q_a) - K_D q_a'`` at
+  ``qbar_u = q_u,eq(qbar_a)``, ``K_au`` the stiffness Hessian's block at ``qbar`` (for the linear law:
+  ``G_a + K_aa qbar_a + K_P (qbar_a - q_a) - K_D q_a'``, the coupling's ``K_aa`` share kept).
 
 Tracking: the same law with ``qbar_a(t)`` (from the observation, or ``reference(t)``) and
 ``qbar_u(t) = q_u,eq(qbar_a(t))``.
@@ -42,7 +46,7 @@ from .policy import ObservationLayout, Policy
 
 __all__ = ["CollocatedPD", "COMPENSATIONS"]
 
-COMPENSATIONS = ("feedforward", "feedback", "none")
+COMPENSATIONS = ("feedforward", "feedback", "none", "no_kau")
 
 
 class CollocatedPD(Policy):
@@ -158,7 +162,7 @@ class CollocatedPD(Policy):
 
     def q_u_bar(self, qbar_a: NDArray, q: NDArray) -> NDArray:
         """``qbar_u`` (B, n - m) for the chosen compensation."""
-        if self.compensation != "feedforward":
+        if self.compensation not in ("feedforward", "no_kau"):
             return q[:, self._u]
         self._update_targets(qbar_a)
         return self._eq_value
@@ -178,7 +182,7 @@ class CollocatedPD(Policy):
             rows, target = slice(None), qbar_a.copy()
         qbar = np.empty((target.shape[0], self.layout.n))
         qbar[:, self._a] = target
-        if self.compensation == "feedforward":
+        if self.compensation in ("feedforward", "no_kau"):
             guess = self._eq_value[rows] if cached else None
             try:
                 qbar[:, self._u] = unactuated_equilibrium(self.model, target, guess)
@@ -187,6 +191,9 @@ class CollocatedPD(Policy):
         else:  # "none": the coupling-free model's force on q_a does not depend on q_u
             qbar[:, self._u] = np.array(self.model.joint_rest, dtype=np.float64)[self._u]
         target_tau = self.compensation_model.elastic_force(qbar)[:, self._a]
+        if self.compensation == "no_kau":
+            K_au = self.model.stiffness_hessian(qbar)[:, self._a][:, :, self._u]
+            target_tau -= np.einsum("bij,bj->bi", K_au, qbar[:, self._u])
         # Only now, every target solved, the cache changes (an error leaves it as it was).
         if cached:
             self._eq_target[rows] = target

@@ -69,7 +69,15 @@ __all__ = [
     "write_evaluation",
 ]
 
-POLICY_SPECS = ("pd:feedforward", "pd:feedback", "pd:none", "force-pid", "zero", "random")
+POLICY_SPECS = (
+    "pd:feedforward",
+    "pd:feedback",
+    "pd:none",
+    "pd:no_kau",
+    "force-pid",
+    "zero",
+    "random",
+)
 
 GAINS_FILE = "config/gains.yml"  # inside softrigid.experiments, shipped as package data
 _FALLBACK_KEY = "default"

@@ -83,7 +83,6 @@ __all__ = [
     "disturbance_settings",
     "stability_settings",
     "hil_settings",
-    "NoKauFeedforward",
 ]
 
 PARTS = ("finger", "flipper", "identification", "force", "disturbance", "stability", "hil", "rl")
@@ -273,34 +272,6 @@ def _window(t: NDArray, e: NDArray, start: float, stop: float) -> NDArray:
 
 
 # ----------------------------------------------------------------------------------- finger
-class NoKauFeedforward(CollocatedPD):
-    """The other reading of the paper's "identical PD regulator without the coupling
-    compensation": eq. (controller) without its ``K_au qbar_u`` term only,
-    ``tau = G_a(q) + K_aa qbar_a + K_P (qbar_a - q_a) - K_D q_a'`` (the code's ``pd:none`` drops the
-    whole coupling from the controller's model, its ``K_aa`` share too): the feedforward law minus
-    ``K_au qbar_u``, ``K_au`` the stiffness Hessian's block at ``qbar`` (exact for the linear law).
-    Build it with ``NoKauFeedforward.for_env(env, K_P, K_D)``; torques are clipped after the
-    subtraction."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._clip_after, self.clip = self.clip, False
-
-    def _act(self, obs: NDArray) -> NDArray:
-        a, u = list(self.layout.actuated), list(self.layout.unactuated)
-        q, _, _ = self.layout.split(obs)
-        qbar_a = self.target(obs)
-        qbar = q.copy()
-        qbar[:, a] = qbar_a
-        qbar[:, u] = self.q_u_bar(qbar_a, q)
-        K_au = self.model.stiffness_hessian(qbar)[:, a][:, :, u]
-        tau = super()._act(obs) - np.einsum("bij,bj->bi", K_au, qbar[:, u])
-        if self._clip_after:
-            limit = np.array(self.layout.torque_limit)
-            tau = np.clip(tau, -limit, limit)
-        return tau
-
-
 def part_finger(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any]:
     """Fig. 3: trajectories and torques of the compensated regulator and both uncompensated PDs."""
     import gymnasium as gym
@@ -312,7 +283,7 @@ def part_finger(out: pathlib.Path, s: Settings, bar: _Progress) -> dict[str, Any
     bar.update("evaluate")
     env = gym.make(FINGER, **kw["env_kwargs"])
     try:
-        policy = NoKauFeedforward.for_env(env, **kw["gains"])
+        policy = CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
         traj = rollout(env, policy, kw["seed"])
         metrics["pd:no-K_au"] = _metrics(env, traj)
         q_u_eq = float(env.unwrapped.simulation.q_u_eq[0, 0])

@@ -118,7 +118,7 @@ def test_finger_numbers_are_evaluates(quick_run):
     import gymnasium as gym
 
     env = gym.make("softrigid/Finger-v0", **kw["env_kwargs"])
-    policy = rp.NoKauFeedforward.for_env(env, **kw["gains"])
+    policy = rp.CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
     base = rp.CollocatedPD.for_env(env, **kw["gains"], compensation="feedforward")
     obs, info = env.reset(seed=0)
     delta = policy(obs) - base(obs)
