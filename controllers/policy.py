@@ -11,56 +11,13 @@ the SB3 form, so classical and learned policies share one evaluation path.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from softrigid.envs.observation_layout import ObservationLayout
 
 __all__ = ["Policy", "ObservationLayout", "as_gain_matrix"]
-
-
-@dataclass(frozen=True)
-class ObservationLayout:
-    """Where things are in an env's observation ``[q (n), q' (n), goal (g)]``.
-
-    ``actuated``/``unactuated``: joint indices; ``task``: ``"regulate"``, ``"track"`` or
-    ``"force"``; ``dt``: the env's control step (s); ``torque_limit`` (m,) in N m.
-    """
-
-    n: int
-    actuated: tuple[int, ...]
-    unactuated: tuple[int, ...]
-    goal_dim: int
-    task: str
-    dt: float
-    torque_limit: tuple[float, ...]
-
-    @property
-    def m(self) -> int:
-        return len(self.actuated)
-
-    @property
-    def dim(self) -> int:
-        return 2 * self.n + self.goal_dim
-
-    @classmethod
-    def from_env(cls, env: Any) -> ObservationLayout:
-        """The layout of a softrigid env (simulated or hardware; a ``gymnasium.make`` result,
-        an unwrapped env or a vector env)."""
-        base = getattr(env, "unwrapped", env)
-        layout = getattr(base, "observation_layout", None)
-        if not isinstance(layout, dict):
-            raise TypeError(
-                f"{env!r} is not a softrigid env; build the policy from its parts instead "
-                "(a MultibodyModel and an ObservationLayout)"
-            )
-        return cls(**layout)
-
-    def split(self, obs: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """``(q (B, n), q' (B, n), goal (B, g))`` views of a batch of observations."""
-        n = self.n
-        return obs[:, :n], obs[:, n : 2 * n], obs[:, 2 * n :]
 
 
 def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = False) -> NDArray:

@@ -60,7 +60,7 @@ def table(env, policies, episodes, columns):
         rows = []
         for seed in range(episodes):
             traj = rollout(env, policy, seed)
-            rows.append(episode_metrics(traj, layout["actuated"], layout["task"], layout["dt"]))
+            rows.append(episode_metrics(traj, layout.actuated, layout.task, layout.dt))
         cells = []
         for key, _ in columns:
             values = np.array([r[key] for r in rows], dtype=float)

@@ -37,6 +37,7 @@ from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_
 from .finger import FingerEnv, FingerVectorEnv
 from .flipper import FlipperEnv, FlipperVectorEnv
 from .multibody import CouplingElement, MultibodyModel, Wall
+from .observation_layout import ObservationLayout
 from .robot_params import FingerParams, FlipperParams, RobotParams, TestbedParams
 from .testbed import TestbedEnv, TestbedForceEnv, TestbedForceVectorEnv, TestbedVectorEnv
 
@@ -56,6 +57,7 @@ __all__ = [
     "MultibodyModel",
     "CouplingElement",
     "Wall",
+    "ObservationLayout",
     "RobotParams",
     "FingerParams",
     "FlipperParams",

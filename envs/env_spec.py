@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .multibody import MultibodyModel
+from .observation_layout import ObservationLayout
 from .robot_params import RobotParams, params_from
 from .simulation import Simulation
 from .task import Task
@@ -104,18 +105,18 @@ class RobotView:
         return self._sim.dt
 
     @property
-    def observation_layout(self) -> dict[str, Any]:
+    def observation_layout(self) -> ObservationLayout:
         """Where things are in the observation: joints, actuation, goal size, task, step."""
         sim = self._sim
-        return {
-            "n": sim.n,
-            "actuated": tuple(sim.actuated),
-            "unactuated": tuple(sim.unactuated),
-            "goal_dim": sim.task.goal_dim(sim.m),
-            "task": sim.task.kind,
-            "dt": sim.dt,
-            "torque_limit": tuple(float(v) for v in sim.torque_limit),
-        }
+        return ObservationLayout(
+            n=sim.n,
+            actuated=tuple(int(i) for i in sim.actuated),
+            unactuated=tuple(int(i) for i in sim.unactuated),
+            goal_dim=sim.task.goal_dim(sim.m),
+            task=sim.task.kind,
+            dt=float(sim.dt),
+            torque_limit=tuple(float(v) for v in sim.torque_limit),
+        )
 
     def _check_render_mode(self, render_mode: str | None) -> None:
         modes = self.metadata["render_modes"]

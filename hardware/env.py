@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 from softrigid.envs import step_contract
 from softrigid.envs.equilibrium import static_contact_force, unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.observation_layout import ObservationLayout
 from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.step_contract import reward_terms
 from softrigid.envs.testbed import TESTBED_TASKS
@@ -351,16 +352,17 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         return self.period if self.period > 0 else 0.005
 
     @property
-    def observation_layout(self) -> dict[str, Any]:
-        return {
-            "n": 2,
-            "actuated": (0,),
-            "unactuated": (1,),
-            "goal_dim": 1,
-            "task": self.task.kind,
-            "dt": self.dt,
-            "torque_limit": (self.torque_limit,),
-        }
+    def observation_layout(self) -> ObservationLayout:
+        """The same layout as ``Testbed-v0``'s (:class:`~softrigid.envs.ObservationLayout`)."""
+        return ObservationLayout(
+            n=2,
+            actuated=(0,),
+            unactuated=(1,),
+            goal_dim=1,
+            task=self.task.kind,
+            dt=float(self.dt),
+            torque_limit=(float(self.torque_limit),),
+        )
 
     @property
     def log_path(self) -> pathlib.Path | None:

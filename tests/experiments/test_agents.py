@@ -33,7 +33,7 @@ def _mean_metric(env, policy, metric, episodes):
     for seed in range(episodes):
         traj = rollout(env, policy, seed)
         values.append(
-            episode_metrics(traj, layout["actuated"], layout["task"], layout["dt"])[metric]
+            episode_metrics(traj, layout.actuated, layout.task, layout.dt)[metric]
         )
     return float(np.mean(values))
 
