@@ -60,6 +60,7 @@ __all__ = [
     "StabilityReport",
     "NumericalCheck",
     "LyapunovCounterexample",
+    "certify",
     "check_stability",
     "kp_bound",
     "closed_loop_derivative",
@@ -672,3 +673,49 @@ def check_stability(
         counterexample=counterexample,
         numerical=check,
     )
+
+
+def certify(
+    env: Any,
+    K_P: ArrayLike,
+    K_D: ArrayLike,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    q_range: float = math.pi,
+    samples: int = 20000,
+    seed: int = 0,
+    basin_samples: int = 64,
+    numerical: bool = True,
+) -> StabilityReport:
+    """:func:`check_stability` of a softrigid env's model as ``softrigid certify`` runs it: the
+    configuration range ``rest +- q_range`` (rad), the targets the corners of the env's target range
+    and its default target (last: the counterexample is sought there).
+
+    ``env``: an env id (made with ``env_kwargs`` and closed after) or a softrigid env (a
+    ``gymnasium.make`` result or an unwrapped env; ``env_kwargs`` must then be None). The one home of
+    "certify an env" for the command, the sweeps and ``softrigid reproduce``."""
+    import gymnasium as gym
+
+    own = isinstance(env, str)
+    if not own and env_kwargs:
+        raise ValueError("env_kwargs is for an env id; this env is made already")
+    made = gym.make(env, **(env_kwargs or {})) if own else env
+    try:
+        sim = made.unwrapped.simulation
+        rest = np.array(sim.params.joint_rest, dtype=np.float64)
+        targets = np.vstack([sim.target_low, sim.target_high, sim.default_target])
+        return check_stability(
+            sim.model,
+            K_P,
+            K_D,
+            q_low=rest - q_range,
+            q_high=rest + q_range,
+            targets=targets,
+            samples=samples,
+            seed=seed,
+            basin_samples=basin_samples,
+            numerical=numerical,
+        )
+    finally:
+        if own:
+            made.close()

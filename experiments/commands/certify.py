@@ -51,10 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-    import numpy as np
     import softrigid.envs  # noqa: F401
-    from softrigid.controllers.stability import check_stability
+    from softrigid.controllers.stability import certify
 
     from ..evaluate import default_gains
     from ..run_record import write_run_record
@@ -71,27 +69,19 @@ def run(args: argparse.Namespace) -> int:
     path = None
     if args.out:
         path = check_output_file(args.out, force=args.force, suffixes=(".json",))
-    env = gym.make(args.env_id, **env_kwargs)
-    try:
-        sim = env.unwrapped.simulation
-        gains = default_gains(args.env_id)
-        K_P = gains["K_P"] if args.kp is None else args.kp
-        K_D = gains["K_D"] if args.kd is None else args.kd
-        rest = np.array(sim.params.joint_rest)
-        targets = np.vstack([sim.target_low, sim.target_high, sim.default_target])
-        seed = 0  # check_stability's default: the sampled configurations are reproducible
-        report = check_stability(
-            sim.model,
-            K_P,
-            K_D,
-            q_low=rest - args.q_range,
-            q_high=rest + args.q_range,
-            targets=targets,
-            samples=args.samples,
-            seed=seed,
-        )
-    finally:
-        env.close()
+    gains = default_gains(args.env_id)
+    K_P = gains["K_P"] if args.kp is None else args.kp
+    K_D = gains["K_D"] if args.kd is None else args.kd
+    seed = 0  # certify's default: the sampled configurations are reproducible
+    report = certify(
+        args.env_id,
+        K_P,
+        K_D,
+        env_kwargs=env_kwargs,
+        q_range=args.q_range,
+        samples=args.samples,
+        seed=seed,
+    )
     print(f"{args.env_id}: K_P={K_P}, K_D={K_D}, configuration range rest +- {args.q_range} rad")
     print(report.summary(), flush=True)
     if path is not None:
