@@ -6,7 +6,8 @@ import argparse
 import sys
 
 from ..checks import number_type
-from ..reproduce import PARTS, _ours, reproduce
+from ..reproduce import PARTS, reproduce
+from ..reproduce.summary import format_ours
 from .common import argv_of
 
 HELP = "the paper's results on the simulated robots, and where we differ (summary.md)"
@@ -75,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     width = max((len(c["id"]) for c in claims), default=10)
     for c in claims:
         mark = "agrees  " if c["agrees"] else "DIFFERS "
-        print(f"{mark} {c['id']:{width}s}  {_ours(c['ours'])}")
+        print(f"{mark} {c['id']:{width}s}  {format_ours(c['ours'])}")
     failed = {n: e["error"] for n, e in summary["parts"].items() if not e["ok"]}
     for name, error in failed.items():
         print(f"softrigid reproduce: part {name} failed: {error}", file=sys.stderr)

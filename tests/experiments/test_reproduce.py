@@ -10,6 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
+from softrigid.controllers import CollocatedPD
 from softrigid.experiments import reproduce as rp
 from softrigid.experiments.checks import UsageError
 from softrigid.experiments.claims import CLAIMS
@@ -118,8 +119,8 @@ def test_finger_numbers_are_evaluates(quick_run):
     import gymnasium as gym
 
     env = gym.make("softrigid/Finger-v0", **kw["env_kwargs"])
-    policy = rp.CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
-    base = rp.CollocatedPD.for_env(env, **kw["gains"], compensation="feedforward")
+    policy = CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
+    base = CollocatedPD.for_env(env, **kw["gains"], compensation="feedforward")
     obs, info = env.reset(seed=0)
     delta = policy(obs) - base(obs)
     np.testing.assert_allclose(delta, [0.0, 2.0 * info["q_u_eq"][0]], atol=1e-12)
@@ -197,7 +198,7 @@ def test_force_numbers_are_evaluates(quick_run):
     env = gym.make(kw["env_id"], coupling=kw["plant"], target=F)
     gains = policy_gains("force-pid", kw["env_id"])
     traj = rollout(env, SensorlessForcePID.for_env(env, **gains, coupling="linear"), kw["seed"])
-    layout = rp._layout(env)
+    layout = rp.common.layout_of(env)
     env.close()
     m = episode_metrics(traj, layout.actuated, layout.task, layout.dt)
     row = _claim(summary, "force_linear_on_neo_hookean")["ours"]
@@ -273,7 +274,7 @@ def test_hil_simulation_side_is_evaluates(quick_run):
 def test_hil_hardware_side_is_reproducible(quick_run, tmp_path):
     """The emulator in lock step: the same run again gives the same hardware trajectory."""
     _, summary = quick_run
-    again = rp.part_hil(tmp_path, QUICK, rp._Progress("hil", 3, None, False))
+    again = rp.part_hil(tmp_path, QUICK, rp.Progress("hil", 3, None, False))
     first = summary["parts"]["hil"]["results"]
     assert again["max_abs_diff"] == pytest.approx(first["max_abs_diff"], abs=1e-12)
 
@@ -294,10 +295,9 @@ def test_differences_carry_the_numbers(quick_run):
 
 # --------------------------------------------------------------------------------- failures, CLI
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="softrigid")
-    sub = parser.add_subparsers(dest="command")
-    rp.add_parser(sub)
-    return parser
+    from softrigid.experiments.cli import build_parser
+
+    return build_parser()
 
 
 def test_a_part_that_raises_is_reported_and_the_others_run(tmp_path, monkeypatch, capsys):
@@ -364,11 +364,13 @@ def test_the_command_line_has_help_and_defaults():
         assert "default" in action.help, action.option_strings
     args = parser.parse_args(["reproduce"])
     assert (args.out, args.quick, args.only, args.jobs, args.seed) == (None, False, None, 1, 0)
-    assert args.func is rp.run
+    from softrigid.experiments.commands import reproduce as command
+
+    assert args.func is command.run
 
 
 def test_rl_part_skips_cleanly_without_agents(tmp_path, monkeypatch):
-    monkeypatch.setattr(rp, "AGENTS_DIR", tmp_path / "no-agents")
-    result = rp.part_rl(tmp_path, QUICK, rp._Progress("rl", 1, None, False))
+    monkeypatch.setattr(rp.rl, "AGENTS_DIR", tmp_path / "no-agents")
+    result = rp.part_rl(tmp_path, QUICK, rp.Progress("rl", 1, None, False))
     assert result["skipped"].startswith("skipped: no committed agent under experiments/agents/")
     assert (tmp_path / "rl.txt").read_text().startswith("skipped")

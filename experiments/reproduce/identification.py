@@ -1,0 +1,139 @@
+"""The ``identification`` part of ``softrigid reproduce`` (paper Fig. 5, the R^2 ranking): ``collect``
+of 90 trials on a simulated testbed, ``identify`` of the four coupling models, R^2 beside the paper's.
+See ``docs/reproduce.md``."""
+
+from __future__ import annotations
+
+import pathlib
+import tempfile
+from typing import Any
+
+import numpy as np
+
+from .common import Progress, pyplot, save_figure, write_json
+from .settings import (
+    Settings,
+    identification_settings,
+)
+
+
+def _coupling_r2(data: Any, fit: Any, link_lengths: tuple[float, float]) -> float:
+    """R^2 of the coupling torque alone: ``tau - k_d1 q1`` against ``k phi'(q1 - q2)``."""
+    from softrigid.envs.coupling import make_coupling
+
+    law = make_coupling(fit.model, *link_lengths)
+    y = data.tau - fit.k_d1 * data.q1
+    resid = y - fit.k * law.dphi(data.q1 - data.q2)
+    return float(1.0 - np.sum(resid**2) / np.sum((y - y.mean()) ** 2))
+
+
+def _static(data: Any, static_velocity: float) -> Any:
+    """The samples ``identify`` fits: both links slower than ``static_velocity`` (rad/s)."""
+    return data.select((np.abs(data.dq1) < static_velocity) & (np.abs(data.dq2) < static_velocity))
+
+
+def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
+    """Fig. 5 and the R^2 ranking: ``collect`` then ``identify`` on a neo-Hookean testbed."""
+    from ..collect import collect
+    from ..identify import identify, load_trials
+
+    kw = identification_settings(s)
+    c, fit_kw = kw["collect"], kw["identify"]
+    trials_csv = out / "trials.csv"
+    report = collect(
+        c["env_id"],
+        trials=c["trials"],
+        out=trials_csv,
+        force=True,
+        env_kwargs=c["env_kwargs"],
+        noise_q=c["noise_q"],
+        noise_tau=c["noise_tau"],
+        seed=c["seed"],
+        progress=False,
+        argv=list(s.argv),
+    )
+    bar.update("collect")
+    fits, summary = identify(
+        trials_csv, out=out / "identify", force=True, argv=list(s.argv), **fit_kw
+    )
+    small, _ = identify(trials_csv, delta_max=kw["delta_max"], **fit_kw)
+    data = _static(load_trials(trials_csv), fit_kw["static_velocity"])
+    bar.update("identify")
+    result: dict[str, Any] = {
+        "trials": c["trials"],
+        "samples": report.samples,
+        "static_samples": summary["static"],
+        "noise_q": c["noise_q"],
+        "noise_tau": c["noise_tau"],
+        "plant": c["env_kwargs"]["coupling"],
+        "fits": {
+            m: f.as_dict() | {"r2_coupling": _coupling_r2(data, f, fit_kw["link_lengths"])}
+            for m, f in fits.items()
+        },
+        "small_angle": {"delta_max": kw["delta_max"], "r2": {m: f.r2 for m, f in small.items()}},
+        "seed_r2": {},
+    }
+    if kw["extra_seeds"]:
+        r2s: dict[str, list[float]] = {m: [fits[m].r2] for m in fits}
+        with tempfile.TemporaryDirectory() as tmp:
+            for seed in kw["extra_seeds"]:
+                path = pathlib.Path(tmp) / f"trials-{seed}.csv"
+                collect(
+                    c["env_id"],
+                    trials=c["trials"],
+                    out=path,
+                    env_kwargs=c["env_kwargs"],
+                    noise_q=c["noise_q"],
+                    noise_tau=c["noise_tau"],
+                    seed=seed,
+                    progress=False,
+                    argv=list(s.argv),
+                )
+                extra, _ = identify(path, **fit_kw)
+                for m, f in extra.items():
+                    r2s[m].append(f.r2)
+        result["seed_r2"] = r2s
+    bar.update("seeds")
+
+    from ..claims import PAPER_R2
+
+    plt = pyplot()
+    models = list(PAPER_R2)
+    x = np.arange(len(models))
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    ax.bar(
+        x - 0.27, [PAPER_R2[m] for m in models], 0.26, label="paper (hardware, N = 90)", color="0.6"
+    )
+    ours = np.array([result["fits"][m]["r2"] for m in models])
+    spread = None
+    if result["seed_r2"]:  # whiskers: min to max over the noise seeds
+        lo = np.array([min(result["seed_r2"][m]) for m in models])
+        hi = np.array([max(result["seed_r2"][m]) for m in models])
+        spread = np.vstack([ours - lo, hi - ours])
+    ax.bar(
+        x,
+        ours,
+        0.26,
+        yerr=spread,
+        capsize=3,
+        label=r"ours: $R^2$ of $\tau$ ($k_{d1}$ fitted)",
+    )
+    ax.bar(
+        x + 0.27,
+        [result["fits"][m]["r2_coupling"] for m in models],
+        0.26,
+        label=r"ours: $R^2$ of the coupling torque $\tau - k_{d1} q_1$",
+    )
+    ax.set_xticks(x, models)
+    ax.set_ylabel("$R^2$")
+    ax.set_ylim(min(0.0, ax.get_ylim()[0]), 1.4)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(
+        "Identification on a simulated neo-Hookean testbed (Fig. 5: identify/identify.png)"
+    )
+    fig.tight_layout()
+    save_figure(fig, out / "identification-r2.png")
+    write_json(out / "identification.json", result)
+    bar.update("plots")
+    return result

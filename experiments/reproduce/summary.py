@@ -1,0 +1,117 @@
+"""``summary.md`` of ``softrigid reproduce``: the claims, where we differ from the paper, the RL agents
+beside the controllers, the parts and the versions, from the summary's data. See
+``docs/reproduce.md``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+
+def _cell(value: Any) -> str:
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def format_ours(ours: Any) -> str:
+    if ours is None:
+        return "-"
+    if isinstance(ours, dict):
+        return "; ".join(f"{k} = {_num(v)}" for k, v in ours.items())
+    return _num(ours)
+
+
+def _num(v: Any) -> str:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def format_summary(summary: dict[str, Any], argv: Sequence[str]) -> str:
+    """``summary.md``: the claims table, where we differ from the paper, the parts, the versions."""
+    claims = summary["claims"]
+    agree = sum(c["agrees"] for c in claims)
+    failed = [n for n, e in summary["parts"].items() if not e["ok"]]
+    lines = [
+        "# softrigid reproduce",
+        "",
+        "Z. J. Patterson, C. Della Santina, D. Rus, *Modeling and Control of Intrinsically "
+        "Elasticity Coupled Soft-Rigid Robots*, ICRA 2024, reproduced on the simulated robots.",
+        "",
+        f"`{' '.join(argv)}`: seed {summary['seed']}, {'quick' if summary['quick'] else 'full'} "
+        f"run, {summary['wall_time_s']:.1f} s wall time ({summary['jobs']} job(s)); "
+        f"**{agree} of {len(claims)} claims agree**; "
+        + (f"parts that failed: {', '.join(failed)}." if failed else "every part ran."),
+        "",
+        "## Claims",
+        "",
+        "Each claim's tolerance is written next to it in `softrigid/experiments/claims.py`; a claim "
+        "that does not agree is reported as such.",
+        "",
+        "| id | claim | paper | ours | agrees | tolerance | note |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in claims:
+        lines.append(
+            "| "
+            + " | ".join(
+                _cell(x)
+                for x in (
+                    c["id"],
+                    c["claim"],
+                    c["paper"],
+                    format_ours(c["ours"]),
+                    "yes" if c["agrees"] else "**no**",
+                    c.get("tolerance", ""),
+                    c["note"],
+                )
+            )
+            + " |"
+        )
+    lines += ["", "## Where we differ from the paper", ""]
+    for d in summary["differences"]:
+        lines += [f"### {d['title']}", "", d["text"], ""]
+    lines += _beyond(summary)
+    lines += [
+        "## Parts",
+        "",
+        "| part | ran | wall time (s) | files | note |",
+        "|---|---|---|---|---|",
+    ]
+    for name, e in summary["parts"].items():
+        note = e["error"] or (e["results"].get("skipped") if isinstance(e["results"], dict) else "")
+        wall = "-" if e["wall_time_s"] is None else f"{e['wall_time_s']:.1f}"
+        lines.append(
+            f"| {name} | {'yes' if e['ok'] else '**no**'} | {wall} | "
+            f"{_cell(', '.join(e['files']))} | {_cell(note or '')} |"
+        )
+    lines += ["", "## Versions", ""]
+    lines += [f"- {k}: {v}" for k, v in summary["versions"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def _beyond(summary: dict[str, Any]) -> list[str]:
+    """The section "beyond the paper": the RL agents beside the controllers (or why skipped)."""
+    rl = summary["parts"].get("rl")
+    if rl is None:
+        return []
+    lines = ["## Beyond the paper: RL agents beside the controllers", ""]
+    results = rl.get("results") or {}
+    if not rl["ok"]:
+        return [*lines, f"The rl part failed: {rl['error']}", ""]
+    if results.get("skipped"):
+        return [*lines, str(results["skipped"]), ""]
+    lines += [
+        "Each committed agent (`experiments/agents/<name>/`) on the seed's episode of its env "
+        "without the training randomization, beside the controllers on the same episode.",
+        "",
+        "| agent | env | policy | steady-state error (rad) | rms tracking error (rad) | force error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, agent in results.get("agents", {}).items():
+        for policy, m in agent["metrics"].items():
+            cells = [
+                _num(m.get(k)) if m.get(k) is not None else "-"
+                for k in ("steady_state_error", "rms_tracking_error", "force_error_rel")
+            ]
+            lines.append(f"| {name} | {agent['env_id']} | {policy} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
