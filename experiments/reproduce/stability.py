@@ -21,32 +21,22 @@ from .settings import (
 
 
 def finger_stability_report(s: Settings) -> StabilityReport:
-    """``check_stability`` of the finger as ``softrigid certify softrigid/Finger-v0`` runs it
-    (range rest +- pi, targets: the target range's corners and the paper's reference, last),
+    """``softrigid certify softrigid/Finger-v0`` with the paper's gains (``controllers.stability.
+    certify``: range rest +- pi, targets the target range's corners and the paper's reference, last),
     with :func:`stability_settings`."""
-    import gymnasium as gym
-    import softrigid.envs  # noqa: F401
-    from softrigid.controllers.stability import check_stability
+    import softrigid.envs  # noqa: F401  (registers the env ids)
+    from softrigid.controllers.stability import certify
 
     kw = stability_settings(s)
-    env = gym.make(FINGER)
-    try:
-        sim = env.unwrapped.simulation
-        rest = np.array(sim.params.joint_rest)
-        targets = np.vstack([sim.target_low, sim.target_high, sim.default_target])
-        return check_stability(
-            sim.model,
-            kw["K_P"],
-            kw["K_D"],
-            q_low=rest - kw["q_range"],
-            q_high=rest + kw["q_range"],
-            targets=targets,
-            samples=kw["samples"],
-            seed=kw["seed"],
-            basin_samples=kw["basin_samples"],
-        )
-    finally:
-        env.close()
+    return certify(
+        FINGER,
+        kw["K_P"],
+        kw["K_D"],
+        q_range=kw["q_range"],
+        samples=kw["samples"],
+        seed=kw["seed"],
+        basin_samples=kw["basin_samples"],
+    )
 
 
 def part_stability(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
