@@ -757,3 +757,402 @@ def refine_equilibrium(Q, qbar, q_u_eq, aidx, uidx, fp, ip, tag, tol, max_iter):
         for a in range(uidx.shape[0]):
             q_u_eq[b, a] = Q[b, uidx[a]]
     return True
+
+
+# ---------------------------------------------------------------------------------------------
+# The testbed twin's effects (effects.py documents them; multibody.py has their NumPy form): the
+# state is extended to [q (n), qd (n), z (nz), phi (nb), phid (nb), dissipated energy (1)] and
+# the effects' parameters cross packed in one float array ``ep`` (``ModelEffects.pack``). These
+# kernels are separate from the ideal ones above, which stay exactly as they were.
+
+
+class EffectsKernel(NamedTuple):
+    """:class:`~softrigid.envs.effects.ModelEffects` as arrays."""
+
+    km: np.ndarray  # (nz,) Maxwell branch stiffness, N m/rad
+    mtau: np.ndarray  # (nz,) relaxation time, s
+    bj: np.ndarray  # (nb,) int, backlash joint
+    hgap: np.ndarray  # (nb,) half the play, rad
+    kg: np.ndarray  # (nb,) gear stiffness, N m/rad
+    cg: np.ndarray  # (nb,) gear damping, N m s/rad
+    jr: np.ndarray  # (nb,) rotor inertia, kg m^2
+    fj: np.ndarray  # (nf,) int, friction joint
+    fc: np.ndarray  # (nf,) Coulomb, N m
+    fs: np.ndarray  # (nf,) break-away, N m
+    fv: np.ndarray  # (nf,) viscous, N m s/rad
+
+
+@njit(cache=True, error_model="numpy")
+def unpack_effects(ep):
+    """The :class:`EffectsKernel` of ``ep`` (``ModelEffects.pack``)."""
+    nz, nb, nf = int(ep[0]), int(ep[1]), int(ep[2])
+    o = 3
+    km = ep[o : o + nz]
+    o += nz
+    mtau = ep[o : o + nz]
+    o += nz
+    bj = ep[o : o + nb].astype(np.int64)
+    o += nb
+    hgap = ep[o : o + nb]
+    o += nb
+    kg = ep[o : o + nb]
+    o += nb
+    cg = ep[o : o + nb]
+    o += nb
+    jr = ep[o : o + nb]
+    o += nb
+    fj = ep[o : o + nf].astype(np.int64)
+    o += nf
+    fc = ep[o : o + nf]
+    o += nf
+    fs = ep[o : o + nf]
+    o += nf
+    fv = ep[o : o + nf]
+    return EffectsKernel(km, mtau, bj, hgap, kg, cg, jr, fj, fc, fs, fv)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _gear(F, k, tw, twd):
+    """``(tau_g, engaged, dead-zone twist)`` of gear train ``k`` at twist ``tw`` and rate
+    ``twd``."""
+    hb = F.hgap[k]
+    if tw > hb:
+        dz = tw - hb
+    elif tw < -hb:
+        dz = tw + hb
+    else:
+        return 0.0, False, 0.0
+    return F.kg[k] * dz + F.cg[k] * twd, True, dz
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fx_rates(q, v, xs, u, P, F, a, ue, tg, rs, theta, omega, W, r, n):
+    """Rates ``rs`` (ns,) of the effects' states ``xs`` (ns,) and the joint accelerations ``a``
+    (n,) at ``(q, v)`` under the input ``u`` (n,); ``ue`` (n,), ``tg`` (nb,) are scratch."""
+    nz = F.km.shape[0]
+    nb = F.bj.shape[0]
+    for i in range(n):
+        ue[i] = u[i]
+    wdot = 0.0
+    cc, crest = P.cc, P.crest
+    for e in range(nz):
+        d = -crest[e]
+        for i in range(n):
+            d += cc[e, i] * q[i]
+        s = d - xs[e]
+        f = F.km[e] * s
+        for i in range(n):
+            ue[i] -= f * cc[e, i]
+        rs[e] = s / F.mtau[e]
+        wdot += f * s / F.mtau[e]
+    for k in range(nb):
+        j = F.bj[k]
+        twd = xs[nz + nb + k]
+        t, engaged, _ = _gear(F, k, xs[nz + k], twd)
+        tg[k] = t
+        ue[j] += t - u[j]
+        if engaged:
+            wdot += F.cg[k] * twd * twd
+    for k in range(F.fj.shape[0]):
+        j = F.fj[k]
+        ue[j] -= F.fv[k] * v[j]
+        wdot += F.fv[k] * v[j] * v[j]
+    accel(q, v, ue, P, a, theta, omega, W, r, n)
+    for k in range(nb):
+        j = F.bj[k]
+        rs[nz + k] = xs[nz + nb + k]
+        rs[nz + nb + k] = (u[j] - tg[k]) / F.jr[k] - a[j]
+    rs[nz + 2 * nb] = wdot
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _mass_diag(P, q, j, theta, n):
+    """``M_jj`` at ``q``: the sum of ``h_ab cos(theta_a - theta_b)`` over the links ``a, b`` that
+    joint ``j`` moves (its subtree)."""
+    parent = P.parent
+    for i in range(n):
+        p = parent[i]
+        theta[i] = q[i] + (theta[p] if p >= 0 else 0.0)
+    m = 0.0
+    for a in range(n):
+        k = a
+        while k >= 0 and k != j:
+            k = parent[k]
+        if k != j:
+            continue
+        for b in range(n):
+            k = b
+            while k >= 0 and k != j:
+                k = parent[k]
+            if k == j:
+                m += P.h[a, b] * math.cos(theta[a] - theta[b])
+    return m
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _friction_fix(x, prev, h, P, F, theta, n):
+    """The stick-slip correction of one sub-step ``h`` (``prev`` its start), in place: a joint at
+    rest stays (position back, velocity 0) while the impulse that holds it, ``M_jj v``, is within
+    ``h * stiction``; a sliding one loses ``h * coulomb / M_jj`` of speed, stopping at 0."""
+    nz = F.km.shape[0]
+    nb = F.bj.shape[0]
+    cw = 2 * n + nz + 2 * nb
+    for k in range(F.fj.shape[0]):
+        j = F.fj[k]
+        v0 = prev[n + j]
+        v1 = x[n + j]
+        M = _mass_diag(P, x, j, theta, n)
+        dv = h * F.fc[k] / M
+        if v0 == 0.0 and abs(M * v1) <= h * F.fs[k]:
+            q_new = prev[j]
+            v_new = 0.0
+        else:
+            q_new = x[j]
+            if abs(v1) > dv:
+                v_new = v1 - dv if v1 > 0.0 else v1 + dv
+            else:
+                v_new = 0.0
+        x[cw] += 0.5 * M * (v1 * v1 - v_new * v_new)
+        for b in range(nb):
+            if F.bj[b] == j:  # the rotor keeps its own motion
+                x[2 * n + nz + b] += x[j] - q_new
+                x[2 * n + nz + nb + b] += v1 - v_new
+        x[j] = q_new
+        x[n + j] = v_new
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
+    """:func:`_rk4_one` on the extended state ``x`` (2n + ns,), then the friction correction,
+    each sub-step; ``S`` (4, max(n, 3), n) and ``Z`` (6, 2n + ns) are scratch."""
+    n = _size(tag, u)
+    ns = x.shape[0] - 2 * n
+    q, v, a = S[0, 0], S[0, 1], S[0, 2]
+    theta, omega, r = S[1, 0], S[1, 1], S[1, 2]
+    W = S[2]
+    sq, sv = S[3, 0], S[3, 1]
+    xs, rs, ss, ue = Z[0], Z[1], Z[2], Z[3]
+    tg = Z[4]
+    prev = Z[5]
+    for _ in range(nsub):
+        for i in range(x.shape[0]):
+            prev[i] = x[i]
+        for i in range(n):
+            q[i] = x[i]
+            v[i] = x[n + i]
+            sq[i] = 0.0
+            sv[i] = 0.0
+        for i in range(ns):
+            xs[i] = x[2 * n + i]
+            ss[i] = 0.0
+        for stage in range(4):
+            _fx_rates(q, v, xs, u, P, F, a, ue, tg, rs, theta, omega, W, r, n)
+            w = 2.0 if stage == 1 or stage == 2 else 1.0
+            c = dt if stage == 2 else 0.5 * dt
+            for i in range(n):
+                sq[i] += w * v[i]
+                sv[i] += w * a[i]
+                q[i] = x[i] + c * v[i]
+                v[i] = x[n + i] + c * a[i]
+            for i in range(ns):
+                ss[i] += w * rs[i]
+                xs[i] = x[2 * n + i] + c * rs[i]
+        for i in range(n):
+            x[i] += dt / 6.0 * sq[i]
+            x[n + i] += dt / 6.0 * sv[i]
+        for i in range(ns):
+            x[2 * n + i] += dt / 6.0 * ss[i]
+        _friction_fix(x, prev, dt, P, F, theta, n)
+
+
+@njit(cache=True, error_model="numpy")
+def _fx_scratch(n, ns):
+    return np.empty((4, max(n, 3), n)), np.empty((6, 2 * n + ns))
+
+
+@njit(cache=True, error_model="numpy")
+def _integrate_fx_rows(X, U, start, stop, dt, nsub, P, F, tag):
+    n = U.shape[1]
+    S, Z = _fx_scratch(n, X.shape[1] - 2 * n)
+    for b in range(start, stop):
+        _rk4_fx_one(X[b], U[b], dt, nsub, P, F, S, Z, tag)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_fx_serial(X, U, dt, nsub, fp, ip, tag, ep):
+    """:func:`rk4_serial` with the effects ``ep`` on extended states ``X`` (B, 2n + ns)."""
+    _integrate_fx_rows(X, U, 0, X.shape[0], dt, nsub, unpack(fp, ip), unpack_effects(ep), tag)
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4_fx_chunk(X, U, dt, nsub, fp, ip, tag, ep, c, nchunks):
+    start, stop = _chunk(c, nchunks, X.shape[0])
+    if start < stop:
+        P, F = unpack(fp, ip), unpack_effects(ep)
+        _integrate_fx_rows(X, U, start, stop, dt, nsub, P, F, tag)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rk4_fx_parallel(X, U, dt, nsub, fp, ip, tag, ep, nchunks):
+    """:func:`rk4_fx_serial` split in ``nchunks`` chunks over threads."""
+    for c in prange(nchunks):
+        _rk4_fx_chunk(X, U, dt, nsub, fp, ip, tag, ep, c, nchunks)
+
+
+@njit(cache=True, error_model="numpy")
+def _diag_fx_row(x, P, F, theta, omega, delta, force):
+    """:func:`_diag_row` plus the energy the effects store (the Maxwell springs, the gear
+    springs, the rotors' kinetic energy)."""
+    n = P.parent.shape[0]
+    e = _diag_row(x, P, theta, omega, delta, force)
+    nz = F.km.shape[0]
+    nb = F.bj.shape[0]
+    for c in range(nz):
+        s = delta[c] - x[2 * n + c]
+        e += 0.5 * F.km[c] * s * s
+    for k in range(nb):
+        j = F.bj[k]
+        twd = x[2 * n + nz + nb + k]
+        _, _, dz = _gear(F, k, x[2 * n + nz + k], twd)
+        w = x[n + j] + twd
+        e += 0.5 * F.kg[k] * dz * dz + 0.5 * F.jr[k] * w * w
+    return e
+
+
+@njit(cache=True, error_model="numpy")
+def diagnostics_fx(X, fp, ip, tag, ep, energy, delta, force):
+    """:func:`diagnostics` of extended states, the effects' stored energy included."""
+    P = unpack(fp, ip)
+    F = unpack_effects(ep)
+    n = P.parent.shape[0]
+    theta = np.empty(n)
+    omega = np.empty(n)
+    for b in range(X.shape[0]):
+        energy[b] = _diag_fx_row(X[b], P, F, theta, omega, delta[b], force[b])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def delivered_torque(t, mp):
+    """``effects.delivered_torque`` of one commanded torque ``t`` (N m) with the motor curve
+    ``mp`` (``MotorCurve.kernel_params``): to the current unit, clipped, then the e-Manual curve."""
+    units = math.floor(t / mp[0] / mp[1] + 0.5)
+    units = min(max(units, -mp[2]), mp[2])
+    current = units * mp[1]
+    lin = max(abs(current) - mp[4], 0.0) / mp[3]
+    knee = mp[5]
+    span = mp[6] - knee
+    if lin > knee:
+        lin = knee + span * math.tanh((lin - knee) / span)
+    if current > 0.0:
+        return lin
+    if current < 0.0:
+        return -lin
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, stop):
+    """:func:`_env_rows` with the effects: the motor curve ``mp`` (empty: none) between the
+    clipped action and the joint, the extended state, the effects' energy."""
+    n = tag.ndim if tag.ndim > 0 else P.parent.shape[0]
+    m = act.shape[1]
+    E = P.cc.shape[0]
+    width = X.shape[1]
+    ns = width - 2 * n
+    dt = sp[0]
+    nsub = int(sp[1])
+    force_task = sp[2] != 0.0
+    w_err, w_vel, w_tau = sp[3], sp[4], sp[5]
+    lim = sp[6 : 6 + m]
+    aidx = sp[6 + m : 6 + 2 * m]
+    motor = mp.shape[0] > 0
+    c_tau, c_energy, c_reward = cols[1], cols[2], cols[3]
+    c_rerr, c_rvel, c_rtau, c_status = cols[4], cols[5], cols[6], cols[7]
+    c_force, c_delta, c_end = cols[8], cols[9], cols[10]
+    vlo, vhi = P.clo, P.chi
+    g = goal.shape[1]
+    S, Z = _fx_scratch(n, ns)
+    u = np.empty(n)
+    prev = np.empty(width)
+    theta = np.empty(n)
+    omega = np.empty(n)
+    for b in range(start, stop):
+        x = X[b]
+        row = out[b]
+        for i in range(n):
+            u[i] = ext[b, i]
+        r_tau = 0.0
+        for k in range(m):
+            t = min(max(act[b, k], -lim[k]), lim[k])
+            row[c_tau + k] = t
+            u[int(aidx[k])] += delivered_torque(t, mp) if motor else t
+            r_tau += (t / lim[k]) ** 2
+        for i in range(width):
+            prev[i] = x[i]
+        _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag)
+        force = row[c_force:c_delta]
+        delta = row[c_delta:c_end]
+        status = 0.0
+        finite = True
+        for i in range(width):
+            if not math.isfinite(x[i]):
+                finite = False
+        energy = _diag_fx_row(x, P, F, theta, omega, delta, force) if finite else math.nan
+        if not math.isfinite(energy):
+            status = 1.0
+            for i in range(width):
+                x[i] = prev[i]
+            energy = _diag_fx_row(x, P, F, theta, omega, delta, force)
+        else:
+            for e in range(E):
+                if not (delta[e] > vlo[e] and delta[e] < vhi[e]):
+                    status = 2.0 + e
+                    break
+        for i in range(2 * n):
+            row[i] = x[i]
+        for i in range(g):
+            row[2 * n + i] = goal[b, i]
+        r_err = 0.0
+        if force_task:
+            r_err = (force[0] - ref[b, 0]) ** 2
+        else:
+            for k in range(m):
+                r_err += (x[int(aidx[k])] - ref[b, k]) ** 2
+        r_vel = 0.0
+        for i in range(n):
+            r_vel += x[n + i] * x[n + i]
+        row[c_energy] = energy
+        row[c_rerr] = -w_err * r_err
+        row[c_rvel] = -w_vel * r_vel
+        row[c_rtau] = -w_tau * r_tau
+        row[c_reward] = row[c_rerr] + row[c_rvel] + row[c_rtau]
+        row[c_status] = status
+
+
+@njit(cache=True, error_model="numpy")
+def env_step_fx_serial(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp):
+    """:func:`env_step_serial` with the effects ``ep`` and the motor curve ``mp`` (empty: none)
+    on extended states ``X`` (B, 2n + ns)."""
+    if not _actions_finite(act):
+        return False
+    P, F = unpack(fp, ip), unpack_effects(ep)
+    _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, 0, X.shape[0])
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _env_fx_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, c, nchunks):
+    start, stop = _chunk(c, nchunks, X.shape[0])
+    if start < stop:
+        P, F = unpack(fp, ip), unpack_effects(ep)
+        _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, stop)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def env_step_fx_parallel(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, nchunks):
+    """:func:`env_step_fx_serial` split in ``nchunks`` chunks over threads."""
+    if not _actions_finite(act):
+        return False
+    for c in prange(nchunks):
+        _env_fx_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, c, nchunks)
+    return True

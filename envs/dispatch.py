@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels
+from .effects import delivered_torque
 from .step_contract import StepLayout, reward_terms, step_status
 
 if TYPE_CHECKING:
@@ -70,6 +71,14 @@ def integrate(
         model.integrate_numpy(x, u, dt, substeps)
         return
     h = dt / substeps
+    if model.effects is not None:  # the extended state (effects.py)
+        ep = model.effects_params
+        if parallel and x.shape[0] > 1:
+            nchunks = num_chunks(x.shape[0])
+            _kernels.rk4_fx_parallel(x, u, h, substeps, *model.kernel_params, ep, nchunks)
+        else:
+            _kernels.rk4_fx_serial(x, u, h, substeps, *model.kernel_params, ep)
+        return
     if parallel and x.shape[0] > 1:
         _kernels.rk4_parallel(x, u, h, substeps, *model.kernel_params, num_chunks(x.shape[0]))
     else:
@@ -86,6 +95,16 @@ def diagnostics(
     energy = np.empty(B)
     delta = np.empty((B, len(model.couplings)))
     force = np.empty((B, len(model.walls)))
+    if model.effects is not None:
+        _kernels.diagnostics_fx(
+            np.ascontiguousarray(x),
+            *model.kernel_params,
+            model.effects_params,
+            energy,
+            delta,
+            force,
+        )
+        return energy, delta, force
     _kernels.diagnostics(np.ascontiguousarray(x), *model.kernel_params, energy, delta, force)
     return energy, delta, force
 
@@ -136,11 +155,16 @@ class CompiledEnvStep:
         sp: Array,
         batch: int,
         parallel: bool,
+        motor: Any = None,
     ) -> None:
         self.fp, self.ip, self.tag = model.kernel_params
         self.sp, self.cols = sp, layout.offsets
         self.parallel = bool(parallel and batch > 1)
         self.nchunks = num_chunks(batch)
+        # The effects' step (extended state, motor curve ``motor``: effects.MotorCurve or None).
+        self.effects = model.effects is not None or motor is not None
+        self.ep = model.effects_params
+        self.mp = np.zeros(0) if motor is None else motor.kernel_params()
 
     def __call__(
         self, X: Array, act: Array, ext: Array, goal: Array, ref: Array, out: Array
@@ -148,6 +172,16 @@ class CompiledEnvStep:
         """Step ``X`` (B, 2n) in place with actions ``act`` (B, m) and external torques ``ext``
         (B, n); write the outcome into ``out`` (B, width). False when an action is not finite
         (then nothing changed)."""
+        if self.effects:
+            if self.parallel:
+                return _kernels.env_step_fx_parallel(
+                    X, act, ext, goal, ref, out, self.fp, self.ip, self.tag, self.sp, self.cols,
+                    self.ep, self.mp, self.nchunks,
+                )  # fmt: skip
+            return _kernels.env_step_fx_serial(
+                X, act, ext, goal, ref, out, self.fp, self.ip, self.tag, self.sp, self.cols,
+                self.ep, self.mp,
+            )  # fmt: skip
         if self.parallel:
             return _kernels.env_step_parallel(
                 X,
@@ -180,7 +214,9 @@ class NumpyEnvStep:
         force_task: bool,
         weights: Mapping[str, float],
         torque_limit: Array,
+        motor: Any = None,
     ) -> None:
+        self.motor = motor  # effects.MotorCurve between the clipped action and the joint, or None
         self.model, self.layout = model, layout
         self.dt, self.substeps, self.force_task = dt, substeps, force_task
         self.weights, self.torque_limit = dict(weights), np.asarray(torque_limit, dtype=float)
@@ -195,7 +231,7 @@ class NumpyEnvStep:
         model, n = self.model, self.model.n
         tau = np.clip(act, -self.torque_limit, self.torque_limit)
         u = ext.copy()
-        u[:, self.actuated] += tau
+        u[:, self.actuated] += tau if self.motor is None else delivered_torque(tau, self.motor)
         prev = X.copy()
         model.integrate_numpy(X, u, self.dt, self.substeps)
         energy, delta, force = model.diagnostics_numpy(X)
@@ -206,7 +242,7 @@ class NumpyEnvStep:
         status = step_status(finite, delta, self.valid_lo, self.valid_hi)
         err = force[:, :1] - ref if self.force_task else X[:, self.actuated] - ref
         terms = reward_terms(err, X[:, n:], tau, self.torque_limit, self.weights)
-        self.layout.pack(out, X, goal, tau, energy, terms, status, force, delta)
+        self.layout.pack(out, X[:, : 2 * n], goal, tau, energy, terms, status, force, delta)
         return True
 
 
@@ -222,15 +258,17 @@ def make_env_step(
     batch: int,
     parallel: bool = False,
     compiled: bool | None = None,
+    motor: Any = None,
 ) -> CompiledEnvStep | NumpyEnvStep:
     """The env step for ``model``: compiled when it can be (and ``compiled`` is not False),
-    else the NumPy twin."""
+    else the NumPy twin. ``motor`` (an ``effects.MotorCurve``) turns each clipped action into
+    the torque the servo delivers (``effects.delivered_torque``)."""
     if use_compiled(model, compiled):
         sp = _kernels.pack_step(
             dt / substeps, substeps, force_task, dict(weights), torque_limit, model.actuated
         )
-        return CompiledEnvStep(model, layout, sp, batch, parallel)
-    return NumpyEnvStep(model, layout, dt, substeps, force_task, weights, torque_limit)
+        return CompiledEnvStep(model, layout, sp, batch, parallel, motor)
+    return NumpyEnvStep(model, layout, dt, substeps, force_task, weights, torque_limit, motor)
 
 
 def warm_up() -> float:

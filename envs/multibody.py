@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels, dispatch
 from .coupling import KERNEL_NONE, CouplingModel
+from .effects import ModelEffects
 
 __all__ = ["CouplingElement", "Wall", "MultibodyModel"]
 
@@ -72,7 +73,10 @@ class MultibodyModel:
 
     Shapes: ``n`` joints, ``m`` actuators, ``E`` coupling elements, ``W`` walls. ``damping`` is the
     (n, n) matrix ``D`` in N m s/rad; ``actuated`` the joint index of each actuator (defines ``A``);
-    ``locked`` joints are held still (``q'' = 0``; used for the testbed's clamp).
+    ``locked`` joints are held still (``q'' = 0``; used for the testbed's clamp). ``effects``
+    (a :class:`~softrigid.envs.effects.ModelEffects`, None for the ideal plant) adds friction,
+    backlash and viscoelastic couplings; its states extend the state: ``x`` is then
+    (B, :attr:`state_dim`) with ``(q, q')`` first (:meth:`initial_state`).
     """
 
     parent: tuple[int, ...]
@@ -88,6 +92,7 @@ class MultibodyModel:
     couplings: tuple[CouplingElement, ...] = ()
     walls: tuple[Wall, ...] = ()
     locked: tuple[bool, ...] | None = None
+    effects: ModelEffects | None = None
     # Derived constants (h, beta, T, ...), built in __post_init__: not an init field, so
     # ``dataclasses.replace`` builds a new one instead of sharing this model's.
     _derived: dict = field(init=False, repr=False, compare=False)
@@ -118,6 +123,19 @@ class MultibodyModel:
         for e in self.couplings:
             if len(e.c) != n:
                 raise ValueError(f"coupling {e.label!r}: c has {len(e.c)} entries, expected {n}")
+        fx = self.effects
+        if fx is not None:
+            if fx.n_maxwell not in (0, len(self.couplings)):
+                raise ValueError(
+                    f"effects has {fx.n_maxwell} Maxwell branches, expected 0 or one per coupling "
+                    f"element ({len(self.couplings)})"
+                )
+            for j in fx.friction_joints + fx.backlash_joints:
+                if j not in self.actuated:
+                    raise ValueError(
+                        f"effects: joint {j} has friction or backlash but is not actuated "
+                        f"(actuated: {self.actuated})"
+                    )
         self._build()
 
     # ----------------------------------------------------------------- constant structure
@@ -179,6 +197,35 @@ class MultibodyModel:
     def unactuated(self) -> tuple[int, ...]:
         """Joint indices of ``q_u``."""
         return self._derived["unactuated"]
+
+    @property
+    def state_dim(self) -> int:
+        """Columns of a state ``x``: ``2n``, plus the effects' states (``effects.extra_states``):
+        ``[q (n), q' (n), z (E), phi (nb), phi' (nb), dissipated energy (1)]``."""
+        return 2 * self.n + (0 if self.effects is None else self.effects.extra_states())
+
+    def initial_state(self, q: ArrayLike, qd: ArrayLike | None = None) -> Array:
+        """States (B, :attr:`state_dim`) at ``q`` (B, n), ``qd`` (default 0) with the effects'
+        states at rest: each Maxwell branch relaxed (``z = delta``), each gear in the middle of
+        its play (``phi = phi' = 0``), nothing dissipated yet."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        x = np.zeros((q.shape[0], self.state_dim))
+        x[:, : self.n] = q
+        if qd is not None:
+            x[:, self.n : 2 * self.n] = qd
+        self.relax_effects(x)
+        return x
+
+    def relax_effects(self, x: Array, rows: Any = slice(None)) -> None:
+        """Put the effects' states of ``x[rows]`` at rest for their ``q`` (see
+        :meth:`initial_state`), in place."""
+        fx = self.effects
+        if fx is None:
+            return
+        n, nz = self.n, fx.n_maxwell
+        x[rows, 2 * n :] = 0.0
+        if nz:
+            x[rows, 2 * n : 2 * n + nz] = self.coupling_deltas(x[rows, :n])
 
     @property
     def compiled(self) -> bool:
@@ -252,6 +299,17 @@ class MultibodyModel:
             packed = _kernels.pack(self.kernel_model)
             self._derived["packed"] = packed
         return packed
+
+    @property
+    def effects_params(self) -> NDArray[np.float64]:
+        """:attr:`effects` packed for the compiled kernels (``ModelEffects.pack``; an empty
+        effect set without effects)."""
+        ep = self._derived.get("effects_params")
+        if ep is None:
+            ep = (self.effects or ModelEffects()).pack()
+            ep.setflags(write=False)
+            self._derived["effects_params"] = ep
+        return ep
 
     @property
     def valid_range(self) -> tuple[Array, Array]:
@@ -444,10 +502,128 @@ class MultibodyModel:
 
     # ----------------------------------------------------------------- NumPy forms
     def integrate_numpy(self, x: Array, u: Array, dt: float, substeps: int) -> None:
-        """:meth:`step` in NumPy: RK4 on :meth:`forward_dynamics`, in place."""
+        """:meth:`step` in NumPy: RK4 on :meth:`forward_dynamics`, in place (with effects: RK4
+        on the extended state, then the friction's stick-slip correction, each sub-step)."""
         n, h = self.n, dt / substeps
+        if self.effects is not None:
+            for _ in range(substeps):
+                prev = x.copy()
+                x[:] = _rk4_numpy(lambda s: self._xdot_effects(s, u), x, h)
+                self._friction_numpy(x, prev, h)
+            return
         for _ in range(substeps):
             x[:] = _rk4_numpy(lambda s: self._xdot(s, u, n), x, h)
+
+    def _effect_slices(self) -> tuple[slice, slice, slice, int]:
+        fx, n = self.effects, self.n
+        nz, nb = fx.n_maxwell, fx.n_backlash
+        o = 2 * n
+        return (
+            slice(o, o + nz),
+            slice(o + nz, o + nz + nb),
+            slice(o + nz + nb, o + nz + 2 * nb),
+            o + nz + 2 * nb,
+        )
+
+    def _gear_torque(self, phi: Array, phid: Array) -> tuple[Array, Array, Array]:
+        """``(tau_g, engaged, dead-zone twist)`` (B, nb) of the gear trains: ``tau_g =
+        k_g dz(phi) + c_g phi'`` while engaged (``|phi| > gap / 2``), else 0."""
+        fx = self.effects
+        hb = 0.5 * np.asarray(fx.gap)
+        dz = np.where(phi > hb, phi - hb, np.where(phi < -hb, phi + hb, 0.0))
+        engaged = (phi > hb) | (phi < -hb)
+        tau_g = np.asarray(fx.gear_stiffness) * dz + np.where(
+            engaged, np.asarray(fx.gear_damping) * phid, 0.0
+        )
+        return tau_g, engaged, dz
+
+    def _xdot_effects(self, s: Array, u: Array) -> Array:
+        """Rates of the extended state ``s`` (B, state_dim) under the input ``u`` (B, n) (on a
+        backlash joint, ``u`` drives the rotor); the NumPy twin of ``_kernels._fx_rates``."""
+        fx, n = self.effects, self.n
+        sz, sphi, sphid, sw = self._effect_slices()
+        q, v = s[:, :n], s[:, n : 2 * n]
+        ue = np.array(u, dtype=np.float64, copy=True)
+        ue = np.broadcast_to(ue, q.shape).copy()
+        rates = np.zeros_like(s)
+        wdot = np.zeros(s.shape[0])
+        if fx.n_maxwell:
+            stretch = self.coupling_deltas(q) - s[:, sz]
+            km = np.asarray(fx.maxwell_k)
+            tau = np.asarray(fx.maxwell_tau)
+            ue -= (km * stretch) @ self._derived["cc"]
+            rates[:, sz] = stretch / tau
+            wdot += np.sum(km * stretch * stretch / tau, axis=1)
+        bj = list(fx.backlash_joints)
+        if bj:
+            phi, phid = s[:, sphi], s[:, sphid]
+            tau_g, engaged, _ = self._gear_torque(phi, phid)
+            ue[:, bj] += tau_g - np.broadcast_to(u, q.shape)[:, bj]
+            wdot += np.sum(np.where(engaged, np.asarray(fx.gear_damping) * phid * phid, 0.0), 1)
+        fj = list(fx.friction_joints)
+        if fj:
+            fv = np.asarray(fx.viscous)
+            ue[:, fj] -= fv * v[:, fj]
+            wdot += np.sum(fv * v[:, fj] ** 2, axis=1)
+        a = self.forward_dynamics(q, v, ue)
+        rates[:, :n] = v
+        rates[:, n : 2 * n] = a
+        if bj:
+            rates[:, sphi] = phid
+            rotor = (np.broadcast_to(u, q.shape)[:, bj] - tau_g) / np.asarray(fx.rotor_inertia)
+            rates[:, sphid] = rotor - a[:, bj]
+        rates[:, sw] = wdot
+        return rates
+
+    def _friction_numpy(self, x: Array, prev: Array, h: float) -> None:
+        """The stick-slip correction after one sub-step ``h`` of ``x`` (from ``prev``), in place;
+        the NumPy twin of ``_kernels._friction_fix`` (docs/models.md, "Friction")."""
+        fx, n = self.effects, self.n
+        if not fx.friction_joints:
+            return
+        _, sphi, sphid, sw = self._effect_slices()
+        Mdiag = np.diagonal(self.mass_matrix(x[:, :n]), axis1=-2, axis2=-1)
+        for k, j in enumerate(fx.friction_joints):
+            v0, v1 = prev[:, n + j], x[:, n + j]
+            M = Mdiag[:, j]
+            stuck = (v0 == 0.0) & (np.abs(M * v1) <= h * fx.stiction[k])
+            dv = h * fx.coulomb[k] / M
+            v_new = np.where(np.abs(v1) > dv, v1 - np.sign(v1) * dv, 0.0)
+            q_new = np.where(stuck, prev[:, j], x[:, j])
+            v_new = np.where(stuck, 0.0, v_new)
+            x[:, sw] += 0.5 * M * (v1 * v1 - v_new * v_new)
+            if j in fx.backlash_joints:  # the rotor keeps its own motion
+                b = fx.backlash_joints.index(j)
+                x[:, sphi.start + b] += x[:, j] - q_new
+                x[:, sphid.start + b] += v1 - v_new
+            x[:, j] = q_new
+            x[:, n + j] = v_new
+
+    def effect_energy(self, x: Array) -> Array:
+        """Energy (B,) J stored by the effects in states ``x`` (B, state_dim): the Maxwell
+        springs ``1/2 k_m (delta - z)^2``, the gear springs ``1/2 k_g dz(phi)^2`` and the rotors'
+        kinetic energy ``1/2 J_r (q_j' + phi')^2``."""
+        fx, n = self.effects, self.n
+        if fx is None:
+            return np.zeros(x.shape[0])
+        sz, sphi, sphid, _ = self._effect_slices()
+        e = np.zeros(x.shape[0])
+        if fx.n_maxwell:
+            stretch = self.coupling_deltas(x[:, :n]) - x[:, sz]
+            e += 0.5 * np.sum(np.asarray(fx.maxwell_k) * stretch**2, axis=1)
+        if fx.n_backlash:
+            _, _, dz = self._gear_torque(x[:, sphi], x[:, sphid])
+            e += 0.5 * np.sum(np.asarray(fx.gear_stiffness) * dz**2, axis=1)
+            rotor = x[:, [n + j for j in fx.backlash_joints]] + x[:, sphid]
+            e += 0.5 * np.sum(np.asarray(fx.rotor_inertia) * rotor**2, axis=1)
+        return e
+
+    def dissipated_energy(self, x: Array) -> Array:
+        """Energy (B,) J the effects have dissipated (friction, gear damping, the Maxwell
+        dashpots) since the states ``x`` were set (0 without effects)."""
+        if self.effects is None:
+            return np.zeros(x.shape[0])
+        return x[:, self.state_dim - 1].copy()
 
     def _xdot(self, s: Array, u: Array, n: int) -> Array:
         return np.concatenate([s[..., n:], self.forward_dynamics(s[..., :n], s[..., n:], u)], -1)
@@ -455,8 +631,11 @@ class MultibodyModel:
     def diagnostics_numpy(self, x: Array) -> tuple[Array, Array, Array]:
         """:meth:`diagnostics` in NumPy."""
         n = self.n
-        q, qd = x[:, :n], x[:, n:]
-        return self.energy(q, qd), self.coupling_deltas(q), self.contact_force(q, qd)
+        q, qd = x[:, :n], x[:, n : 2 * n]
+        energy = self.energy(q, qd)
+        if self.effects is not None:
+            energy = energy + self.effect_energy(x)
+        return energy, self.coupling_deltas(q), self.contact_force(q, qd)
 
 
 def path_matrix(parent: tuple[int, ...]) -> Array:

@@ -17,6 +17,7 @@ Per-link fields accept one number (every link) or one value per link.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -457,6 +458,56 @@ class TestbedParams(RobotParams):
 
     def inertias(self) -> tuple[float, ...]:
         return (self.link_inertia[0] + self.rotor_inertia, self.link_inertia[1])
+
+    def build(
+        self,
+        coupling: CouplingSpec = "linear",
+        *,
+        locked: tuple[bool, ...] | None = None,
+        walls: tuple[Wall, ...] = (),
+        effects: Any = None,
+    ) -> MultibodyModel:
+        """:meth:`RobotParams.build`, with the twin's ``effects`` (a
+        :class:`~softrigid.envs.effects.TestbedEffects`, or what
+        :func:`~softrigid.envs.effects.load_effects` takes; None: the ideal plant) that act in the
+        model's step: friction at link 1's output, the gear's backlash (the rotor's inertia then
+        moves from link 1 to the rotor behind the play) and a Maxwell branch on the coupling."""
+        from .effects import ModelEffects, load_effects
+
+        model = super().build(coupling, locked=locked, walls=walls)
+        fx = load_effects(effects)
+        if fx is None or not fx.in_model:
+            return model
+        kw: dict[str, Any] = {}
+        if fx.viscoelastic is not None:
+            v = fx.viscoelastic
+            kw.update(
+                maxwell_k=tuple(v.ratio * k for k in self.coupling_stiffness),
+                maxwell_tau=(v.relaxation_time,) * len(self.coupling_stiffness),
+            )
+        if fx.friction is not None:
+            f = fx.friction
+            kw.update(
+                friction_joints=(0,), coulomb=(f.coulomb,), stiction=(f.stiction,),
+                viscous=(f.viscous,),
+            )  # fmt: skip
+        inertia = model.inertia
+        if fx.backlash is not None:
+            b = fx.backlash
+            if self.rotor_inertia <= 0:
+                _fail(
+                    type(self).__name__,
+                    "rotor_inertia",
+                    self.rotor_inertia,
+                    "a rotor inertia > 0 kg m^2 when the backlash effect is on (the rotor moves "
+                    "across the play by it)",
+                )
+            kw.update(
+                backlash_joints=(0,), gap=(b.gap,), gear_stiffness=(b.gear_stiffness,),
+                gear_damping=(b.gear_damping,), rotor_inertia=(self.rotor_inertia,),
+            )  # fmt: skip
+            inertia = (self.link_inertia[0],) + tuple(inertia[1:])
+        return dataclasses.replace(model, inertia=inertia, effects=ModelEffects(**kw))
 
     def force_wall(self) -> Wall:
         """The force sensor: a stop on link 2 at ``wall_angle``, felt at ``contact_radius``."""

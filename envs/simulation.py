@@ -22,6 +22,7 @@ from . import dispatch
 from .coupling import CouplingSpec
 from .dispatch import make_env_step
 from .disturbance import Schedule, as_schedule, disturbance_torque
+from .effects import delivered_torque, load_effects, sense
 from .episode import EpisodeStarts, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
@@ -39,8 +40,11 @@ class Simulation:
     ``params`` and ``coupling`` build the plant (``clamp``/``clamp_joint`` hold one joint still,
     ``walls`` add rigid stops); ``disturbance`` is a schedule of external torques; the start and
     target options are those of :class:`~softrigid.envs.episode.EpisodeStarts`; ``parallel``
-    spreads the copies over threads. After :meth:`advance`, ``out`` (B, width) holds the step's
-    outcome in the columns of ``layout``.
+    spreads the copies over threads; ``effects`` (the testbed's: ``"testbed"``, a mapping of
+    effect name to parameters, or None for the ideal plant; :mod:`~softrigid.envs.effects`) adds
+    the twin's unmodeled effects: those in the model's step extend the state ``X`` (B,
+    ``model.state_dim``, ``(q, q')`` first), the sensing ones change the observation. After
+    :meth:`advance`, ``out`` (B, width) holds the step's outcome in the columns of ``layout``.
     """
 
     def __init__(
@@ -57,6 +61,7 @@ class Simulation:
         reward_weights: Mapping[str, float] | None = None,
         parallel: bool = False,
         compiled: bool | None = None,
+        effects: Any = None,
         **start_options: Any,
     ) -> None:
         self.params = params
@@ -77,7 +82,17 @@ class Simulation:
             locked = tuple(i == clamp_joint for i in range(n))
         self.clamp = None if clamp is None else float(clamp)
         self.clamp_joint = clamp_joint
-        self.model: MultibodyModel = params.build(coupling, locked=locked, walls=walls)
+        self.effects = load_effects(effects)
+        if self.effects is None:
+            self.model: MultibodyModel = params.build(coupling, locked=locked, walls=walls)
+        else:
+            self.model = params.build(coupling, locked=locked, walls=walls, effects=self.effects)
+        fx = self.effects
+        self.motor = None if fx is None else fx.motor
+        self.sensing = fx is not None and any(
+            p is not None for p in (fx.encoder, fx.noise, fx.latency)
+        )
+        self.latency = 0 if fx is None or fx.latency is None else fx.latency.steps
         model = self.model
         self.n, self.m = model.n, model.m
         self.actuated = list(model.actuated)
@@ -103,7 +118,11 @@ class Simulation:
         )
         self.obs_dim = self.layout.obs_dim
         self.out = self.layout.buffer(B)
-        self.X = np.zeros((B, 2 * n))
+        self.X = np.zeros((B, model.state_dim))
+        # The true (q, q') of the last ``latency`` steps, oldest first (the sensed observation is
+        # the oldest), and the generators of the sensor noise (the copies' own, set at reset).
+        self._history = np.zeros((self.latency, B, 2 * n))
+        self._rngs: list[np.random.Generator] | None = None
         self.t = np.zeros(B)
         self.target = np.tile(self.starts.default_target, (B, 1))
         self.q_u_eq = np.zeros((B, len(self.unactuated)))
@@ -122,6 +141,7 @@ class Simulation:
             batch=B,
             parallel=parallel,
             compiled=compiled,
+            motor=self.motor,
         )
         lay = self.layout
         self._c_reward, self._c_status = lay.column("reward"), lay.column("status")
@@ -159,8 +179,18 @@ class Simulation:
         return self.task.qbar_a(self.target[rows], self.t[rows])
 
     def observation(self) -> NDArray[np.float64]:
-        """The observations (B, obs_dim) of the current state."""
-        return np.concatenate([self.X, self.task.goal_and_reference(self.target, self.t)[0]], 1)
+        """The observations (B, obs_dim) of the current state (as sensed, with sensing
+        effects)."""
+        goal = self.task.goal_and_reference(self.target, self.t)[0]
+        if self.sensing:
+            return np.concatenate([self._sensed_state(), goal], 1)
+        return np.concatenate([self.X[:, : 2 * self.n], goal], 1)
+
+    def _sensed_state(self) -> NDArray[np.float64]:
+        """``(q, q')`` (B, 2n) as the sensors report them: the state ``latency`` steps ago (the
+        current one without latency), with noise and quantization."""
+        x = self._history[0] if self.latency else self.X
+        return sense(x, self.n, self.effects, self._rngs)
 
     def update_equilibrium(
         self,
@@ -231,7 +261,13 @@ class Simulation:
                 )
         n = self.n
         self.X[rows, :n] = q
-        self.X[rows, n:] = qd
+        self.X[rows, n : 2 * n] = qd
+        self.model.relax_effects(self.X, rows)
+        if self._rngs is None:
+            self._rngs = [None] * self.B
+        for r, rng in zip(np.arange(self.B)[rows], rngs):
+            self._rngs[r] = rng
+        self._history[:, rows] = self.X[rows, : 2 * n]
         self.t[rows] = 0.0
         self.target[rows] = target
         self.update_equilibrium(rows, warm=False)
@@ -254,11 +290,17 @@ class Simulation:
             goal, ref = self.task.goal_and_reference(self.target, t_next)
         else:
             goal = ref = self.target
+        if self.latency:
+            start = self.X[:, : 2 * self.n].copy()
         if not self._step(self.X, a, ext, goal, ref, self.out):
             raise ValueError(
                 f"action {np.asarray(action).tolist()} is not finite; expected torques in N m "
                 f"within +-{self.torque_limit.tolist()}"
             )
+        if self.latency:
+            self._history = np.concatenate([self._history[1:], start[None]], 0)
+        if self.sensing:
+            self.out[:, : 2 * self.n] = self._sensed_state()
         self.t = t_next
         if self.task.kind == "track":
             self.update_equilibrium(qbar=ref)
@@ -300,7 +342,10 @@ class Simulation:
 
         Keys: ``t`` (s), ``energy`` (J), ``q_u_eq`` (rad), ``tau`` (N m), ``reward_error``,
         ``reward_velocity``, ``reward_torque``; the force task adds ``contact_force`` (N) and
-        ``q_a_eq`` (rad); a terminated step adds ``termination_reason``.
+        ``q_a_eq`` (rad); a terminated step adds ``termination_reason``. With effects in the
+        model, ``energy`` includes what they store and ``dissipated_energy`` (J) is what they have
+        dissipated since the reset; with the motor effect, ``motor_torque`` (N m) is the torque
+        the servo delivered for the commanded ``tau``.
         """
         lay, out = self.layout, self.out
         c_energy = self._c_energy
@@ -319,6 +364,8 @@ class Simulation:
             if self.task.kind == "force":
                 info["contact_force"] = float(row[lay.force][0])
                 info["q_a_eq"] = self.q_a_eq[b].copy()
+            if self.effects is not None:
+                self._effects_info(info, slice(b, b + 1), single=True)
             if row[self._c_status] != STATUS_OK:
                 info["termination_reason"] = self.termination_reason(b)
             return info
@@ -334,6 +381,8 @@ class Simulation:
         if self.task.kind == "force":
             info["contact_force"] = out[:, lay.force][:, 0].copy()
             info["q_a_eq"] = self.q_a_eq.copy()
+        if self.effects is not None:
+            self._effects_info(info, slice(None), single=False)
         ended = out[:, self._c_status] != STATUS_OK
         if ended.any():
             reasons = np.full(self.B, "", dtype=object)
@@ -341,6 +390,14 @@ class Simulation:
                 reasons[r] = self.termination_reason(r)
             info["termination_reason"] = reasons
         return info
+
+    def _effects_info(self, info: dict[str, Any], rows: slice, single: bool) -> None:
+        if self.model.effects is not None:
+            d = self.model.dissipated_energy(self.X[rows])
+            info["dissipated_energy"] = float(d[0]) if single else d
+        if self.motor is not None:
+            t = delivered_torque(self.out[rows, self.layout.tau], self.motor)
+            info["motor_torque"] = t[0] if single else t
 
     def reset_info(self, rows: NDArray) -> dict[str, Any]:
         """The info of copies ``rows`` right after a reset (arrays with a leading axis)."""

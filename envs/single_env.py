@@ -49,7 +49,7 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Copies of ``(q, q')`` (n,) in rad and rad/s."""
         n = self._sim.n
-        return self._sim.X[0, :n].copy(), self._sim.X[0, n:].copy()
+        return self._sim.X[0, :n].copy(), self._sim.X[0, n : 2 * n].copy()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

@@ -27,19 +27,25 @@ TESTBED_TASKS = {"regulate": REGULATE, "force": FORCE}
 
 
 def _regulate(params: TestbedParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
-    return REGULATE, {"clamp": options.pop("clamp", None), "clamp_joint": 1}
+    extra = {"clamp": options.pop("clamp", None), "clamp_joint": 1}
+    return REGULATE, dict(extra, effects=options.pop("effects", None))
 
 
 def _force(params: TestbedParams, options: dict[str, Any]) -> tuple[Task, dict[str, Any]]:
-    return FORCE, {"walls": (params.force_wall(),)}
+    return FORCE, {"walls": (params.force_wall(),), "effects": options.pop("effects", None)}
 
 
 #: The testbed regulating link 1 (with the optional clamp of link 2).
 TESTBED = RobotSpec(
-    name="TestbedEnv", params_cls=TestbedParams, task=_regulate, extra_options=("clamp",)
+    name="TestbedEnv",
+    params_cls=TestbedParams,
+    task=_regulate,
+    extra_options=("clamp", "effects"),
 )
 #: The testbed pressing the force sensor's wall.
-TESTBED_FORCE = RobotSpec(name="TestbedForceEnv", params_cls=TestbedParams, task=_force)
+TESTBED_FORCE = RobotSpec(
+    name="TestbedForceEnv", params_cls=TestbedParams, task=_force, extra_options=("effects",)
+)
 
 _COMMON_ARGS = """
     - ``coupling``: ``"linear"`` (default), ``"distance"``, ``"rejection"``, ``"neo_hookean"``, a
@@ -50,6 +56,13 @@ _COMMON_ARGS = """
       ``contact_stiffness``, ``contact_damping``.
     - ``disturbance``: a list of ``Pulse(joint, start, duration, torque)`` or ``f(t) -> (2,)`` N m
       (the paper disturbs the unactuated link: ``Pulse(joint=1, ...)``).
+    - ``effects``: None (default, the ideal plant), ``"testbed"`` (the twin's unmodeled effects:
+      the XM430's current-to-torque curve and current resolution, friction and stiction at the
+      output, gear backlash, the silicone's viscoelasticity, encoder quantization and one control
+      period of latency), or a dict of effect name (``motor``, ``friction``, ``backlash``,
+      ``viscoelastic``, ``encoder``, ``noise``, ``latency``) to parameter overrides, turning on only
+      those; values in ``envs/data/testbed_effects.toml``, equations in docs/models.md. With
+      effects, ``info`` adds ``dissipated_energy`` (J) and ``motor_torque`` (N m, delivered).
 """
 
 
