@@ -16,22 +16,21 @@ and left out, never silently dropped. Trial logs are read by ``softrigid.hardwar
 (:func:`load_trials`, re-exported here); a log it cannot read is an :class:`IdentificationError`
 naming the file.
 
-Nothing silently wrong: a fit is refused (:class:`IdentificationError`, no file written) when the
-data cannot determine it, with the cause and the data that would fix it:
+Nothing silently wrong. Data that cannot determine any fit is refused
+(:class:`IdentificationError`, no file written), with the cause and the data that would fix it:
+fewer than 2 trials (one set point), no more samples than parameters, ``tau`` constant; with
+``k_d1`` fitted, no trial with link 2 held, or ``delta`` and ``q1`` (nearly) proportional over
+the samples (the condition number of ``[delta, q1]`` with unit-length columns, Belsley's scaling,
+above :data:`COND_ERROR`): the coupling cannot be told from the joint spring.
 
-- fewer than 2 trials (one set point), no more samples than parameters, or ``tau`` constant;
-- with ``k_d1`` fitted: no trial with link 2 held (link 2 then follows link 1, and ``delta`` is a
-  function of ``q1``), or ``delta`` and ``q1`` (nearly) proportional over the samples (link 2 held
-  at one angle in every trial): the coupling cannot be told from the joint spring;
-- a model's design ``[phi'(delta), q1]`` (or ``[phi'(delta)]``) ill-conditioned: the condition
-  number of the design with unit-length columns (Belsley's scaling) above :data:`COND_ERROR`;
-- a fitted ``k <= 0`` or non-finite: the model does not describe the data.
-
-The condition numbers (the data's, of ``[delta, q1]``, in the summary; each model's in its fit) go
-to ``identify.json``; above :data:`COND_WARN` the fit is given with an
-:class:`IdentificationWarning`. A fit whose joint springs come out negative (``k_d1`` fitted, or
-``k_d2``) is reported, with a warning, but gets no parameter file (``TestbedParams`` takes only
-springs >= 0): it is the model compensating its own mismatch, not a physical robot.
+Every model is then reported, one row each (:class:`ModelFit`), and the physical ones ranked by
+``R^2`` (:func:`rank_fits`). A model is *not physical* (a row with its statistics and
+``problems``, no parameter file, a warning) when its fitted ``k <= 0`` or a joint spring
+(``k_d1`` fitted, or ``k_d2``) comes out negative: the model compensating its own mismatch, not a
+physical robot. It is *not fitted* (NaN numbers, ``fitted=False``, why in ``problems``) when its
+own design is ill-conditioned (condition number above :data:`COND_ERROR`), the fit is not finite,
+or samples lie outside its valid range. A model's condition number above :data:`COND_WARN` gives
+the fit with an :class:`IdentificationWarning`. See docs/identification.md.
 """
 
 from __future__ import annotations
@@ -63,6 +62,8 @@ __all__ = [
     "load_trials",
     "fit_model",
     "identify",
+    "rank_fits",
+    "format_fits",
     "IdentificationError",
     "IdentificationWarning",
     "condition_number",
@@ -91,7 +92,9 @@ class ModelFit:
     """One model's fit (see the module docstring for the fields).
 
     ``condition_number``: of the model's design with unit-length columns; ``warnings``: what the
-    fit should be read with; ``problems``: why it gets no parameter file (empty when it does)."""
+    fit should be read with; ``problems``: why it is not physical and gets no parameter file
+    (empty when it is physical); ``fitted``: False when the model could not be fitted at all on
+    these samples (its numbers are NaN, ``problems`` says why)."""
 
     model: str
     k: float
@@ -107,6 +110,12 @@ class ModelFit:
     condition_number: float = math.nan
     warnings: tuple[str, ...] = ()
     problems: tuple[str, ...] = ()
+    fitted: bool = True
+
+    @property
+    def physical(self) -> bool:
+        """Fitted with a positive stiffness and springs >= 0: it gets a parameter file and a rank."""
+        return self.fitted and not self.problems
 
     def as_dict(self) -> dict[str, Any]:
         out = {
@@ -125,7 +134,33 @@ class ModelFit:
                 "condition_number",
             )
         }
-        return out | {"warnings": list(self.warnings), "problems": list(self.problems)}
+        return out | {
+            "fitted": self.fitted,
+            "physical": self.physical,
+            "warnings": list(self.warnings),
+            "problems": list(self.problems),
+        }
+
+
+def _not_fitted(name: str, n: int, why: str, condition_number: float = math.nan) -> ModelFit:
+    """The row of a model that these samples cannot fit (``why``): NaN numbers, not physical."""
+    nan = math.nan
+    return ModelFit(
+        model=name, k=nan, k_se=nan, coupling_stiffness=nan, r2=nan, r2_cv=nan, rmse=nan,
+        k_d1=nan, k_d1_se=None, k_d2=None, n=n, condition_number=condition_number,
+        warnings=(f"{name}: not fitted: {why}",), problems=(why,), fitted=False,
+    )  # fmt: skip
+
+
+def rank_fits(fits: dict[str, ModelFit]) -> list[str]:
+    """The models in the order of the comparison: the physical ones by ``r2``, best first, then
+    the others (by ``r2``, those not fitted last)."""
+
+    def key(name: str) -> tuple[int, float]:
+        f = fits[name]
+        return (0 if f.physical else 1 if f.fitted else 2, -f.r2 if math.isfinite(f.r2) else 0.0)
+
+    return sorted(fits, key=key)
 
 
 def condition_number(X: NDArray) -> float:
@@ -254,9 +289,13 @@ def fit_model(
     law = make_coupling(name, *link_lengths)
     lo, hi = law.valid_range
     delta = data.q1 - data.q2
-    if np.any(delta <= lo) or np.any(delta >= hi):
-        raise IdentificationError(
-            f"model {name!r}: samples with delta = q1 - q2 outside its valid range ({lo:.4g}, {hi:.4g}) rad"
+    outside = int(np.sum((delta <= lo) | (delta >= hi)))
+    if outside:
+        return _not_fitted(
+            name,
+            len(data),
+            f"{outside} sample(s) with delta = q1 - q2 outside its valid range ({lo:.4g}, "
+            f"{hi:.4g}) rad, where it is not defined; restrict the fit (--delta-max)",
         )
     y = data.tau - (joint_stiffness * data.q1 if joint_stiffness is not None else 0.0)
     X = _design(law, data.q1, data.q2, joint_stiffness)
@@ -276,9 +315,11 @@ def fit_model(
             "add held trials at larger set points (a wider delta range), or fix k_d1 with "
             "--joint-stiffness"
         )
-        raise IdentificationError(
-            f"model {name!r}: ill-conditioned design (condition number {_fmt_cond(cond)} > "
-            f"{COND_ERROR:g}): {fix}"
+        return _not_fitted(
+            name,
+            len(y),
+            f"ill-conditioned design (condition number {_fmt_cond(cond)} > {COND_ERROR:g}): {fix}",
+            condition_number=cond,
         )
     fit_warnings: list[str] = []
     if cond > COND_WARN:
@@ -291,13 +332,15 @@ def fit_model(
     k = float(beta[0])
     k_d1 = float(beta[1]) if joint_stiffness is None else float(joint_stiffness)
     if not (math.isfinite(k) and math.isfinite(k_d1) and np.all(np.isfinite(se))):
-        raise IdentificationError(f"model {name!r}: the fit is not finite (k = {k}, k_d1 = {k_d1})")
+        return _not_fitted(
+            name, len(y), f"the fit is not finite (k = {k}, k_d1 = {k_d1})", condition_number=cond
+        )
+    problems = []
     if k <= 0:
-        raise IdentificationError(
-            f"model {name!r}: fitted k = {k:.4g} <= 0 (coupling_stiffness "
-            f"{k * law.ddphi0:.4g} N m/rad), but a stiffness must be positive: this model does not "
-            "describe these samples; restrict the fit (--delta-max) or add trials with link 2 "
-            "free and held over the range"
+        # reported with its statistics (how badly this model fits is part of the comparison)
+        problems.append(
+            f"fitted k = {k:.4g} <= 0 (coupling_stiffness {k * law.ddphi0:.4g} N m/rad), but a "
+            "stiffness must be positive: this model does not describe these samples"
         )
     tss = float(np.sum((data.tau - data.tau.mean()) ** 2))
     r2 = 1.0 - rss / tss
@@ -343,15 +386,20 @@ def fit_model(
             f"{name}: k_d2 is not identified (no static sample with link 2 free); its parameter "
             "file keeps the default joint spring of link 2"
         )
-    problems = []
     if joint_stiffness is None and k_d1 < 0:
         problems.append(f"fitted k_d1 = {k_d1:.4g} N m/rad < 0")
     if k_d2 is not None and k_d2 < 0:
         problems.append(f"k_d2 = {k_d2:.4g} N m/rad < 0 from the free samples")
     if problems:
+        why = (
+            "the model makes up for its mismatch with a negative spring"
+            if k > 0
+            else "restrict the fit (--delta-max) or add trials with link 2 free and held over "
+            "the range"
+        )
         fit_warnings.append(
-            f"{name}: {' and '.join(problems)}: the model makes up for its mismatch with a "
-            "negative spring; its fit is reported, but no parameter file is written"
+            f"{name}: {' and '.join(problems)}: {why}; its fit is reported, not physical, and no "
+            "parameter file is written"
         )
     return ModelFit(
         model=name,
@@ -437,9 +485,12 @@ def identify(
     (``<log>.run.yml``) when it has one; its own key ``inputs`` names the log and that record.
 
     Every option is checked, and ``out`` (a new or empty folder, or any with ``force``:
-    ``experiments.checks.check_output_dir``), before the log is read; a fit the data cannot
-    determine is an :class:`IdentificationError` and nothing is written (module docstring).
-    Warnings go to ``summary["warnings"]``, each fit's ``warnings``, and are issued as
+    ``experiments.checks.check_output_dir``), before the log is read; data that cannot determine
+    any fit is an :class:`IdentificationError` and nothing is written (module docstring). Every
+    model has its row in the result; ``summary["ranking"]`` lists the physical ones by ``R^2``,
+    best first (empty when none is: the files are written, without parameter files, and the
+    command exits 1), ``summary["not_physical"]`` the others with their problems. Warnings go to
+    ``summary["warnings"]``, each fit's ``warnings``, and are issued as
     :class:`IdentificationWarning`.
     """
     started = datetime.now(timezone.utc)
@@ -475,33 +526,20 @@ def identify(
     use = static & in_range
     subset = data.select(use)
     data_cond, data_warnings = check_identifiable(subset, joint_stiffness)
-    fits: dict[str, ModelFit] = {}
-    failures: dict[str, str] = {}
-    for m in models:
-        try:
-            fits[m] = fit_model(
-                subset,
-                m,
-                joint_stiffness=joint_stiffness,
-                link_lengths=link_lengths,
-                folds=folds,
-                check_data=False,
-            )
-        except IdentificationError as err:
-            failures[m] = str(err)
-    if failures:
-        others = [m for m in models if m not in failures]
-        raise IdentificationError(
-            "; ".join(failures.values())
-            + (f" (the other models fit: --models {' '.join(others)})" if others else "")
+    # every model is a row: one that is not physical (or cannot be fitted) is marked so, with
+    # why, and the others are ranked; the comparison is the point
+    fits = {
+        m: fit_model(
+            subset,
+            m,
+            joint_stiffness=joint_stiffness,
+            link_lengths=link_lengths,
+            folds=folds,
+            check_data=False,
         )
-    if all(f.problems for f in fits.values()):
-        raise IdentificationError(
-            "no model gives physical parameters: "
-            + "; ".join(f"{m}: {' and '.join(f.problems)}" for m, f in fits.items())
-            + "; add trials with link 2 free and held over the range, or fix k_d1 with "
-            "--joint-stiffness"
-        )
+        for m in models
+    }
+    ranking = [m for m in rank_fits(fits) if fits[m].physical]
     n_trials = int(len(np.unique(subset.trial)))
     summary = {
         "file": str(path),
@@ -519,15 +557,28 @@ def identify(
         "joint_stiffness": "fitted" if joint_stiffness is None else joint_stiffness,
         "condition_number": data_cond,
         "folds": min(folds, n_trials),
+        "ranking": ranking,
+        "not_physical": {m: list(fits[m].problems) for m in rank_fits(fits) if m not in ranking},
         "warnings": list(data_warnings),
     }
-    for text in [*data_warnings, *(w for f in fits.values() for w in f.warnings)]:
+    if not ranking:
+        summary["warnings"].append(
+            "no model gives physical parameters (see each model's problems), so no parameter file "
+            "is written; add trials with link 2 free and held over the range, restrict the fit "
+            "(--delta-max), or fix k_d1 with --joint-stiffness"
+        )
+    for text in [*summary["warnings"], *(w for f in fits.values() for w in f.warnings)]:
         warnings.warn(text, IdentificationWarning, stacklevel=2)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        files = {m: f"fitted-{m}.toml" for m, f in fits.items() if not f.problems}
+        files = {m: f"fitted-{m}.toml" for m in ranking}
         doc = {
-            m: json_safe(f.as_dict()) | {"parameter_file": files.get(m)} for m, f in fits.items()
+            m: json_safe(fits[m].as_dict())
+            | {
+                "rank": ranking.index(m) + 1 if m in ranking else None,
+                "parameter_file": files.get(m),
+            }
+            for m in rank_fits(fits)
         }
         atomic_write_text(out / "identify.json", json.dumps(doc, indent=2) + "\n")
         atomic_write_text(
@@ -642,12 +693,16 @@ def plot_fits(
     )
     for ax, (name, fit) in zip(axes[0], fits.items()):
         law = make_coupling(name, *link_lengths)
-        measured = data.tau - fit.k_d1 * data.q1
+        measured = data.tau - (fit.k_d1 if fit.fitted else 0.0) * data.q1
         held = data.held == 1
         ax.scatter(delta[held], measured[held], s=6, color="#e07a5f", alpha=0.6, label="held")
         ax.scatter(delta[~held], measured[~held], s=6, color="#3d405b", alpha=0.6, label="free")
-        ax.plot(grid, fit.k * law.dphi(grid), color="#81b29a", lw=2, label="model")
-        ax.set_title(f"{name}\n$R^2$ = {fit.r2:.3f}", fontsize=10)
+        if fit.fitted:
+            ax.plot(grid, fit.k * law.dphi(grid), color="#81b29a", lw=2, label="model")
+            mark = "" if fit.physical else " (not physical)"
+            ax.set_title(f"{name}{mark}\n$R^2$ = {fit.r2:.3f}", fontsize=10)
+        else:
+            ax.set_title(f"{name}\nnot fitted", fontsize=10)
         ax.set_xlabel(r"$\delta = q_1 - q_2$ (rad)")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel(r"coupling torque $\tau - k_{d1} q_1$ (N m)")
@@ -658,7 +713,8 @@ def plot_fits(
 
 
 def format_fits(fits: dict[str, ModelFit], summary: dict[str, Any]) -> str:
-    """The table ``softrigid identify`` prints: the sample counts, one row per model (by R^2)."""
+    """The table ``softrigid identify`` prints: the sample counts, one row per model in the order
+    of :func:`rank_fits` (the physical ones by R^2, then those marked not physical)."""
     lines = [
         f"{summary['file']}: {summary['samples']} samples, {summary['static']} static "
         f"({summary['excluded_non_static']} excluded as non-static"
@@ -671,9 +727,14 @@ def format_fits(fits: dict[str, ModelFit], summary: dict[str, Any]) -> str:
         "",
         f"{'model':12s} {'k':>11s} {'k_se':>10s} {'coupling_stiffness':>19s} {'r2':>8s} {'r2_cv':>8s} {'rmse':>10s} {'k_d1':>9s} {'cond':>7s}",
     ]
-    for name, f in sorted(fits.items(), key=lambda kv: -kv[1].r2):
+    for name in rank_fits(fits):
+        f = fits[name]
+        if not f.fitted:
+            cond = f"{f.condition_number:7.3g}" if math.isfinite(f.condition_number) else ""
+            lines.append(f"{name:12s} {'not fitted (see the warnings)':>79s} {cond:>7s} -")
+            continue
         r2_cv = f"{f.r2_cv:8.4f}" if math.isfinite(f.r2_cv) else f"{'-':>8s}"
-        mark = " *" if f.problems else ""
+        mark = "" if f.physical else " *"
         lines.append(
             f"{name:12s} {f.k:11.5g} {f.k_se:10.3g} {f.coupling_stiffness:19.5g} {f.r2:8.4f} {r2_cv} {f.rmse:10.3g} {f.k_d1:9.4g} {f.condition_number:7.3g}{mark}"
         )
@@ -682,6 +743,10 @@ def format_fits(fits: dict[str, ModelFit], summary: dict[str, Any]) -> str:
         "(k: the model's own stiffness in U = k phi; coupling_stiffness = k phi''(0) in N m/rad; "
         "rmse in N m; cond: condition number of the design, unit-length columns)"
     )
-    if any(f.problems for f in fits.values()):
+    if any(f.fitted and not f.physical for f in fits.values()):
         lines.append("(*: not physical, no parameter file: see the warnings)")
+    if any(not f.fitted for f in fits.values()):
+        lines.append("(-: these samples cannot fit the model, no parameter file: see the warnings)")
+    if not any(f.physical for f in fits.values()):
+        lines.append("no model gives physical parameters: no parameter file was written")
     return "\n".join(lines)

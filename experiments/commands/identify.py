@@ -15,7 +15,9 @@ DESCRIPTION = (
     "OLS of the static torque balance of link 1, tau = k_d1 q1 + k phi'(q1 - q2), for "
     "every coupling model; k, its standard error, coupling_stiffness, R^2, cross-validated R^2. "
     "Data that cannot determine a fit (one trial, link 2 never held, or held at one angle in "
-    "every trial) is refused, and nothing is written."
+    "every trial) is refused, and nothing is written. Every model is a row; one that is not "
+    "physical (k <= 0, a negative joint spring) is marked and gets no parameter file. Exit "
+    "status 1 when no model is physical."
 )
 
 
@@ -91,12 +93,18 @@ def run(args: argparse.Namespace) -> int:
     print(format_fits(fits, summary))
     for text in [*summary["warnings"], *(w for f in fits.values() for w in f.warnings)]:
         print(f"softrigid identify: warning: {text}", file=sys.stderr)
-    written = [f for f in fits.values() if not f.problems]
-    best = max(written, key=lambda f: f.r2)
+    if not summary["ranking"]:
+        print(
+            f"\nwrote {out / 'identify.json'}, {out / 'identify.png'} and the run record run.yml; "
+            "no parameter file: no model gives physical parameters",
+        )
+        return 1  # a failed check: the comparison ran, and no model describes the robot
+    best = summary["ranking"][0]
     print(
-        f"\nwrote {out / 'identify.json'}, {out / 'identify.png'}, fitted-<model>.toml parameter files and the run record run.yml;"
+        f"\nwrote {out / 'identify.json'}, {out / 'identify.png'}, fitted-<model>.toml parameter "
+        f"files ({', '.join(summary['ranking'])}) and the run record run.yml;"
     )
     print(
-        f'use one with gym.make("softrigid/Testbed-v0", coupling="{best.model}", model="{out / f"fitted-{best.model}.toml"}")'
+        f'use one with gym.make("softrigid/Testbed-v0", coupling="{best}", model="{out / f"fitted-{best}.toml"}")'
     )
     return 0

@@ -482,6 +482,89 @@ def test_cross_validation_that_cannot_run_says_so(trial_logs, tmp_path):
     assert math.isnan(fits["linear"].r2_cv) and summary["folds"] == 2
 
 
+# ------------------------------------------------------------- every model reported, physical ranked
+def _held_at_varying_angles_log(path, held_angles):
+    """Static samples of a neo-Hookean testbed (coupling_stiffness 0.25, k_d1 = k_d2 = 0.05) by
+    the paper's protocol: link 2 free, or held by hand at each of ``held_angles`` (rad), at nine
+    set points over +-1.2 rad; three samples per trial with 0.1 mN m of torque noise."""
+    from scipy.optimize import brentq
+    from softrigid.envs.coupling import make_coupling
+
+    law = make_coupling("neo_hookean", 0.08, 0.08)
+    k, k_d1, k_d2 = 0.125, 0.05, 0.05
+
+    def coupling(delta):
+        return k * float(law.dphi(np.array([delta]))[0])
+
+    rows, trial = ["t,q1,q2,dq1,dq2,tau,held,trial"], 0
+    for q1 in np.linspace(-1.2, 1.2, 9):
+        free_q2 = brentq(lambda q2, q1=q1: k_d2 * q2 - coupling(q1 - q2), q1 - 1.5, q1 + 1.5)
+        for held, q2 in [(0, free_q2), *((1, a) for a in held_angles)]:
+            tau = k_d1 * q1 + coupling(q1 - q2)
+            rows += [
+                f"{0.01 * j},{q1},{q2},0,0,{tau + 1e-4 * (j - 1)},{held},{trial}" for j in range(3)
+            ]
+            trial += 1
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+@pytest.mark.filterwarnings("ignore::softrigid.experiments.identify.IdentificationWarning")
+def test_held_trials_at_varying_angles_report_every_model_and_rank_the_physical_ones(tmp_path):
+    """The issue's case: held at -0.3, 0 and 0.3 rad, the rejection model fits k < 0. It used to
+    abort the whole comparison; now it is a row marked not physical, without a parameter file."""
+    path = _held_at_varying_angles_log(tmp_path / "held.csv", (-0.3, 0.0, 0.3))
+    fits, summary = identify(path, out=tmp_path / "id")
+    assert set(fits) == set(MODELS)
+    rejection = fits["rejection"]
+    assert rejection.fitted and not rejection.physical and rejection.k < 0
+    assert any("fitted k = " in p and "<= 0" in p for p in rejection.problems)
+    assert math.isfinite(rejection.r2)  # its statistics are part of the comparison
+    assert fits["neo_hookean"].physical and fits["neo_hookean"].coupling_stiffness == pytest.approx(
+        0.25, rel=1e-3
+    )
+    assert summary["ranking"][0] == "neo_hookean" and "rejection" not in summary["ranking"]
+    assert set(summary["not_physical"]) == {m for m in MODELS if not fits[m].physical}
+    data = json.loads((tmp_path / "id" / "identify.json").read_text())
+    assert data["rejection"]["physical"] is False and data["rejection"]["parameter_file"] is None
+    assert data["rejection"]["rank"] is None and data["neo_hookean"]["rank"] == 1
+    assert list(data) == [*summary["ranking"], *summary["not_physical"]]  # ranked, then the rest
+    assert not (tmp_path / "id" / "fitted-rejection.toml").exists()
+    assert (tmp_path / "id" / "fitted-neo_hookean.toml").is_file()
+    cli = subprocess.run(
+        ["softrigid", "identify", str(path), "--out", str(tmp_path / "cli")],
+        capture_output=True,
+        text=True,
+    )
+    assert cli.returncode == 0, cli.stderr
+    row = next(line for line in cli.stdout.splitlines() if line.startswith("rejection"))
+    assert row.endswith(" *") and "rejection: fitted k = " in cli.stderr
+
+
+@pytest.mark.filterwarnings("ignore::softrigid.experiments.identify.IdentificationWarning")
+def test_no_physical_model_is_a_failed_check_with_every_row_reported(tmp_path):
+    """Held at +-0.5 rad the neo-Hookean samples leave its valid range (not fitted) and the other
+    models fit k <= 0 or a negative spring: the comparison is written, no parameter file, rc 1."""
+    path = _held_at_varying_angles_log(tmp_path / "held.csv", (-0.5, 0.5))
+    with pytest.warns(IdentificationWarning, match="no model gives physical parameters"):
+        fits, summary = identify(path)
+    assert summary["ranking"] == [] and set(summary["not_physical"]) == set(MODELS)
+    neo = fits["neo_hookean"]
+    assert not neo.fitted and math.isnan(neo.k) and "outside its valid range" in neo.problems[0]
+    cli = subprocess.run(
+        ["softrigid", "identify", str(path), "--out", str(tmp_path / "id")],
+        capture_output=True,
+        text=True,
+    )
+    assert cli.returncode == 1, cli.stderr
+    assert "no model gives physical parameters" in cli.stdout and "Traceback" not in cli.stderr
+    written = sorted(p.name for p in (tmp_path / "id").iterdir())
+    assert written == ["identify-summary.json", "identify.json", "identify.png", "run.yml"]
+    data = json.loads((tmp_path / "id" / "identify.json").read_text())
+    assert data["neo_hookean"]["fitted"] is False and data["neo_hookean"]["k"] is None
+    assert all(data[m]["parameter_file"] is None for m in MODELS)
+
+
 # ------------------------------------------------------------------ collect: nothing overwritten
 def test_collect_never_overwrites_and_replaces_atomically_with_force(tmp_path):
     out = tmp_path / "k.csv"
