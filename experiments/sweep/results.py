@@ -1,0 +1,160 @@
+"""The sweep folder's records: ``results.jsonl`` (one line a finished trial), ``results.csv``,
+``sweep.yml`` and ``run.yml``, the trials' run folders under ``trials/``, and
+:func:`read_results`. The folder's layout: ``docs/sweeps.md``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import pathlib
+import shutil
+from collections.abc import Mapping, Sequence
+from datetime import datetime, timezone
+from typing import Any
+
+import yaml
+
+from ..checks import atomic_write_text
+from ..run_record import json_safe, write_run_record
+from .spec import STATUSES
+
+
+def _flatten(sweep: Mapping[str, Any], metrics: Mapping[str, Mapping[str, Any]]) -> dict:
+    """The metric columns of one trial: ``metric`` when it ran one policy, else ``spec/metric``."""
+    out: dict[str, Any] = {}
+    single = len(metrics) == 1
+    for spec, m in metrics.items():
+        for key in sweep["metrics"]:
+            col = key if single else f"{spec}/{key}"
+            v = m.get(key)
+            out[col] = json.dumps(v) if isinstance(v, list) else (math.nan if v is None else v)
+    return out
+
+
+def read_results(folder: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """The finished trials of a sweep folder, ``{trial id: its results.jsonl line}`` (the last
+    line of a trial wins: a trial rerun by ``--resume``)."""
+    path = pathlib.Path(folder) / "results.jsonl"
+    out: dict[str, dict[str, Any]] = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by a crash: that trial runs again
+            out[row["id"]] = row
+    return out
+
+
+def _write_csv(out: pathlib.Path, sweep: Mapping[str, Any], trials: list[dict], done: dict) -> None:
+    rows = []
+    metric_cols: list[str] = []
+    for trial in trials:
+        res = done.get(trial["id"])
+        if res is None:
+            continue
+        cols = _flatten(sweep, res.get("metrics") or {})
+        for c in cols:
+            if c not in metric_cols:
+                metric_cols.append(c)
+        rows.append((trial, res, cols))
+    if not metric_cols:
+        metric_cols = list(sweep["metrics"])
+    header = ["trial", *[a["name"] for a in sweep["axes"]], *metric_cols]
+    header += ["status", "attempts", "wall_time_s", "error"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for trial, res, cols in rows:
+        axis_values = [
+            json.dumps(v) if isinstance(v, (list, dict)) else v for v in trial["point"].values()
+        ]
+        w.writerow(
+            [trial["id"], *axis_values, *[cols.get(c, math.nan) for c in metric_cols]]
+            + [res["status"], res.get("attempts") if res.get("attempts") is not None else ""]
+            + [f"{res['wall_time_s']:.3f}", res.get("error", "")]
+        )
+    atomic_write_text(out / "results.csv", buf.getvalue())
+
+
+def _record(
+    out: pathlib.Path,
+    sweep: Mapping[str, Any],
+    trials: list[dict],
+    done: dict,
+    *,
+    argv: Sequence[str] | None,
+    started: datetime,
+    status: str,
+    address: str | None,
+    outputs: Sequence[pathlib.Path] = (),
+    extra: Mapping[str, Any] | None = None,
+) -> pathlib.Path:
+    """Write ``sweep.yml`` (the resolved sweep, its status, versions, git commit: what
+    ``--resume`` reads) and the run record ``run.yml`` every command writes."""
+    import platform
+
+    from ..run_record import _yaml_safe, git_commit, package_versions
+
+    job = sweep["job"]
+    counts = {s: sum(1 for r in done.values() if r["status"] == s) for s in STATUSES}
+    commit, dirty = git_commit()
+    state = {
+        "format": 1,
+        "status": status,
+        "time": started.isoformat(timespec="seconds"),
+        "trials_total": len(trials),
+        "trials_ok": counts["ok"],
+        "trials_failed": counts["failed"],
+        "sweep": dict(sweep),
+        "trials": [{"id": t["id"], **t["point"]} for t in trials],
+        "ray": dict(extra or {}),
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "versions": package_versions() | {"ray": (extra or {}).get("ray_version")},
+        "platform": platform.platform(),
+    }
+    text = yaml.safe_dump(_yaml_safe(state), sort_keys=False, default_flow_style=False)
+    atomic_write_text(
+        out / "sweep.yml", "# softrigid sweep: the resolved file and its state\n" + text
+    )
+    return write_run_record(
+        out,
+        "sweep",
+        argv=argv,
+        env_id=job["env_id"],
+        env_kwargs=job["env_kwargs"],
+        gains=job.get("gains") or None,
+        seed=sweep["seed"],
+        seeds=[job["seed"]],
+        args={"address": address, "out": str(out)},
+        started=started,
+        finished=status != "running",
+        status=status,
+        trials_total=len(trials),
+        trials_ok=counts["ok"],
+        trials_failed=counts["failed"],
+        outputs=[out / "sweep.yml", *outputs],
+    )
+
+
+def _write_result(out: pathlib.Path, result: dict[str, Any]) -> dict[str, Any]:
+    """Store one finished trial: its files under ``trials/<id>/``, then a ``results.jsonl`` line."""
+    folder = out / "trials" / result["id"]
+    if folder.exists():
+        shutil.rmtree(folder)  # a partial folder of an earlier, killed attempt
+    for rel, data in (result.pop("files", None) or {}).items():
+        p = folder / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+    line = {k: v for k, v in result.items()} | {
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds")
+    }
+    with open(out / "results.jsonl", "a", encoding="utf-8") as f:
+        f.write(json.dumps(json_safe(line)) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    return line

@@ -1,0 +1,372 @@
+"""The sweep file: reading and checking it (:func:`load_sweep`, :func:`validate_sweep`, every
+trial's job checked as ``evaluate`` / ``train`` check theirs) and expanding its axes into trials
+(:func:`expand_trials`). The file's keys, fields and metrics: ``docs/sweeps.md``."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import os
+import pathlib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..checks import UsageError, check_number
+
+SWEEP_KEYS = ("name", "description", "job", "axes", "metrics", "retries", "seed", "plots")
+JOB_KINDS = ("evaluate", "train")
+EVALUATE_FIELDS = {
+    "env_id": str,
+    "policies": list,
+    "episodes": int,
+    "seed": int,
+    "env_kwargs": dict,
+    "gains": dict,
+    "controller": dict,
+    "vectorized": bool,
+    "certify": bool,
+    "converge_tol": float,
+    "trial_plots": bool,
+}
+TRAIN_FIELDS = {
+    "env_id": str,
+    "algo": str,
+    "seed": int,
+    "timesteps": int,
+    "n_envs": int,
+    "hyperparams": str,
+    "overrides": dict,
+    "env_kwargs": dict,
+    "device": str,
+    "torch_threads": int,
+    "eval_episodes": int,
+    "eval_env_kwargs": dict,
+    "eval_freq": int,
+}
+EVALUATE_DEFAULTS: dict[str, Any] = {
+    "policies": ["pd:feedforward"],
+    "episodes": 8,
+    "seed": 0,
+    "env_kwargs": {},
+    "gains": {},
+    "controller": None,
+    "vectorized": True,
+    "certify": False,
+    "converge_tol": 1e-2,
+    "trial_plots": True,
+}
+TRAIN_DEFAULTS: dict[str, Any] = {
+    "algo": "ppo",
+    "seed": 0,
+    "timesteps": None,
+    "n_envs": None,
+    "hyperparams": None,
+    "overrides": {},
+    "env_kwargs": {},
+    "device": "cpu",
+    "torch_threads": 1,
+    "eval_episodes": 8,
+    "eval_env_kwargs": None,
+    "eval_freq": None,  # train's default: a tenth of the run
+}
+# fields whose values may be reached into with a dotted path (env_kwargs.model.coupling_stiffness)
+_NESTED = ("env_kwargs", "gains", "controller", "overrides", "eval_env_kwargs")
+EPISODE_METRICS = (
+    "steady_state_error",
+    "settling_time",
+    "overshoot",
+    "rms_tracking_error",
+    "control_effort",
+    "max_torque",
+    "return",
+    "action_time_us",
+    "force_error_rel",
+    "force_estimate_error_rel",
+    "terminated_episodes",
+    "steady_state_error_per_joint",
+)
+DERIVED_METRICS = (
+    "converged",  # fraction of episodes whose final error is within converge_tol (rad)
+    "certified",  # 1 when check_stability's sufficient condition holds, else 0 (certify: true)
+    "kp_lower_bound",
+    "lambda_min_KP_Kaa",
+    "max_real_eig",  # largest real part of the closed loop's Jacobian eigenvalues (certify: true)
+)
+TRAIN_METRICS = ("train_time_s", "trained_steps")
+STATUSES = ("ok", "failed")
+
+
+class SweepError(UsageError):
+    """A sweep file that cannot be run: the message names the key."""
+
+
+def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate the sweep file ``path`` (:func:`validate_sweep`); the resolved mapping."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise SweepError(f"sweep file {path}: no such file")
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise SweepError(
+            f"sweep file {path}: not valid YAML: {' '.join(str(err).split())}"
+        ) from err
+    return validate_sweep(raw, where=str(path), default_name=path.stem)
+
+
+def _type_name(t: type) -> str:
+    return {
+        str: "a string",
+        int: "an integer",
+        float: "a number",
+        bool: "true or false",
+        list: "a list",
+        dict: "a mapping",
+    }[t]
+
+
+def _check_type(where: str, key: str, value: Any, t: type) -> Any:
+    if value is None:
+        return value
+    ok = isinstance(value, t) and not (t in (int, float) and isinstance(value, bool))
+    if t is float and isinstance(value, int) and not isinstance(value, bool):
+        ok, value = True, float(value)
+    if not ok:
+        raise SweepError(
+            f"{where}: {key}={value!r} is {type(value).__name__}; expected {_type_name(t)}"
+        )
+    return value
+
+
+def _set(job: dict[str, Any], path: str, value: Any) -> None:
+    if path == "policy":
+        job["policies"] = [value]
+        return
+    parts = path.split(".")
+    cur = job
+    for part in parts[:-1]:
+        if not isinstance(cur.get(part), dict):
+            cur[part] = {}
+        cur = cur[part]
+    cur[parts[-1]] = copy.deepcopy(value)
+
+
+def validate_sweep(
+    raw: Any, *, where: str = "sweep file", default_name: str = "sweep"
+) -> dict[str, Any]:
+    """The sweep mapping ``raw`` checked and resolved (defaults filled in, random axes drawn); a
+    :class:`SweepError` naming the key otherwise. Every trial's job is checked too, as
+    ``evaluate`` / ``train`` would check it, before anything runs."""
+    if not isinstance(raw, dict):
+        raise SweepError(f"{where}: expected a mapping with keys {', '.join(SWEEP_KEYS)}")
+    for key in raw:
+        if key not in SWEEP_KEYS:
+            raise SweepError(f"{where}: unknown key {key!r}; expected {', '.join(SWEEP_KEYS)}")
+    name = _check_type(where, "name", raw.get("name", default_name), str)
+    if not name or any(c in name for c in "/\\ "):
+        raise SweepError(f"{where}: name={name!r}: expected a non-empty name without / or spaces")
+    seed = _check_type(where, "seed", raw.get("seed", 0), int)
+    check_number("seed", seed, low=0, integer=True)
+    retries = _check_type(where, "retries", raw.get("retries", 2), int)
+    if retries < 0:
+        raise SweepError(f"{where}: retries={retries!r} is out of range; expected an integer >= 0")
+    plots = _check_type(where, "plots", raw.get("plots", True), bool)
+    job_raw = raw.get("job")
+    if not isinstance(job_raw, dict) or len(job_raw) != 1 or next(iter(job_raw)) not in JOB_KINDS:
+        raise SweepError(
+            f"{where}: job: expected a mapping with one key, evaluate or train, got {job_raw!r}"
+        )
+    kind, fields = next(iter(job_raw.items()))
+    fields = fields or {}
+    if not isinstance(fields, dict):
+        raise SweepError(f"{where}: job.{kind}: expected a mapping of fields, got {fields!r}")
+    known = EVALUATE_FIELDS if kind == "evaluate" else TRAIN_FIELDS
+    defaults = EVALUATE_DEFAULTS if kind == "evaluate" else TRAIN_DEFAULTS
+    for key, value in fields.items():
+        if key not in known:
+            raise SweepError(
+                f"{where}: job.{kind}: unknown field {key!r}; expected {', '.join(known)}"
+            )
+        _check_type(where, f"job.{kind}.{key}", value, known[key])
+    if "env_id" not in fields:
+        raise SweepError(f"{where}: job.{kind}: the field 'env_id' is required")
+    job = copy.deepcopy(defaults) | copy.deepcopy(fields)
+    if job.get("hyperparams") is not None:
+        job["hyperparams"] = _absolute(job["hyperparams"])
+    for key, t in known.items():
+        if key in job:
+            job[key] = _check_type(where, f"job.{kind}.{key}", job[key], t)
+
+    axes_raw = raw.get("axes", [])
+    if not isinstance(axes_raw, list):
+        raise SweepError(f"{where}: axes: expected a list of {{field, values}} mappings")
+    rng = np.random.default_rng(seed)
+    axes: list[dict[str, Any]] = []
+    for i, axis in enumerate(axes_raw):
+        at = f"axes[{i}]"
+        if not isinstance(axis, dict):
+            raise SweepError(f"{where}: {at}: expected a mapping with field and values (or random)")
+        for key in axis:
+            if key not in ("field", "values", "random", "name"):
+                raise SweepError(
+                    f"{where}: {at}: unknown key {key!r}; expected field, values, random, name"
+                )
+        field = axis.get("field")
+        if not isinstance(field, str) or not field:
+            raise SweepError(f"{where}: {at}.field: expected a dotted path into the job")
+        top = field.split(".")[0]
+        if field == "policy" and kind == "evaluate":
+            pass
+        elif top not in known:
+            raise SweepError(
+                f"{where}: {at}.field={field!r}: unknown field {top!r} of job.{kind}; expected "
+                + ", ".join(known)
+                + (" or policy" if kind == "evaluate" else "")
+            )
+        elif "." in field and top not in _NESTED:
+            raise SweepError(
+                f"{where}: {at}.field={field!r}: {top} has no fields; a dotted path goes into "
+                + ", ".join(n for n in _NESTED if n in known)
+            )
+        if ("values" in axis) == ("random" in axis):
+            raise SweepError(f"{where}: {at} ({field}): give either values or random")
+        if "values" in axis:
+            values = axis["values"]
+            if not isinstance(values, list):
+                raise SweepError(f"{where}: {at}.values ({field}): expected a list")
+            if not values:
+                raise SweepError(f"{where}: {at}.values ({field}): the axis is empty")
+            if "." not in field and field in known:
+                for v in values:
+                    _check_type(where, f"{at}.values ({field})", v, known[field])
+        else:
+            spec = axis["random"]
+            if not isinstance(spec, dict):
+                raise SweepError(f"{where}: {at}.random ({field}): expected {{low, high, n}}")
+            for key in spec:
+                if key not in ("low", "high", "n", "log", "integer"):
+                    raise SweepError(
+                        f"{where}: {at}.random: unknown key {key!r}; expected low, high, n, log, "
+                        "integer"
+                    )
+            low = _check_type(where, f"{at}.random.low", spec.get("low"), float)
+            high = _check_type(where, f"{at}.random.high", spec.get("high"), float)
+            n = _check_type(where, f"{at}.random.n", spec.get("n"), int)
+            if low is None or high is None or n is None:
+                raise SweepError(f"{where}: {at}.random ({field}): low, high and n are required")
+            if n < 1:
+                raise SweepError(f"{where}: {at}.random.n ({field}): the axis is empty (n={n})")
+            if not low <= high or (spec.get("log") and low <= 0):
+                raise SweepError(
+                    f"{where}: {at}.random ({field}): expected low <= high (> 0 with log)"
+                )
+            if spec.get("log"):
+                draws = np.exp(rng.uniform(math.log(low), math.log(high), n))
+            else:
+                draws = rng.uniform(low, high, n)
+            if spec.get("integer"):
+                values = [int(round(v)) for v in draws]
+            else:
+                values = [float(v) for v in draws]
+        name_ = axis.get("name", field)
+        if not isinstance(name_, str) or not name_:
+            raise SweepError(f"{where}: {at}.name: expected a non-empty string")
+        if any(a["name"] == name_ for a in axes):
+            raise SweepError(f"{where}: {at}: the axis name {name_!r} is used twice")
+        if field == "hyperparams":  # read by the worker: a path that does not hang on its cwd
+            values = [_absolute(v) for v in values]
+        axes.append({"field": field, "name": name_, "values": values})
+
+    # converged, certified, ...: computed by evaluation trials only
+    allowed = EPISODE_METRICS + (TRAIN_METRICS if kind == "train" else DERIVED_METRICS)
+    metrics = raw.get("metrics", ["steady_state_error"])
+    if not isinstance(metrics, list) or not metrics:
+        raise SweepError(f"{where}: metrics: expected a non-empty list of metric names")
+    for m in metrics:
+        if m not in allowed:
+            raise SweepError(
+                f"{where}: metrics: unknown metric {m!r}; expected {', '.join(allowed)}"
+            )
+    sweep = {
+        "name": name,
+        "description": raw.get("description", ""),
+        "kind": kind,
+        "job": job,
+        "axes": axes,
+        "metrics": list(metrics),
+        "retries": retries,
+        "seed": seed,
+        "plots": plots,
+    }
+    for trial in expand_trials(sweep):
+        _check_job(kind, trial["job"], f"{where}: trial {trial['id']} ({_describe(trial)})")
+    return sweep
+
+
+def _absolute(path: Any) -> Any:
+    return str(pathlib.Path(path).resolve()) if isinstance(path, str) else path
+
+
+def _describe(trial: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in trial["point"].items()) or "the base job"
+
+
+def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
+    try:
+        if kind == "evaluate":
+            from ..evaluate import check_controller, check_evaluation
+
+            check_evaluation(
+                job["env_id"],
+                job["policies"],
+                episodes=job["episodes"],
+                seed=job["seed"],
+                env_kwargs=job["env_kwargs"],
+                gains=job["gains"],
+            )
+            check_controller(job["controller"])
+            check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
+        else:
+            from softrigid.controllers.sb3_agent import ALGORITHMS
+
+            from ..checks import check_env_id
+            from ..train import TrainError, load_hyperparams
+
+            check_env_id(job["env_id"], command="sweep")
+            algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
+            if algo not in ALGORITHMS:
+                raise UsageError(
+                    f"algo={job['algo']!r} is not an algorithm; choose one of: "
+                    + ", ".join(ALGORITHMS)
+                )
+            try:
+                load_hyperparams(algo, job["env_id"], job["hyperparams"])
+            except TrainError as err:
+                raise UsageError(f"hyperparams: {err}") from None
+            check_number("seed", job["seed"], low=0, integer=True)
+            for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
+                if job.get(key) is not None:
+                    check_number(key, job[key], low=1, integer=True)
+            if job["device"] not in ("cpu", "cuda", "auto"):
+                raise UsageError(f"device={job['device']!r}: expected cpu, cuda or auto")
+    except UsageError as err:
+        raise SweepError(f"{where}: {err}") from None
+
+
+def expand_trials(sweep: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The trials of ``sweep``: ``{"id", "point" (axis name -> value), "job"}`` in grid order."""
+    axes = sweep["axes"]
+    trials = []
+    combos = itertools.product(*[a["values"] for a in axes]) if axes else [()]
+    for i, combo in enumerate(combos):
+        job = copy.deepcopy(sweep["job"])
+        point = {}
+        for axis, value in zip(axes, combo):
+            _set(job, axis["field"], value)
+            point[axis["name"]] = value
+        trials.append({"id": f"t{i:04d}", "point": point, "job": job})
+    return trials
