@@ -4,10 +4,10 @@
   Gymnasium env with the spaces of ``Testbed-v0`` / ``TestbedForce-v0``;
 - :class:`TestbedBus` (``bus.py``): the connection, the per-step sync write and read of both devices,
   and the fault policy (:class:`HardwareError`), over the items of ``control_table.py``;
-- :class:`Emulator` (``emulator.py``): XM430-W350 servos and the encoder board on a pty, a complete
+- :class:`Emulator` (``emulator/``): XM430-W350 servos and the encoder board on a pty, a complete
   Protocol 2.0 bus driven by the testbed model (``python -m softrigid.hardware.emulator``);
 - ``safety.py``: SIGTERM and SIGHUP handled like Ctrl-C while an env is open (torque off);
-- :class:`Calibration` (TOML), :class:`TrialLog` (the trial-log CSV of SPEC section 6).
+- :class:`Calibration` (TOML), :class:`TrialLog` (the trial-log CSV); see ``docs/hardware.md``.
 """
 
 from __future__ import annotations

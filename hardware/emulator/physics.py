@@ -1,0 +1,202 @@
+"""The emulator's physics: the testbed's multibody model (``softrigid.envs``) turned by the first
+servo's current, unloaded rotors for any further servo, the lock-step or real-time clock that
+advances it, and the Present values the devices report from it through the :class:`Calibration`.
+A mixin of :class:`~softrigid.hardware.emulator.Emulator`; see ``docs/hardware.md`` (the emulator).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from ..control_table import (
+    CURRENT_UNIT_A,
+    REALTIME_TICK_WRAP,
+    TICKS_PER_REV,
+    VELOCITY_UNIT_RAD_S,
+    XM430_MOTOR,
+    rad_to_ticks,
+)
+from .devices import (
+    IN_POSITION_PULSES,
+    POSITION_MODES,
+    PULSES_PER_S_PER_VELOCITY_UNIT,
+    SERVO_PERIOD,
+    Device,
+    Servo,
+)
+
+
+class TestbedPhysics:
+    """The physical state (``X``: link angles and rates, ``rotors``, ``t``) and how the servos'
+    outputs move it; the lock-step clock (:meth:`_settle` after a goal write,
+    :meth:`_before_read` before a read)."""
+
+    def motor_torque(self) -> float:
+        """N m on link 1 from the first servo's present current through the calibration (0 when
+        not driving)."""
+        if not self.motor.driving():
+            return 0.0
+        return self.calibration.torque(self.motor.current)
+
+    def _raw_ticks(self, servo: Servo) -> int:
+        if servo.load == 0:
+            return self.calibration.motor_ticks(float(self.X[0, 0]))
+        return TICKS_PER_REV // 2 + rad_to_ticks(float(self.rotors[servo.load - 1, 0]))
+
+    def _omega(self, servo: Servo) -> float:
+        """The servo's output shaft rate, rad/s, counted in its own direction of rotation."""
+        if servo.load == 0:
+            return self.calibration.motor_direction * float(self.X[0, 2])
+        return float(self.rotors[servo.load - 1, 1])
+
+    def _present_position(self, servo: Servo) -> int:
+        return self._raw_ticks(servo) - servo.turn_offset + servo.get("homing_offset")
+
+    def _motor_current(self, servo: Servo) -> float:
+        """Goal Current units flowing now: the current modes' target, or the PWM's voltage against
+        the back-EMF through the winding resistance."""
+        if not servo.driving():
+            return 0.0
+        if servo.mode == 0:
+            return float(servo.get("goal_current"))  # an ideal current loop
+        if not servo.uses_pwm():
+            return servo.current
+        m = XM430_MOTOR
+        volts = servo.get("present_input_voltage") / 10 * servo.pwm / 885
+        amps = (volts - m["back_emf_v_s_per_rad"] * self._omega(servo)) / m["resistance_ohm"]
+        return amps / CURRENT_UNIT_A
+
+    def _torques(self) -> tuple[float, np.ndarray]:
+        """N m on link 1 and on each unloaded rotor from the servos' currents now."""
+        link = 0.0
+        rotors = np.zeros(len(self.rotors))
+        c = self.calibration
+        for servo in self.motors:
+            if not servo.driving():
+                continue
+            units = self._motor_current(servo)
+            if servo.load == 0:
+                link = c.torque(units)
+            else:
+                rotors[servo.load - 1] = c.torque_constant * units * CURRENT_UNIT_A
+        return link, rotors
+
+    def _integrate(self, seconds: float, steps: int) -> None:
+        link, rotor_torques = self._torques()
+        u = np.array([[link, self.external_torque]])
+        model = self.held_model if self.held else self.model
+        model.step(self.X, u, seconds, steps)
+        if len(self.rotors):
+            h = seconds / steps
+            inertia, damping = float(self.params.rotor_inertia), float(self.params.damping[0])
+            for _ in range(steps):
+                self.rotors[:, 1] += (rotor_torques - damping * self.rotors[:, 1]) / inertia * h
+                self.rotors[:, 0] += self.rotors[:, 1] * h
+
+    def _advance(self, seconds: float) -> None:
+        """Run the physics (and the servos' control laws) for ``seconds``."""
+        if not any(s.moves_by_itself() for s in self.motors):
+            steps = int(round(seconds / self.physics_dt))
+            if steps <= 0:
+                return
+            for servo in self.motors:
+                servo.control(self._present_position(servo), 0.0, SERVO_PERIOD)
+            self._integrate(steps * self.physics_dt, steps)
+            self.t += steps * self.physics_dt
+            self._pending = 0.0
+            self._refresh()
+            return
+        self._pending += seconds
+        periods = int(self._pending / SERVO_PERIOD + 1e-9)
+        if periods <= 0:
+            return
+        self._pending -= periods * SERVO_PERIOD
+        h = SERVO_PERIOD / self._substeps
+        for _ in range(periods):
+            for servo in self.motors:
+                velocity = self._omega(servo) / VELOCITY_UNIT_RAD_S
+                servo.control(self._present_position(servo), velocity, SERVO_PERIOD)
+            for _ in range(self._substeps):
+                self._integrate(h, 1)
+            self.t += SERVO_PERIOD
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Present values from the physical state."""
+        tick = int(self.t * 1000) % REALTIME_TICK_WRAP
+        c = self.calibration
+        for servo in self.motors:
+            position = self._present_position(servo)
+            omega = self._omega(servo)
+            velocity = int(round(omega / VELOCITY_UNIT_RAD_S))
+            if servo.load == 0:
+                velocity = c.motor_velocity_units(float(self.X[0, 2]))
+            units = self._motor_current(servo)
+            m = XM430_MOTOR
+            if servo.driving() and servo.uses_pwm():
+                pwm = servo.pwm
+            elif servo.driving():
+                volts = (
+                    units * CURRENT_UNIT_A * m["resistance_ohm"] + m["back_emf_v_s_per_rad"] * omega
+                )
+                pwm = max(
+                    -885.0, min(885.0, volts / (servo.get("present_input_voltage") / 10) * 885)
+                )
+            else:
+                pwm = 0.0
+            servo.set("present_position", position)
+            servo.set("present_velocity", velocity)
+            servo.set("present_current", int(round(units)))
+            servo.set("present_pwm", int(round(pwm)))
+            servo.set("realtime_tick", tick)
+            servo.set("moving", int(abs(velocity) > servo.get("moving_threshold")))
+            if servo.mode in POSITION_MODES:
+                ongoing = servo.traj_pos != servo.get("goal_position") or servo.traj_vel != 0
+                in_position = abs(servo.get("goal_position") - position) <= IN_POSITION_PULSES
+                status = (
+                    servo.profile_type | (0x02 if ongoing else 0) | (0x01 if in_position else 0)
+                )
+                servo.set("moving_status", status if servo.driving() else 0)
+                servo.set("position_trajectory", int(round(servo.traj_pos)))
+                servo.set(
+                    "velocity_trajectory",
+                    int(round(servo.traj_vel / PULSES_PER_S_PER_VELOCITY_UNIT)),
+                )
+            else:
+                servo.set("moving_status", 0)
+                servo.set(
+                    "velocity_trajectory", int(round(servo.vel_traj)) if servo.mode == 1 else 0
+                )
+        e = self.encoder
+        if e is not None:
+            e.set("realtime_tick", tick)
+            if not e.get("magnet_status"):
+                q2, qd2 = float(self.X[0, 1]), float(self.X[0, 3])
+                e.set("present_position", c.encoder_ticks(q2) - e.turn_offset)
+                e.set(
+                    "present_velocity",
+                    c.encoder_velocity_units(qd2) if self.encoder_velocity else 0,
+                )
+
+    def _settle(self) -> None:
+        """After a packet's writes: a goal write ends a lock-step control cycle."""
+        if not self._goal_written:
+            return
+        self._goal_written = False
+        if self.mode == "lockstep":
+            self._advance(self.lockstep_dt)
+            self._fresh = True
+        else:
+            self._refresh()
+
+    def _before_read(self, devices: Iterable[Device]) -> None:
+        """A read of a servo that follows no goal write is a lock-step cycle of a servo that moves
+        by itself."""
+        if self.mode != "lockstep" or not any(isinstance(d, Servo) for d in devices):
+            return
+        if self._fresh:
+            self._fresh = False
+        elif any(s.moves_by_itself() for s in self.motors):
+            self._advance(self.lockstep_dt)
