@@ -38,30 +38,22 @@ def _final_error(traj: Any) -> float:
 
 
 def _certify(job: Mapping[str, Any]) -> dict[str, Any]:
-    import gymnasium as gym
-    from softrigid.controllers.stability import check_stability
+    """The stability certificate of the job's env and ``pd:feedforward`` gains as metrics
+    (``certify: true``): ``controllers.stability.certify`` over rest +- pi, 4000 samples."""
+    from softrigid.controllers.stability import certify
 
     from ..evaluate import policy_gains
 
-    env = gym.make(job["env_id"], **job["env_kwargs"])
-    try:
-        sim = env.unwrapped.simulation
-        g = policy_gains("pd:feedforward", job["env_id"], job["gains"])
-        rest = np.array(sim.params.joint_rest)
-        targets = np.vstack([sim.target_low, sim.target_high, sim.default_target])
-        report = check_stability(
-            sim.model,
-            g["K_P"],
-            g["K_D"],
-            q_low=rest - math.pi,
-            q_high=rest + math.pi,
-            targets=targets,
-            samples=4000,
-            seed=0,
-            basin_samples=16,
-        )
-    finally:
-        env.close()
+    g = policy_gains("pd:feedforward", job["env_id"], job["gains"])
+    report = certify(
+        job["env_id"],
+        g["K_P"],
+        g["K_D"],
+        env_kwargs=job["env_kwargs"],
+        samples=4000,
+        seed=0,
+        basin_samples=16,
+    )
     out = {
         "certified": float(bool(report.satisfied)),
         "kp_lower_bound": float(report.kp_lower_bound),

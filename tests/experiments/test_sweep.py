@@ -125,6 +125,48 @@ def test_random_axis_is_seeded():
     assert all(0.1 <= v <= 10 for v in a["axes"][1]["values"])
 
 
+def test_certify_trial_gives_check_stability_numbers():
+    """A trial with ``certify: true`` (run in this process) against check_stability called as the
+    sweep did before it used controllers.stability.certify: rest +- pi, the target range's
+    corners and default target, 4000 samples, seed 0, 16 basin samples. Equal, not close."""
+    import gymnasium as gym
+    from softrigid.controllers.stability import check_stability
+    from softrigid.experiments.evaluate import policy_gains
+    from softrigid.experiments.sweep import expand_trials, run_trial
+
+    job = {"env_id": "softrigid/Finger-v0", "episodes": 1, "certify": True, "trial_plots": False}
+    job["env_kwargs"] = {"max_episode_steps": 20, "coupling": "neo_hookean"}
+    metrics = ["certified", "kp_lower_bound", "lambda_min_KP_Kaa", "max_real_eig"]
+    sweep = validate_sweep(
+        {"name": "c", "job": {"evaluate": job}, "metrics": metrics, "plots": False}
+        | {"axes": [{"field": "gains.K_P", "values": [0.5]}]}
+    )
+    (trial,) = expand_trials(sweep)
+    result = run_trial("evaluate", trial, "c")
+    assert result["status"] == "ok", result["error"]
+    got = result["metrics"]["pd:feedforward"]
+    env = gym.make("softrigid/Finger-v0", **job["env_kwargs"])
+    sim = env.unwrapped.simulation
+    g = policy_gains("pd:feedforward", "softrigid/Finger-v0", {"K_P": 0.5})
+    rest = np.array(sim.params.joint_rest)
+    report = check_stability(
+        sim.model,
+        g["K_P"],
+        g["K_D"],
+        q_low=rest - math.pi,
+        q_high=rest + math.pi,
+        targets=np.vstack([sim.target_low, sim.target_high, sim.default_target]),
+        samples=4000,
+        seed=0,
+        basin_samples=16,
+    )
+    env.close()
+    assert got["certified"] == float(report.satisfied)
+    assert got["kp_lower_bound"] == report.kp_lower_bound
+    assert got["lambda_min_KP_Kaa"] == report.lambda_min_KP_Kaa
+    assert got["max_real_eig"] == max(report.numerical.max_real_eig)
+
+
 TRAIN_JOB = {
     "env_id": "softrigid/Finger-v0",
     "algo": "ppo",
