@@ -6,6 +6,7 @@ import json
 import math
 import re
 import subprocess
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -480,6 +481,28 @@ def test_cross_validation_that_cannot_run_says_so(trial_logs, tmp_path):
     assert any("no cross-validated R^2: fold 1/2" in t for t in texts)
     assert any("with 2 folds (one trial each)" in t for t in texts)
     assert math.isnan(fits["linear"].r2_cv) and summary["folds"] == 2
+
+
+def test_r2_is_the_textbook_formula_around_the_mean_of_the_data(tmp_path):
+    """R^2 = 1 - SS_res / SS_tot, SS_tot about the mean of the measured tau, on a bias the model
+    (no intercept) cannot fit, worked by hand: tau = 0.25 q1 + 0.05 at q1 = 0.1 ... 0.4, link 2
+    held at 0, k_d1 fixed at 0, the linear model (phi'(delta) = delta).
+
+    k = sum(q tau) / sum(q^2) = 0.25 + 0.05 * 1.0 / 0.3 = 5/12; residuals 0.05 - q/6 =
+    (1/30, 1/60, 0, -1/60), SS_res = 1/600; tau = (0.075, 0.1, 0.125, 0.15) about its mean 0.1125,
+    SS_tot = 1/320; R^2 = 1 - 320/600 = 7/15. About the mean of the fitted values instead
+    (k * mean(q) = 0.1042) it would be 0.510: a fit with an intercept cannot tell them apart, this
+    one can."""
+    rows = [f"0,{q},0,0,0,{0.25 * q + 0.05},1,{i}" for i, q in enumerate((0.1, 0.2, 0.3, 0.4))]
+    path = tmp_path / "bias.csv"
+    path.write_text("t,q1,q2,dq1,dq2,tau,held,trial\n" + "\n".join(rows) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentificationWarning)  # k_d2 not identified, 4 folds
+        fits, _ = identify(path, models=["linear"], joint_stiffness=0.0)
+    fit = fits["linear"]
+    assert fit.k == pytest.approx(5 / 12, rel=1e-12)
+    assert fit.rmse == pytest.approx(math.sqrt(1 / 600 / 4), rel=1e-12)
+    assert fit.r2 == pytest.approx(7 / 15, rel=1e-12)
 
 
 # ------------------------------------------------------------- every model reported, physical ranked
