@@ -31,7 +31,6 @@ from .coupling import (
     make_coupling,
     register_coupling,
 )
-from .dispatch import warm_up
 from .disturbance import Pulse
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .finger import FingerEnv, FingerVectorEnv
@@ -40,6 +39,7 @@ from .multibody import CouplingElement, MultibodyModel, Wall
 from .observation_layout import ObservationLayout
 from .robot_params import FingerParams, FlipperParams, RobotParams, TestbedParams
 from .testbed import TestbedEnv, TestbedForceEnv, TestbedForceVectorEnv, TestbedVectorEnv
+from .warm_up import warm_up
 
 __all__ = [
     "CouplingModel",
