@@ -21,13 +21,14 @@ For robots with one actuated and one unactuated joint, the latter touching the c
 
 from __future__ import annotations
 
-import math
+import warnings
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import holding_angle, static_contact_force
 from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.validation import check_number
 
 from .gains import ForceGains
 from .model import controller_model
@@ -67,15 +68,8 @@ class SensorlessForcePID(Policy):
             )
         self.model = model
         self.layout = layout
-        if (
-            isinstance(contact_radius, bool)
-            or not isinstance(contact_radius, (int, float))
-            or not (math.isfinite(contact_radius) and contact_radius > 0)
-        ):
-            raise ValueError(
-                f"contact_radius={contact_radius!r} is invalid: expected the contact's radius in m > 0"
-            )
-        self.r_c = float(contact_radius)
+        #: m, the contact's radius on the unactuated link
+        self.r_c = check_number("contact_radius", contact_radius, low=0, low_open=True)
         self.gains = ForceGains(K_P, K_I, K_D, integral_limit)
         self.clip = clip
         self.obs_dim = layout.dim
@@ -148,6 +142,14 @@ class SensorlessForcePID(Policy):
         q, qd, goal = self.layout.split(obs)
         B = obs.shape[0]
         if self._integral is None or self._integral.shape[0] != B:
+            if self._integral is not None:  # mid-episode: say it, the integrals start afresh
+                warnings.warn(
+                    f"SensorlessForcePID: a batch of {B} observations after "
+                    f"{self._integral.shape[0]}; every integral restarts from 0 (call reset() "
+                    "when the batch changes)",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
             self._integral = np.zeros(B)
         F_d = goal[:, 0]
         F_est = self.force_estimate(q)

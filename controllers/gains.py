@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from softrigid.envs.validation import check_number
 
 from .policy import as_gain_matrix
 
@@ -47,12 +47,4 @@ class ForceGains:
 
     def __post_init__(self) -> None:
         for name in ("K_P", "K_I", "K_D", "integral_limit"):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not math.isfinite(value)
-                or value < 0
-            ):
-                raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, check_number(name, getattr(self, name), low=0))

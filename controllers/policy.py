@@ -28,9 +28,12 @@ def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = Fa
         f"{'positive semidefinite' if allow_zero else 'positive definite'}"
     )
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}={value!r} is invalid: expected {what}") from None
+    if raw.dtype.kind not in "iuf":  # strings, bools, objects: never read as a gain
+        raise ValueError(f"{name}={value!r} is not numeric (dtype {raw.dtype}): expected {what}")
+    arr = raw.astype(np.float64)
     if arr.ndim == 0:
         arr = np.full(m, float(arr))
     if arr.ndim == 1:
@@ -103,5 +106,12 @@ class Policy(ABC):
             raise ValueError(
                 f"{type(self).__name__} got an observation of shape {arr.shape}; expected "
                 f"({self.obs_dim},) or (B, {self.obs_dim})"
+            )
+        if not np.isfinite(batch).all():  # refused before any state (an integrator) sees it
+            row, col = np.argwhere(~np.isfinite(batch))[0]
+            raise ValueError(
+                f"{type(self).__name__} got a non-finite observation ({float(batch[row, col])!r} at "
+                f"row {row}, element {col}); a softrigid env never returns one (it ends the "
+                "episode): check the sensor or the wrapper that made it"
             )
         return batch, single

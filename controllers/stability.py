@@ -76,6 +76,12 @@ BASIN_TOLERANCE = 1e-3
 #: basin estimate: the horizon is this many time constants of the slowest mode, within the limits
 BASIN_TIME_CONSTANTS = 12.0
 BASIN_HORIZON_LIMITS = (2.0, 60.0)  # s
+#: basin estimate: at most this many batched RK4 sub-steps (control steps x sub-steps). The explicit
+#: integrator's sub-step shrinks with the fastest closed-loop mode (~ sqrt(stiffness)), so a very
+#: stiff robot (a coupling of 1e6 N m/rad) would take minutes to hours; over the limit the basin
+#: simulation is skipped with the reason in the report, the eigenvalues are still checked. At the
+#: limit the simulation takes about 30 s on this project's 2-core machine.
+BASIN_SUBSTEP_LIMIT = 200_000
 
 
 @dataclass(frozen=True)
@@ -123,6 +129,8 @@ class NumericalCheck:
     physics_dt: float
     tolerance: float
     worst_final_error: float
+    #: why the basin was not simulated (None: it was)
+    basin_skipped: str | None = None
 
     def summary(self) -> str:
         worst = max(self.max_real_eig)
@@ -136,8 +144,10 @@ class NumericalCheck:
                 f"numerical check ({self.compensation} law, independent of the proof):",
                 f"  closed-loop Jacobian at (qbar_a, q_u,eq) of {len(self.targets)} targets: "
                 f"max Re(eig) = {worst:.4g} 1/s, {local}",
-                f"  basin estimate: {self.basin_converged}/{self.basin_samples} starts at rest in "
-                f"the configuration range converged to within {self.tolerance:g} of the target "
+                f"  basin estimate: NOT RUN: {self.basin_skipped}"
+                if self.basin_skipped
+                else f"  basin estimate: {self.basin_converged}/{self.basin_samples} starts at rest "
+                f"in the configuration range converged to within {self.tolerance:g} of the target "
                 f"equilibrium in {self.horizon_s:.3g} s (targets drawn over the target range; worst "
                 f"final error {self.worst_final_error:.3g})",
             ]
@@ -473,6 +483,7 @@ def numerical_check(
     compensation: str = "feedforward",
     tolerance: float = BASIN_TOLERANCE,
     dt: float = 0.01,
+    progress: bool = False,
 ) -> NumericalCheck:
     """The closed loop checked directly (:class:`NumericalCheck`), for ``targets`` (T, m) rad.
 
@@ -507,13 +518,42 @@ def numerical_check(
     starts = starts[:basin_samples]
     goal = rng.uniform(targets.min(axis=0), targets.max(axis=0), (len(starts), m))
     X = np.hstack([starts, np.zeros_like(starts)])
+    skipped = None
+    if steps * substeps > BASIN_SUBSTEP_LIMIT:
+        skipped = (
+            f"the fastest closed-loop mode ({fastest:.3g} 1/s) needs {substeps} RK4 sub-steps per "
+            f"{dt:g} s control step over {horizon:.3g} s, {steps * substeps:,} in all, more than "
+            f"BASIN_SUBSTEP_LIMIT = {BASIN_SUBSTEP_LIMIT:,} (the explicit integrator's cost grows "
+            "with the square root of the stiffness); the eigenvalues above still hold"
+        )
+        starts, goal, X = starts[:0], goal[:0], X[:0]
     policy = _regulator(model, K_P, K_D, compensation)
-    for _ in range(steps):
-        tau = policy(np.hstack([X, goal]))
-        model.step(X, tau @ model.A.T, dt, substeps)
+    # Rows that diverge (non-finite) or leave a coupling's valid range stop there: they have not
+    # converged, and neither the policy nor the kernel is handed their state again.
+    alive = np.ones(len(X), dtype=bool)
+    bar = None
+    if progress and len(X):
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=steps, desc="basin estimate", unit="step", delay=2.0, leave=False)
+    try:
+        for _ in range(steps):
+            rows = np.flatnonzero(alive)
+            if not len(rows):
+                break
+            Xa = X[rows]
+            tau = policy(np.hstack([Xa, goal[rows]]))
+            model.step(Xa, tau @ model.A.T, dt, substeps)
+            X[rows] = Xa
+            alive[rows] = np.isfinite(Xa).all(axis=1) & model.in_valid_range(Xa[:, :n])
+            if bar is not None:
+                bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
     x_star = np.hstack([_equilibrium(model, goal), np.zeros((len(goal), n))])
     err = np.abs(X - x_star).max(axis=1)
-    ok = np.isfinite(err) & model.in_valid_range(X[:, :n]) & (err < tolerance)
+    ok = alive & np.isfinite(err) & model.in_valid_range(X[:, :n]) & (err < tolerance)
     e0 = eigs[0]
     return NumericalCheck(
         compensation=compensation,
@@ -532,6 +572,7 @@ def numerical_check(
         worst_final_error=float(np.nanmax(np.where(np.isfinite(err), err, np.inf)))
         if len(err)
         else math.nan,
+        basin_skipped=skipped,
     )
 
 
@@ -549,6 +590,7 @@ def check_stability(
     seed: int = 0,
     numerical: bool = True,
     basin_samples: int = 64,
+    progress: bool = False,
 ) -> StabilityReport:
     """Evaluate the paper's sufficient gain condition for ``model`` with gains ``K_P``, ``K_D``
     (N m/rad, N m s/rad), and check the proof and the closed loop (module docstring).
@@ -562,6 +604,7 @@ def check_stability(
         valid_fraction: samples are kept where every coupling is within this fraction of its
             model's valid range (a stiffness that blows up at the edge has no finite bound).
         numerical: run :func:`numerical_check` (``basin_samples`` starts, ``seed``).
+        progress: a progress bar on stderr for a basin simulation that lasts over 2 s.
     """
     model = _plain(model)
     n, m = model.n, model.m
@@ -641,6 +684,7 @@ def check_stability(
             q_high=hi,
             basin_samples=basin_samples,
             seed=seed,
+            progress=progress,
         )
         if numerical
         else None
@@ -686,6 +730,7 @@ def certify(
     seed: int = 0,
     basin_samples: int = 64,
     numerical: bool = True,
+    progress: bool = False,
 ) -> StabilityReport:
     """:func:`check_stability` of a softrigid env's model as ``softrigid certify`` runs it: the
     configuration range ``rest +- q_range`` (rad), the targets the corners of the env's target range
@@ -715,6 +760,7 @@ def certify(
             seed=seed,
             basin_samples=basin_samples,
             numerical=numerical,
+            progress=progress,
         )
     finally:
         if own:

@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         q_range=args.q_range,
         samples=args.samples,
         seed=seed,
+        progress=True,
     )
     print(f"{args.env_id}: K_P={K_P}, K_D={K_D}, configuration range rest +- {args.q_range} rad")
     print(report.summary(), flush=True)

@@ -183,10 +183,14 @@ def test_batched_and_single_actions_agree(coupling):
         ({"K_P": -1.0}, r"K_P=-1.0 is invalid: expected .* positive definite"),
         ({"K_P": [1.0, 2.0, 3.0]}, r"K_P=\[1.0, 2.0, 3.0\] has 3 entries"),
         ({"K_D": [[1.0, 2.0], [0.0, 1.0]]}, r"K_D=.* symmetric"),
-        ({"K_D": "high"}, r"K_D='high' is invalid"),
+        ({"K_D": "high"}, r"K_D='high' is not numeric"),
+        # issue 20: a number written as a string, or a bool, is not a gain
+        ({"K_P": "1.0"}, r"K_P='1.0' is not numeric \(dtype <U3\)"),
+        ({"K_P": ["1", "2"]}, r"K_P=\['1', '2'\] is not numeric"),
+        ({"K_D": True}, r"K_D=True is not numeric \(dtype bool\)"),
         (
             {"compensation": "full"},
-            r"compensation='full' is not one of feedforward, feedback, none",
+            r"compensation='full' is not one of feedforward, feedback, none, no_kau",
         ),
     ],
 )
@@ -199,7 +203,7 @@ def test_bad_gains_fail_with_a_clear_message(kwargs, message):
 
 def test_bad_force_gains_and_wrong_env():
     env = gym.make("softrigid/TestbedForce-v0")
-    with pytest.raises(ValueError, match="K_I=-0.1 is invalid"):
+    with pytest.raises(ValueError, match="K_I=-0.1 is out of range; expected a finite number >= 0"):
         SensorlessForcePID.for_env(env, K_I=-0.1)
     with pytest.raises(ValueError, match="task is 'force'"):
         CollocatedPD.for_env(env)
@@ -322,7 +326,7 @@ def test_gains_are_typed_frozen_dataclasses():
     with pytest.raises(ValueError, match="K_P=-1 is invalid"):
         PDGains.of(2, -1, 1)
     assert ForceGains(K_I=0.5).K_I == 0.5
-    with pytest.raises(ValueError, match="integral_limit=-1 is invalid"):
+    with pytest.raises(ValueError, match="integral_limit=-1 is out of range"):
         ForceGains(integral_limit=-1)
     env = gym.make("softrigid/Finger-v0")
     assert isinstance(CollocatedPD.for_env(env).gains, PDGains)
@@ -347,3 +351,71 @@ def test_observation_layout_is_typed_and_the_same_for_single_and_vector_envs():
         ObservationLayout.from_env(NotSoftrigid())
     single.close()
     vector.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"K_P": "0.1"}, r"K_P='0.1' is not a number"),
+        ({"K_D": True}, r"K_D=True is not a number"),
+        ({"K_I": float("nan")}, r"K_I=nan is not finite"),
+        ({"integral_limit": -1}, r"integral_limit=-1 is out of range"),
+        (
+            {"contact_radius": 0.0},
+            r"contact_radius=0.0 is out of range; expected a finite number > 0",
+        ),
+        ({"contact_radius": np.bool_(True)}, r"contact_radius=.*True.* is not a number"),
+    ],
+)
+def test_force_pid_refuses_bad_gains_by_name(kwargs, message):
+    """Issue 20: the force PID's gains and radius checked like every other number (by name)."""
+    env = gym.make("softrigid/TestbedForce-v0")
+    with pytest.raises(ValueError, match=message):
+        SensorlessForcePID.for_env(env, **kwargs)
+
+
+def test_force_pid_takes_numpy_scalar_gains():
+    """Issue 20: np.float64 gains (what a sweep or a YAML-through-NumPy pipeline hands over)."""
+    env = gym.make("softrigid/TestbedForce-v0")
+    numpy_gains = SensorlessForcePID.for_env(
+        env, K_P=np.float64(0.02), K_I=np.float32(0.2), K_D=np.int64(0)
+    )
+    plain = SensorlessForcePID.for_env(env, K_P=0.02, K_I=float(np.float32(0.2)), K_D=0.0)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(numpy_gains(obs), plain(obs))
+    assert isinstance(numpy_gains.K_P, float)
+
+
+@pytest.mark.parametrize("policy_kind", ["force", "pd"])
+def test_a_non_finite_observation_is_refused_and_leaves_the_state_alone(policy_kind):
+    """Issue 20: a NaN observation used to poison the force PID's integral until reset."""
+    env_id = "softrigid/TestbedForce-v0" if policy_kind == "force" else "softrigid/Finger-v0"
+    env = gym.make(env_id)
+    make = SensorlessForcePID.for_env if policy_kind == "force" else CollocatedPD.for_env
+    policy, fresh = make(env), make(env)
+    obs, _ = env.reset(seed=0)
+    policy(obs)
+    fresh(obs)
+    bad = obs.copy()
+    bad[1] = np.nan
+    with pytest.raises(ValueError, match=r"non-finite observation \(nan at row 0, element 1\)"):
+        policy(bad)
+    with pytest.raises(ValueError, match="non-finite observation"):
+        policy.predict(np.vstack([obs, bad * np.inf]))
+    np.testing.assert_array_equal(policy(obs), fresh(obs))  # the refused calls changed nothing
+
+
+def test_force_pid_says_so_when_the_batch_size_changes_mid_episode():
+    """Issue 20: the integrals restart on a new batch size: with a warning, not silently."""
+    env = gym.make("softrigid/TestbedForce-v0")
+    policy = SensorlessForcePID.for_env(env)
+    obs, _ = env.reset(seed=0)
+    policy(np.vstack([obs, obs]))
+    with pytest.warns(RuntimeWarning, match="a batch of 3 observations after 2"):
+        policy(np.vstack([obs, obs, obs]))
+    policy.reset()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        policy(obs)  # after reset(): a new batch size is a new start, no warning

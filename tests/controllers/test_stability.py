@@ -147,3 +147,44 @@ def test_report_round_trips_to_json(finger_report):
     assert d["counterexample"]["Vdot"] > 0
     assert d["numerical"]["locally_stable"] is True
     assert {"kp_lower_bound", "kp_lower_bound_printed_Q12", "kp_lower_bound_rederived"} <= set(d)
+
+
+def test_basin_counts_only_starts_within_the_project_tolerance(finger, monkeypatch):
+    """Issue 20: loosening the basin's convergence threshold (1e-3 -> 1e-1) passed every test.
+    At a 10 s horizon the finger's starts are within 1e-1 of the equilibrium but not all within
+    1e-3 (the slowest mode decays as exp(-0.45 t)): the default must count fewer than 1e-1 does."""
+    import softrigid.controllers.stability as st
+    from softrigid.controllers.stability import BASIN_TOLERANCE, numerical_check
+
+    assert BASIN_TOLERANCE == 1e-3
+    monkeypatch.setattr(st, "BASIN_HORIZON_LIMITS", (10.0, 10.0))
+    kw = dict(q_low=-np.ones(3), q_high=np.ones(3), basin_samples=16, seed=0)
+    strict = numerical_check(finger, K_P, K_D, PAPER_TARGET, **kw)
+    loose = numerical_check(finger, K_P, K_D, PAPER_TARGET, **kw, tolerance=1e-1)
+    assert strict.horizon_s == pytest.approx(10.0) and strict.tolerance == 1e-3
+    assert loose.basin_converged == 16 and loose.worst_final_error < 1e-1
+    assert strict.basin_converged < loose.basin_converged
+    assert strict.worst_final_error > 1e-3
+
+
+def test_a_stiff_coupling_is_answered_without_an_unbounded_simulation(finger):
+    """Issue 20: certify on a coupling of 1e9 N m/rad took hours (the RK4 sub-step shrinks with
+    sqrt(stiffness)); the basin simulation is now skipped over BASIN_SUBSTEP_LIMIT, with the
+    reason, and the eigenvalues still checked."""
+    from softrigid.controllers.stability import BASIN_SUBSTEP_LIMIT, certify
+
+    report = certify(
+        "softrigid/Finger-v0",
+        K_P,
+        K_D,
+        env_kwargs={"model": {"coupling_stiffness": 1e9}},
+        samples=500,
+    )
+    num = report.numerical
+    assert num.basin_skipped is not None and f"{BASIN_SUBSTEP_LIMIT:,}" in num.basin_skipped
+    assert num.basin_samples == 0 and np.isnan(num.basin_fraction)
+    assert "NOT RUN" in report.summary() and num.locally_stable in (True, False)
+    # the paper's finger is simulated as before
+    paper = certify("softrigid/Finger-v0", K_P, K_D, samples=500, basin_samples=8)
+    assert paper.numerical.basin_skipped is None and paper.numerical.basin_converged == 8
+
