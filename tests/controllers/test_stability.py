@@ -187,4 +187,3 @@ def test_a_stiff_coupling_is_answered_without_an_unbounded_simulation(finger):
     # the paper's finger is simulated as before
     paper = certify("softrigid/Finger-v0", K_P, K_D, samples=500, basin_samples=8)
     assert paper.numerical.basin_skipped is None and paper.numerical.basin_converged == 8
-
