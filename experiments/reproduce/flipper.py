@@ -15,6 +15,7 @@ from .settings import (
     FLIPPER,
     STYLES,
     Settings,
+    flipper_grid_settings,
     flipper_settings,
 )
 
@@ -72,6 +73,10 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any
         ax.set_title(f"Flipper (paper Fig. 4a): {title}")
         fig.tight_layout()
         save_figure(fig, out / f"flipper-{task}.png")
+    grid = tracking_grid(s)
+    result["grid"] = grid
+    bar.update("grid")
+    _plot_grid(grid, out / "flipper-grid.png")
     frames = _crop(frames)
     fig, axes = plt.subplots(1, len(frames), figsize=(2.6 * len(frames), 3.0))
     for ax, frame, t_snap in zip(axes, frames, SNAPSHOT_TIMES):
@@ -85,6 +90,61 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any
     write_json(out / "flipper.json", result)
     bar.update("plots")
     return result
+
+
+def tracking_grid(s: Settings) -> dict[str, Any]:
+    """rms tracking errors (rad) of each policy over :func:`flipper_grid_settings`' frequency x
+    ``K_P`` grid: ``{"rms_tracking_error": {spec: [[per frequency] per K_P]}, ...}``."""
+    from ..evaluate import evaluate
+
+    kw = flipper_grid_settings(s)
+    table: dict[str, list[list[float]]] = {spec: [] for spec in kw["specs"]}
+    amplitude = None
+    for kp in kw["K_P"]:
+        rows: dict[str, list[float]] = {spec: [] for spec in kw["specs"]}
+        for f in kw["frequencies_hz"]:
+            metrics, trajs = evaluate(
+                kw["env_id"],
+                kw["specs"],
+                seed=kw["seed"],
+                env_kwargs={"task": "track", "frequency": f},
+                gains={"K_P": kp, "K_D": kw["K_D"]},
+                progress=False,
+                vectorized=True,
+            )
+            amplitude = float(np.abs(trajs[kw["specs"][0]][0].qbar_a[:, 0]).max())
+            for spec in kw["specs"]:
+                rows[spec].append(float(metrics[spec]["rms_tracking_error"]))
+        for spec in kw["specs"]:
+            table[spec].append(rows[spec])
+    return {
+        "frequencies_hz": kw["frequencies_hz"],
+        "K_P": kw["K_P"],
+        "K_D": kw["K_D"],
+        "amplitude": amplitude,
+        "rms_tracking_error": table,
+    }
+
+
+def _plot_grid(grid: dict[str, Any], path: pathlib.Path) -> None:
+    plt = pyplot()
+    fig, axes = plt.subplots(
+        1, len(grid["K_P"]), figsize=(4.2 * len(grid["K_P"]), 3.6), sharey=True
+    )
+    for k, (ax, kp) in enumerate(zip(np.atleast_1d(axes), grid["K_P"])):
+        for spec, table in grid["rms_tracking_error"].items():
+            ax.plot(grid["frequencies_hz"], table[k], STYLES[spec], marker="o", lw=1.4, label=spec)
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(grid["frequencies_hz"], [f"{f:g}" for f in grid["frequencies_hz"]])
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_title(f"K_P = {kp:g} N m/rad, K_D = {grid['K_D']:g}", fontsize=10)
+        ax.grid(alpha=0.3)
+    first = np.atleast_1d(axes)[0]
+    first.set_ylabel("rms tracking error (rad)")
+    first.legend(fontsize=8)
+    fig.suptitle(f"Flipper tracking {grid['amplitude']:g} sin(2 pi f t): ours against pd:none")
+    fig.tight_layout()
+    save_figure(fig, path)
 
 
 def _crop(frames: list[NDArray], margin: int = 12) -> list[NDArray]:

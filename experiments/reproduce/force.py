@@ -1,6 +1,9 @@
-"""The ``force`` part of ``softrigid reproduce`` (paper Fig. 6): the sensorless force controller on
-``TestbedForce-v0`` at four desired forces, on the plant's model and on the linear one. See
-``docs/reproduce.md``."""
+"""The ``force`` part of ``softrigid reproduce`` (paper Figs. 6 and 8): the sensorless force controller
+on ``TestbedForce-v0``. On the twin with effects (neo-Hookean silicone, ``effects="testbed"``) the
+linear model is calibrated as the paper did (calibration trials, then a gain and an offset fitted
+against the force sensor over the operating range) and run calibrated and uncalibrated, at four
+desired forces and at the demonstration's 2.7 N; on the ideal plant the controller on the plant's
+own model is the consistency check. See ``docs/reproduce.md``."""
 
 from __future__ import annotations
 
@@ -8,6 +11,9 @@ import pathlib
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+from softrigid.controllers import SensorlessForcePID
+from softrigid.controllers.policy import Policy
 
 from .common import Progress, episode_metrics_of, pyplot, save_figure, write_json
 from .settings import (
@@ -17,63 +23,170 @@ from .settings import (
 )
 
 
-def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
-    """Fig. 6: the force controller on the plant's model (``evaluate``) and on the linear one."""
-    import gymnasium as gym
-    from softrigid.controllers import SensorlessForcePID
+class CalibratedForcePID(Policy):
+    """A :class:`SensorlessForcePID` whose force estimate is calibrated, ``F_cal = gain F_k +
+    offset`` (N): the gain is in its model (the link-2 spring and the coupling scaled by ``gain``,
+    which scales ``F_k`` exactly when there is no gravity, as on the testbed), the offset is taken
+    off the desired force it sees, so its error is ``F_d - F_cal``. ``last_force_estimate`` is
+    ``F_cal``."""
 
-    from ..evaluate import evaluate, policy_gains, rollout
+    def __init__(self, inner: SensorlessForcePID, offset: float) -> None:
+        self.inner = inner
+        self.offset = float(offset)
+        self.obs_dim = inner.obs_dim
+        self._goal = 2 * inner.layout.n  # the goal's column in [q, q', goal]
+        self.last_force_estimate: NDArray | None = None
+
+    def _act(self, obs: NDArray) -> NDArray:
+        shifted = obs.copy()
+        shifted[:, self._goal] -= self.offset
+        tau = self.inner._act(shifted)
+        self.last_force_estimate = self.inner.last_force_estimate + self.offset
+        return tau
+
+    def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
+        self.inner._reset_rows(rows, batch_size)
+
+
+def _linear_controller(env: Any, gains: dict[str, float], gain: float = 1.0) -> SensorlessForcePID:
+    """The controller on the linear law at the plant's small-angle stiffness, its force estimate
+    scaled by ``gain``."""
+    params = env.unwrapped.params
+    k = np.asarray(params.coupling_stiffness, dtype=np.float64) * gain
+    k_d = np.array(params.joint_stiffness, dtype=np.float64).reshape(-1)
+    k_d = np.broadcast_to(k_d, (2,)).copy()
+    k_d[1] *= gain
+    model = {
+        "coupling_stiffness": k.tolist() if k.ndim else float(k),
+        "joint_stiffness": k_d.tolist(),
+    }
+    return SensorlessForcePID.for_env(env, **gains, coupling="linear", model=model)
+
+
+def calibrate(kw: dict[str, Any], gains: dict[str, float]) -> dict[str, Any]:
+    """The calibration trials: the uncalibrated linear controller pressed at each of
+    ``kw["calibration_forces"]`` (N, as it estimates them) on the twin; at the end of each (the last
+    10% of the episode, at rest) the estimate ``F_k`` and the sensor's ``F``; then ``F = gain F_k +
+    offset`` by least squares over the trials whose ``F`` is in ``kw["operating_range"]`` (N).
+    ``relative``: the fit of the relative residual ``(F - gain F_k - offset) / F`` of the same
+    trials, for comparison (not used)."""
+    import gymnasium as gym
+
+    from ..evaluate import rollout
+
+    est, true = [], []
+    for F in kw["calibration_forces"]:
+        env = gym.make(FORCE, **kw["twin"], target=F)
+        try:
+            traj = rollout(env, _linear_controller(env, gains), kw["seed"])
+        finally:
+            env.close()
+        tail = slice(int(0.9 * len(traj.contact_force)), -1)
+        est.append(float(np.mean(traj.force_estimate[tail])))
+        true.append(float(np.mean(traj.contact_force[tail])))
+    lo, hi = kw["operating_range"]
+    used = [lo <= F <= hi for F in true]
+    if sum(used) < 2:
+        raise RuntimeError(
+            f"calibration: {sum(used)} of {len(true)} trials read a force in [{lo:g}, {hi:g}] N "
+            f"(sensor readings {', '.join(f'{F:.3g}' for F in true)} N); two are needed"
+        )
+    x, y = np.array(est)[used], np.array(true)[used]
+    A = np.column_stack([x, np.ones(len(x))])
+    (gain, offset), *_ = np.linalg.lstsq(A, y, rcond=None)
+    (rel_gain, rel_offset), *_ = np.linalg.lstsq(A / y[:, None], np.ones(len(y)), rcond=None)
+    resid = y - A @ [gain, offset]
+    return {
+        "gain": float(gain),
+        "offset_N": float(offset),
+        "relative": {"gain": float(rel_gain), "offset_N": float(rel_offset)},
+        "max_relative_residual": float(np.max(np.abs(resid) / y)),
+        "trials": int(sum(used)),
+        "operating_range_N": [lo, hi],
+        "used": used,
+        "forces_N": list(kw["calibration_forces"]),
+        "estimate_N": est,
+        "sensor_N": true,
+        "rms_residual_N": float(np.sqrt(np.mean(resid**2))),
+    }
+
+
+def _run(env_kwargs: dict[str, Any], F: float, make: Any, seed: int) -> tuple[dict, Any]:
+    import gymnasium as gym
+
+    from ..evaluate import rollout
+
+    env = gym.make(FORCE, **env_kwargs, target=F)
+    try:
+        traj = rollout(env, make(env), seed)
+        return episode_metrics_of(env, traj), traj
+    finally:
+        env.close()
+
+
+def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
+    """Figs. 6 and 8: calibration on the twin, the calibrated and uncalibrated linear controller on
+    it, and the controller on the ideal plant's own model."""
+    from ..evaluate import policy_gains
 
     kw = force_settings(s)
     gains = policy_gains("force-pid", FORCE)
-    cases: dict[str, dict[str, Any]] = {
-        "same_model": {
-            "plant": kw["plant"],
-            "controller": kw["plant"],
-            "errors": [],
-            "estimate_errors": [],
-        },
-        "mismatch": {
-            "plant": kw["plant"],
-            "controller": kw["mismatch"],
-            "errors": [],
-            "estimate_errors": [],
-        },
+    calibration = calibrate(kw, gains)
+    bar.update("calibration")
+    plant = f"{kw['plant']}, effects={kw['twin'].get('effects')!r}"
+    makers = {
+        "same_model": (
+            kw["ideal"],
+            kw["plant"],
+            lambda env: SensorlessForcePID.for_env(env, **gains),
+        ),
+        "uncalibrated": (
+            kw["twin"],
+            "linear (small-angle stiffness)",
+            lambda env: _linear_controller(env, gains),
+        ),
+        "calibrated": (
+            kw["twin"],
+            "linear, calibrated",
+            lambda env: CalibratedForcePID(
+                _linear_controller(env, gains, calibration["gain"]), calibration["offset_N"]
+            ),
+        ),
     }
-    trajs: dict[str, list[Any]] = {"same_model": [], "mismatch": []}
-    stiffness = None
-    for F in kw["forces"]:
-        env_kwargs = {"coupling": kw["plant"], "target": F}
-        metrics, tr = evaluate(
-            FORCE, ["force-pid"], seed=kw["seed"], env_kwargs=env_kwargs, progress=False
-        )
-        cases["same_model"]["errors"].append(metrics["force-pid"]["force_error_rel"])
-        cases["same_model"]["estimate_errors"].append(
-            metrics["force-pid"]["force_estimate_error_rel"]
-        )
-        trajs["same_model"].append(tr["force-pid"][0])
-        env = gym.make(FORCE, **env_kwargs)
-        try:
-            stiffness = float(np.ravel(env.unwrapped.params.coupling_stiffness)[0])
-            policy = SensorlessForcePID.for_env(env, **gains, coupling=kw["mismatch"])
-            traj = rollout(env, policy, kw["seed"])
-            m = episode_metrics_of(env, traj)
-        finally:
-            env.close()
-        cases["mismatch"]["errors"].append(m["force_error_rel"])
-        cases["mismatch"]["estimate_errors"].append(m["force_estimate_error_rel"])
-        trajs["mismatch"].append(traj)
-        bar.update(f"F_d = {F:g} N")
+    cases: dict[str, dict[str, Any]] = {}
+    trajs: dict[str, list[Any]] = {}
+    for case, (env_kwargs, controller, make) in makers.items():
+        cases[case] = {
+            "plant": plant if env_kwargs is kw["twin"] else f"{kw['plant']}, ideal",
+            "controller": controller,
+            "errors": [],
+            "estimate_errors": [],
+        }
+        trajs[case] = []
+        for F in kw["forces"]:
+            m, traj = _run(env_kwargs, F, make, kw["seed"])
+            cases[case]["errors"].append(m["force_error_rel"])
+            cases[case]["estimate_errors"].append(m["force_estimate_error_rel"])
+            trajs[case].append(traj)
+        bar.update(case)
+    m, demo_traj = _run(kw["twin"], kw["demo_force"], makers["calibrated"][2], kw["seed"])
+    demo = {
+        "F_d": kw["demo_force"],
+        "force": float(np.mean(demo_traj.contact_force[int(0.9 * len(demo_traj.contact_force)) :])),
+        "error": m["force_error_rel"],
+        "estimate_error": m["force_estimate_error_rel"],
+        "plant": plant,
+    }
+    bar.update("demo 2.7 N")
 
     plt = pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True, sharey=True)
-    for ax, (case, title) in zip(
-        axes,
-        (
-            ("same_model", "controller on the plant's model (neo-Hookean)"),
-            ("mismatch", "controller on the linear model, neo-Hookean plant"),
-        ),
-    ):
+    titles = {
+        "calibrated": "twin with effects, linear model calibrated (the paper's procedure)",
+        "uncalibrated": "twin with effects, linear model at the small-angle stiffness",
+        "same_model": "ideal plant, controller on its own (neo-Hookean) model",
+    }
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True, sharey=True)
+    for ax, (case, title) in zip(axes, titles.items()):
         for k, (F, tr) in enumerate(zip(kw["forces"], trajs[case])):
             ax.plot(tr.t, tr.contact_force, color=f"C{k}", lw=1.5, label=f"true, F_d = {F:g} N")
             ax.plot(tr.t, tr.force_estimate, "--", color=f"C{k}", lw=1.1)
@@ -82,19 +195,16 @@ def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
         ax.set_title(f"{title}: solid true (sensor), dashed estimated, dotted desired", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=2)
-    axes[1].set_xlabel("t (s)")
+    axes[-1].set_xlabel("t (s)")
     fig.suptitle("Sensorless force control (paper Fig. 6a)")
     fig.tight_layout()
     save_figure(fig, out / "force.png")
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = plt.subplots(figsize=(8, 3.8))
     x = np.arange(len(kw["forces"]))
-    for offset, case, label in (
-        (-0.2, "same_model", "same model"),
-        (0.2, "mismatch", "linear on neo-Hookean"),
-    ):
+    for offset, case in ((-0.27, "calibrated"), (0.0, "uncalibrated"), (0.27, "same_model")):
         percent = 100 * np.array(cases[case]["errors"])
-        bars = ax.bar(x + offset, percent, 0.38, label=label)
+        bars = ax.bar(x + offset, percent, 0.26, label=case.replace("_", " "))
         ax.bar_label(bars, labels=[f"{v:.2g}%" for v in percent], fontsize=7, padding=2)
     ax.axhline(15, color="C3", lw=1, ls="--", label="paper: under 15%")
     ax.set_xticks(x, [f"{F:g} N" for F in kw["forces"]])
@@ -107,7 +217,9 @@ def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     result = {
         "forces": kw["forces"],
         "gains": gains,
-        "coupling_stiffness": stiffness,
+        "coupling_stiffness": float(np.ravel(kw["stiffness"])[0]),
+        "calibration": calibration,
+        "demo": demo,
         **cases,
     }
     write_json(out / "force.json", result)

@@ -32,6 +32,34 @@ def _static(data: Any, static_velocity: float) -> Any:
     return data.select((np.abs(data.dq1) < static_velocity) & (np.abs(data.dq2) < static_velocity))
 
 
+def _ideal(kw: dict[str, Any], s: Settings) -> dict[str, Any]:
+    """The consistency check: the same protocol on the ideal plant, R^2 of every model."""
+    from ..collect import collect
+    from ..identify import identify
+
+    c = kw["ideal"]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = pathlib.Path(tmp) / "ideal.csv"
+        collect(
+            c["env_id"],
+            trials=c["trials"],
+            out=path,
+            env_kwargs=c["env_kwargs"],
+            noise_q=c["noise_q"],
+            noise_tau=c["noise_tau"],
+            seed=c["seed"],
+            progress=False,
+            argv=list(s.argv),
+        )
+        fits, _ = identify(path, **kw["identify"])
+    return {
+        "plant": c["env_kwargs"]["coupling"],
+        "noise_q": c["noise_q"],
+        "noise_tau": c["noise_tau"],
+        "r2": {m: f.r2 for m, f in fits.items()},
+    }
+
+
 def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """Fig. 5 and the R^2 ranking: ``collect`` then ``identify`` on a neo-Hookean testbed."""
     from ..collect import collect
@@ -46,6 +74,7 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
         out=trials_csv,
         force=True,
         env_kwargs=c["env_kwargs"],
+        angle_range=c["angle_range"],
         noise_q=c["noise_q"],
         noise_tau=c["noise_tau"],
         seed=c["seed"],
@@ -66,6 +95,15 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
         "noise_q": c["noise_q"],
         "noise_tau": c["noise_tau"],
         "plant": c["env_kwargs"]["coupling"],
+        "effects": c["env_kwargs"].get("effects"),
+        "angle_range": list(c["angle_range"]),
+        "torque_limit": kw["reach"]["torque_limit"],
+        "range_note": (
+            f"set points within +-{c['angle_range'][1]:g} rad: a held trial's static torque "
+            f"reaches {kw['reach']['torque_limit']:.3g} N m there, the end of the XM430's "
+            "torque-current graph"
+        ),
+        "ideal": _ideal(kw, s),
         "fits": {
             m: f.as_dict() | {"r2_coupling": _coupling_r2(data, f, fit_kw["link_lengths"])}
             for m, f in fits.items()
@@ -83,6 +121,7 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
                     trials=c["trials"],
                     out=path,
                     env_kwargs=c["env_kwargs"],
+                    angle_range=c["angle_range"],
                     noise_q=c["noise_q"],
                     noise_tau=c["noise_tau"],
                     seed=seed,
@@ -129,9 +168,7 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
     ax.set_ylim(min(0.0, ax.get_ylim()[0]), 1.4)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8, loc="upper right")
-    ax.set_title(
-        "Identification on a simulated neo-Hookean testbed (Fig. 5: identify/identify.png)"
-    )
+    ax.set_title("Identification on the twin with effects (Fig. 5: identify/identify.png)")
     fig.tight_layout()
     save_figure(fig, out / "identification-r2.png")
     write_json(out / "identification.json", result)

@@ -46,11 +46,11 @@ PART_FUNCTIONS: dict[str, Callable[[pathlib.Path, Settings, Progress], dict[str,
 #: progress-bar steps of each part
 PART_STEPS = {
     "finger": 3,
-    "flipper": 4,
+    "flipper": 5,
     "identification": 4,
-    "force": 5,
+    "force": 6,
     "disturbance": 2,
-    "stability": 3,
+    "stability": 4,
     "hil": 3,
     "rl": 1,  # one per agent, counted when it runs
 }

@@ -10,6 +10,8 @@ import pathlib
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 PARTS = ("finger", "flipper", "identification", "force", "disturbance", "stability", "hil", "rl")
 DEFAULT_OUT = pathlib.Path("runs") / "reproduce"
 AGENTS_DIR = pathlib.Path(__file__).resolve().parents[1] / "agents"
@@ -68,12 +70,72 @@ def flipper_settings(s: Settings, task: str) -> dict[str, Any]:
     }
 
 
+def flipper_grid_settings(s: Settings) -> dict[str, Any]:
+    """The flipper's tracking over a grid (the paper gives no frequency or gains for it):
+    frequencies (Hz) of ``0.5 sin(2 pi f t)`` and ``K_P`` (N m/rad), ``K_D`` the env's default; both
+    grids hold the paper's 0.5 Hz and the default ``K_P = 2``. ``evaluate(vectorized=True)`` per
+    point."""
+    return {
+        "env_id": FLIPPER,
+        "specs": list(PD_SPECS),
+        "frequencies_hz": [0.5, 1.0] if s.quick else [0.25, 0.5, 1.0],
+        "K_P": [2.0, 4.0] if s.quick else [1.0, 2.0, 4.0],
+        "K_D": 0.3,
+        "seed": s.seed,
+    }
+
+
+def identification_range(torque_limit: float | None = None) -> dict[str, float]:
+    """The set-point range of the identification on the twin: as far as the paper's hardware could
+    go without saturating the motor. A held trial (link 2 at 0) at set point ``q`` needs the static
+    torque ``k_d1 q + k phi'(q)`` of the neo-Hookean twin; the range ends where that reaches the
+    torque at the end of the XM430's e-Manual torque-current graph (``curve_end_current``, 1.8 A:
+    beyond it the curve bends towards stall), and the env's torque limit is raised to that torque
+    (the servo's own Current Limit, ~3.2 A, is above it). Returns ``{"angle_max" (rad),
+    "torque_limit" (N m)}``."""
+    from scipy.optimize import brentq
+    from softrigid.envs.coupling import NeoHookean
+    from softrigid.envs.effects import load_effects, motor_torque
+    from softrigid.envs.robot_params import TestbedParams
+
+    motor = load_effects("testbed").motor
+    tau = (
+        float(motor_torque(motor.curve_end_current, motor))
+        if torque_limit is None
+        else torque_limit
+    )
+    p = TestbedParams()
+    k_d1 = float(np.ravel(p.joint_stiffness)[0])
+    k = float(np.ravel(p.coupling_stiffness)[0])
+    law = NeoHookean()
+    q_max = brentq(lambda q: k_d1 * q + k * float(law.dphi(q)) - tau, 1e-3, 1.5)
+    return {"angle_max": float(q_max), "torque_limit": tau}
+
+
 def identification_settings(s: Settings) -> dict[str, Any]:
-    """``collect`` and ``identify`` arguments: 90 trials (the paper's N) on a neo-Hookean testbed,
-    noise 2 mrad on the angles and 5 mN m on the torque; ``extra_seeds`` more data sets in the
-    full run; the small-angle fit at ``|delta| <= 0.3`` rad."""
+    """``collect`` and ``identify`` arguments: 90 trials (the paper's N) on the twin (neo-Hookean
+    silicone with the testbed's effects; its sensing is the twin's, no added noise) over
+    :func:`identification_range`; ``ideal``: the same protocol on the ideal neo-Hookean plant with
+    noise 2 mrad on the angles and 5 mN m on the torque (identify must recover its law);
+    ``extra_seeds`` more twin data sets in the full run; the small-angle fit at ``|delta| <= 0.3``
+    rad."""
+    reach = identification_range()
+    angle_range = (-round(reach["angle_max"], 3), round(reach["angle_max"], 3))
     return {
         "collect": {
+            "env_id": TESTBED,
+            "trials": 90,
+            "env_kwargs": {
+                "coupling": "neo_hookean",
+                "effects": "testbed",
+                "model": {"torque_limit": round(reach["torque_limit"], 3)},
+            },
+            "angle_range": angle_range,
+            "noise_q": 0.0,
+            "noise_tau": 0.0,
+            "seed": s.seed,
+        },
+        "ideal": {
             "env_id": TESTBED,
             "trials": 90,
             "env_kwargs": {"coupling": "neo_hookean"},
@@ -81,6 +143,7 @@ def identification_settings(s: Settings) -> dict[str, Any]:
             "noise_tau": 0.005,
             "seed": s.seed,
         },
+        "reach": reach,
         "identify": {"static_velocity": 0.01, "link_lengths": (0.08, 0.08)},
         "delta_max": 0.3,
         "extra_seeds": [] if s.quick else [s.seed + k for k in range(1, 5)],
@@ -88,13 +151,23 @@ def identification_settings(s: Settings) -> dict[str, Any]:
 
 
 def force_settings(s: Settings) -> dict[str, Any]:
-    """The force part: four ``F_d`` (N) on a neo-Hookean ``TestbedForce-v0``; the controller on the
-    same model (``evaluate``) and on the linear one."""
+    """The force part: four ``F_d`` (N) and the demonstration's 2.7 N (Fig. 8) on
+    ``TestbedForce-v0``; the twin (neo-Hookean silicone with the testbed's effects) where the linear
+    model is calibrated from trials pressing with ``calibration_forces`` (N, as the uncalibrated
+    controller estimates them) whose sensor reading falls in ``operating_range`` (N: 0.5-2.7 N and a
+    margin) and run; the ideal neo-Hookean plant for the controller on its own model."""
+    from softrigid.envs.robot_params import TestbedParams
+
     return {
         "env_id": FORCE,
         "forces": [0.5, 1.0, 1.5, 2.0],
+        "demo_force": 2.7,
+        "calibration_forces": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8],
+        "operating_range": (0.4, 3.0),
         "plant": "neo_hookean",
-        "mismatch": "linear",
+        "twin": {"coupling": "neo_hookean", "effects": "testbed"},
+        "ideal": {"coupling": "neo_hookean"},
+        "stiffness": TestbedParams().coupling_stiffness,
         "seed": s.seed,
     }
 
@@ -118,13 +191,15 @@ def disturbance_settings(s: Settings) -> dict[str, Any]:
 
 def stability_settings(s: Settings) -> dict[str, Any]:
     """``check_stability`` arguments (besides the model and targets) for the paper's finger gains:
-    the configuration range rest +- pi (as ``softrigid certify``), fewer samples with quick."""
+    the configuration range rest +- pi (as ``softrigid certify``), fewer samples with quick; the
+    starts of Theorem 1's zero-dynamics check per robot."""
     return {
         "K_P": PAPER_FINGER_GAINS["K_P"],
         "K_D": PAPER_FINGER_GAINS["K_D"],
         "q_range": math.pi,
         "samples": 4000 if s.quick else 20000,
         "basin_samples": 32 if s.quick else 256,
+        "zero_dynamics_samples": 32 if s.quick else 256,
         "seed": s.seed,
     }
 

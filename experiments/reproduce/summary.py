@@ -26,6 +26,59 @@ def _num(v: Any) -> str:
     return f"{v:.4g}"
 
 
+#: summary.md's claim tables: (kind, title, what the kind means)
+_KIND_TABLES = (
+    (
+        "paper",
+        "Claims of the paper",
+        "Statements of the paper that our run can contradict.",
+    ),
+    (
+        "consistency",
+        "Checks of our own code",
+        "Not claims of the paper: checks that our simulation, controllers and tools do what they "
+        "should where the answer is known (an exact model, the emulator against the simulation).",
+    ),
+)
+
+
+def _claim_row(c: dict[str, Any]) -> str:
+    cells = (
+        c["id"],
+        c["claim"],
+        c["paper"],
+        format_ours(c["ours"]),
+        "yes" if c["agrees"] else "**no**",
+        c.get("tolerance", ""),
+        c["note"],
+    )
+    return "| " + " | ".join(_cell(x) for x in cells) + " |"
+
+
+def _flipper_grid(summary: dict[str, Any]) -> list[str]:
+    """The flipper's tracking errors over the frequency x K_P grid (no pass/fail: the paper gives
+    no number), one table per policy."""
+    part = summary["parts"].get("flipper")
+    grid = ((part or {}).get("results") or {}).get("grid") if part and part["ok"] else None
+    if not grid:
+        return []
+    lines = [
+        "## Flipper tracking over frequency and K_P (reported, not judged)",
+        "",
+        f"rms tracking error (rad) of `{grid['amplitude']:g} sin(2 pi f t)`, K_D = {grid['K_D']:g} "
+        "N m s/rad; figure: `flipper/flipper-grid.png`.",
+        "",
+        "| policy | K_P (N m/rad) | "
+        + " | ".join(f"{f:g} Hz" for f in grid["frequencies_hz"])
+        + " |",
+        "|---|---|" + "---|" * len(grid["frequencies_hz"]),
+    ]
+    for spec, table in grid["rms_tracking_error"].items():
+        for kp, row in zip(grid["K_P"], table):
+            lines.append(f"| {spec} | {kp:g} | " + " | ".join(f"{v:.3g}" for v in row) + " |")
+    return [*lines, ""]
+
+
 def format_summary(summary: dict[str, Any], argv: Sequence[str]) -> str:
     """``summary.md``: the claims table, where we differ from the paper, the parts, the versions."""
     claims = summary["claims"]
@@ -42,32 +95,25 @@ def format_summary(summary: dict[str, Any], argv: Sequence[str]) -> str:
         f"**{agree} of {len(claims)} claims agree**; "
         + (f"parts that failed: {', '.join(failed)}." if failed else "every part ran."),
         "",
-        "## Claims",
-        "",
-        "Each claim's tolerance is written next to it in `softrigid/experiments/claims.py`; a claim "
-        "that does not agree is reported as such.",
-        "",
-        "| id | claim | paper | ours | agrees | tolerance | note |",
-        "|---|---|---|---|---|---|---|",
     ]
-    for c in claims:
-        lines.append(
-            "| "
-            + " | ".join(
-                _cell(x)
-                for x in (
-                    c["id"],
-                    c["claim"],
-                    c["paper"],
-                    format_ours(c["ours"]),
-                    "yes" if c["agrees"] else "**no**",
-                    c.get("tolerance", ""),
-                    c["note"],
-                )
-            )
-            + " |"
-        )
-    lines += ["", "## Where we differ from the paper", ""]
+    for kind, title, words in _KIND_TABLES:
+        rows = [c for c in claims if c.get("kind") == kind]
+        if not rows:
+            continue
+        agree_kind = sum(c["agrees"] for c in rows)
+        lines += [
+            f"## {title}: {agree_kind} of {len(rows)} agree",
+            "",
+            words + " Each claim's tolerance is written next to it in "
+            "`softrigid/experiments/claims.py`; a claim that does not agree is reported as such.",
+            "",
+            "| id | claim | paper | ours | agrees | tolerance | note |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        lines += [_claim_row(c) for c in rows]
+        lines.append("")
+    lines += _flipper_grid(summary)
+    lines += ["## Where we differ from the paper", ""]
     for d in summary["differences"]:
         lines += [f"### {d['title']}", "", d["text"], ""]
     lines += _beyond(summary)
