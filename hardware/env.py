@@ -21,10 +21,10 @@ be, the exception and a ``TorqueNotConfirmedWarning`` say so. ``close()``, progr
 (``atexit``), SIGTERM and SIGHUP (``safety.py``) disable torque too. The port is locked while the env
 holds it: a second env or program gets a clear error naming the holder. Every argument, and the
 log folder's writability, is checked before the first byte goes on the bus. Every step is appended
-to a trial-log CSV (SPEC section 6) and flushed, so a crash loses at most the last step; a log file
+to a trial-log CSV and flushed, so a crash loses at most the last step; a log file
 is never overwritten.
 
-This module is the env's side: argument checks, the calibration from device units to rad and N m,
+This module is the env's side (its arguments are checked by :class:`~softrigid.hardware.config.HardwareConfig`): the calibration from device units to rad and N m,
 the torque and angle limits, pacing, homing (``reset``), the task (``TESTBED_TASKS`` of the simulated
 testbed), the reward (the step contract's ``reward_terms``) and the trial log. Everything said to the
 devices, and the fault policy, is :class:`~softrigid.hardware.bus.TestbedBus` (``bus.py``).
@@ -36,7 +36,6 @@ import atexit
 import math
 import os
 import pathlib
-import tempfile
 import time
 import warnings
 import weakref
@@ -47,13 +46,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
-from softrigid.envs import step_contract
 from softrigid.envs.equilibrium import static_contact_force, unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.observation_layout import ObservationLayout
-from softrigid.envs.robot_params import TestbedParams, params_from
+from softrigid.envs.robot_params import TestbedParams
 from softrigid.envs.step_contract import reward_terms
-from softrigid.envs.testbed import TESTBED_TASKS
 
 from . import safety
 from .bus import (
@@ -64,66 +61,13 @@ from .bus import (
     TestbedBus,
     TorqueNotConfirmedWarning,
 )
-from .calibration import Calibration
-from .control_table import BAUD_RATES, REALTIME_TICK_WRAP, WATCHDOG_UNIT_MS, XM430
+from .config import HardwareConfig
+from .control_table import REALTIME_TICK_WRAP
 from .trial_log import TrialLog
 
 __all__ = ["TestbedHardwareEnv", "HardwareError", "HardwareConnectionError"]
 
 _LOG_COLUMNS = ("step", "goal_current", "present_current", "overrun", "retries", "target")
-
-
-def _integer(name: str, value: Any, low: int, high: int) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name}={value!r}: expected an integer {low}..{high}")
-    if not low <= int(value) <= high:
-        raise ValueError(f"{name}={value!r}: expected an integer {low}..{high}")
-    return int(value)
-
-
-def _number(
-    name: str,
-    value: Any,
-    *,
-    low: float | None = None,
-    open_low: bool = False,
-    what: str = "a number",
-) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
-        raise ValueError(f"{name}={value!r}: expected {what}")
-    value = float(value)
-    if not math.isfinite(value) or (
-        low is not None and (value < low or (open_low and value == low))
-    ):
-        raise ValueError(f"{name}={value!r}: expected {what}")
-    return value
-
-
-def _checked_log_target(log: Any) -> pathlib.Path | None:
-    """``log`` as a path whose folder can be written (checked now, before the bus is opened: a
-    log that cannot be written would only show at ``reset()``), or None."""
-    if log is None:
-        return None
-    if not isinstance(log, (str, os.PathLike)):
-        raise TypeError(f"log={log!r}: expected a folder, a .csv path, or None")
-    target = pathlib.Path(log)
-    if target.suffix == ".csv" and target.is_dir():
-        raise ValueError(f"log={str(log)!r} is a folder; a log file's name must end in .csv")
-    folder = target.parent if target.suffix == ".csv" else target
-    probe = folder
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ValueError(f"log={str(log)!r}: {probe} is a file, not a folder the log can go in")
-    try:
-        with tempfile.TemporaryFile(dir=probe):
-            pass
-    except OSError as err:
-        raise ValueError(
-            f"log={str(log)!r}: cannot write in {probe} ({err.strerror or err}); give a writable "
-            "folder or log=None"
-        ) from err
-    return target
 
 
 class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
@@ -218,86 +162,51 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         # Every argument is checked here, before the first byte goes on the bus.
         if render_mode is not None:
             raise ValueError("TestbedHardware-v0 has no render modes (watch the robot)")
-        if not isinstance(port, (str, os.PathLike)):
-            raise TypeError(f"port={port!r}: expected the serial port's path, e.g. /dev/ttyUSB0")
-        if task not in TESTBED_TASKS:
-            raise ValueError(f"task={task!r}: expected {' or '.join(map(repr, TESTBED_TASKS))}")
-        control_hz = _number(
-            "control_hz", control_hz, low=0.0, what="a rate in Hz >= 0 (0: no waiting)"
+        config = HardwareConfig(
+            port=port,
+            baudrate=baudrate,
+            motor_id=motor_id,
+            encoder_id=encoder_id,
+            calibration=calibration,
+            task=task,
+            target=target,
+            control_hz=control_hz,
+            torque_limit=torque_limit,
+            angle_limits=angle_limits,
+            current_limit=current_limit,
+            watchdog_ms=watchdog_ms,
+            retries=retries,
+            encoder_velocity=encoder_velocity,
+            velocity_cutoff_hz=velocity_cutoff_hz,
+            log=log,
+            start=start,
+            model=model,
+            coupling=coupling,
+            compensate_friction=compensate_friction,
+            reward_weights=reward_weights,
         )
-        if encoder_velocity not in ("board", "filter"):
-            raise ValueError(f"encoder_velocity={encoder_velocity!r}: expected 'board' or 'filter'")
-        if isinstance(baudrate, bool) or baudrate not in BAUD_RATES.values():
-            raise ValueError(f"baudrate={baudrate}: expected one of {sorted(BAUD_RATES.values())}")
-        motor_id = _integer("motor_id", motor_id, 0, 252)
-        encoder_id = _integer("encoder_id", encoder_id, 0, 252)
-        if motor_id == encoder_id:
-            raise ValueError(
-                f"motor_id and encoder_id are both {motor_id}: each device needs its own id"
-            )
-        retries = _integer("retries", retries, 0, 100)
-        longest = XM430["bus_watchdog"].high * WATCHDOG_UNIT_MS
-        if isinstance(watchdog_ms, bool) or not (
-            isinstance(watchdog_ms, int) and 0 <= watchdog_ms <= longest
-        ):
-            raise ValueError(f"watchdog_ms={watchdog_ms!r}: expected 0 (off) to {longest} ms")
-        current_limit = _integer("current_limit", current_limit, 0, XM430["current_limit"].high)
-        try:
-            lo, hi = (float(v) for v in angle_limits)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"angle_limits={angle_limits!r}: expected (low, high) with low < high in rad"
-            ) from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(
-                f"angle_limits={angle_limits!r}: expected (low, high) with low < high in rad"
-            )
-        velocity_cutoff_hz = _number(
-            "velocity_cutoff_hz", velocity_cutoff_hz, low=0.0, open_low=True, what="Hz > 0"
-        )
-        start = _number("start", start, what="rad")
-        if not lo <= start <= hi:
-            raise ValueError(
-                f"start={start!r}: expected an angle inside angle_limits={angle_limits!r}"
-            )
-        if not isinstance(compensate_friction, (bool, np.bool_)):
-            raise TypeError(f"compensate_friction={compensate_friction!r}: expected True or False")
-        self.reward_weights = step_contract.reward_weights(reward_weights)
-        if isinstance(calibration, Calibration):
-            self.calibration = calibration
-        elif calibration is None:
-            warnings.warn(
-                "TestbedHardware-v0 without a calibration: using datasheet defaults (zero at "
-                "ticks 2048/1024, directions +1, 1.78 N m/A); run `softrigid calibrate` first",
-                stacklevel=2,
-            )
-            self.calibration = Calibration()
-        else:
-            self.calibration = Calibration.load(calibration)
-        self._params = params_from(TestbedParams, model)
-        self._coupling = coupling
-        self._model = self._params.build(coupling)
-        limit = float(self._params.torque_limit[0] if torque_limit is None else torque_limit)
-        if not (math.isfinite(limit) and limit > 0):
-            raise ValueError(f"torque_limit={torque_limit!r}: expected N m > 0")
-        self.torque_limit = limit
-        self.angle_limits = (lo, hi)
-        self.control_hz = float(control_hz)
-        self.period = 1.0 / control_hz if control_hz > 0 else 0.0
-        self.current_limit = int(current_limit)
-        self.watchdog_ms = watchdog_ms
-        self.retries = retries
-        self.encoder_velocity = encoder_velocity
-        self.velocity_cutoff_hz = float(velocity_cutoff_hz)
-        self.start = float(start)
-        self.compensate_friction = bool(compensate_friction)
-        self.task = TESTBED_TASKS[task]
-        self.target = self._checked_target(
-            self.task.default_target[0] if target is None else target
-        )
-        self.motor_id, self.encoder_id = int(motor_id), int(encoder_id)
-        self.port_name, self.baudrate = os.fspath(port), int(baudrate)
-        self._log_target = _checked_log_target(log)
+        self.config = config
+        self.reward_weights = config.reward_weights
+        self.calibration = config.calibration
+        self._params = config.model
+        self._coupling = config.coupling
+        self._model = self._params.build(config.coupling)
+        limit = self.torque_limit = config.torque_limit
+        self.angle_limits = config.angle_limits
+        self.control_hz = config.control_hz
+        self.period = config.period
+        self.current_limit = config.current_limit
+        self.watchdog_ms = config.watchdog_ms
+        self.retries = config.retries
+        self.encoder_velocity = config.encoder_velocity
+        self.velocity_cutoff_hz = config.velocity_cutoff_hz
+        self.start = config.start
+        self.compensate_friction = config.compensate_friction
+        self.task = config.task_spec
+        self.target = config.target
+        self.motor_id, self.encoder_id = config.motor_id, config.encoder_id
+        self.port_name, self.baudrate = config.port, config.baudrate
+        self._log_target = config.log
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float64)
         self.action_space = spaces.Box(-limit, limit, shape=(1,), dtype=np.float64)
         self.render_mode = None
@@ -506,25 +415,6 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                     f"target={self.target!r}: the nominal model has no equilibrium for it ({err})"
                 ) from err
 
-    def _checked_target(self, target: Any) -> float:
-        """One finite number (rad, inside angle_limits, or N for the force task)."""
-        try:
-            values = np.asarray(target, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            values = np.array([])
-        unit = "N" if self.task.kind == "force" else "rad"
-        if values.shape != (1,) or not math.isfinite(values[0]):
-            raise ValueError(f"target={target!r}: expected one finite number in {unit}")
-        value = float(values[0])
-        lo, hi = self.angle_limits
-        if self.task.kind != "force" and not lo <= value <= hi:
-            raise ValueError(
-                f"target={target!r}: outside angle_limits={self.angle_limits!r}, link 1 cannot reach it"
-            )
-        if self.task.kind == "force" and value < 0:
-            raise ValueError(f"target={target!r}: expected a force >= 0 N")
-        return value
-
     def _estimated_force(self) -> float:
         """The contact force the nominal model reads from the coupling (no sensor on the bus)."""
         return float(
@@ -543,19 +433,14 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             )
         # the options are checked before anything moves
         if "target" in options:
-            target = self._checked_target(options["target"])
+            target = self.config.checked_target(options["target"])
         elif options.get("random_target"):
             target = float(
                 self.np_random.uniform(self.task.target_low[0], self.task.target_high[0])
             )
         else:
             target = self.target
-        start = _number("start", options.get("start", self.start), what="rad")
-        lo, hi = self.angle_limits
-        if not lo <= start <= hi:
-            raise ValueError(
-                f"start={start!r}: expected an angle inside angle_limits={self.angle_limits!r}"
-            )
+        start = self.config.checked_start(options.get("start", self.start))
         bus = self._live_bus()
         try:
             self.target = target

@@ -1,0 +1,245 @@
+"""The hardware env's configuration, checked: :class:`HardwareConfig` holds every argument of
+``softrigid/TestbedHardware-v0`` and refuses a bad one in ``__post_init__``, before the env opens
+the port, so nothing moves on bad input. The env takes its fields as keyword arguments (the same
+ones ``gym.make`` passes). See ``docs/hardware.md`` (safety: "a bad argument").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+import tempfile
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from softrigid.envs import step_contract
+from softrigid.envs.robot_params import TestbedParams, params_from
+from softrigid.envs.testbed import TESTBED_TASKS, Task
+from softrigid.envs.validation import check_bool, check_number
+
+from .calibration import Calibration
+from .control_table import BAUD_RATES, WATCHDOG_UNIT_MS, XM430
+
+__all__ = ["HardwareConfig"]
+
+#: The longest bus watchdog the servo takes, ms (Bus Watchdog 98 is 1..127 units of 20 ms).
+LONGEST_WATCHDOG_MS = XM430["bus_watchdog"].high * WATCHDOG_UNIT_MS
+
+
+def checked_log_target(log: Any) -> pathlib.Path | None:
+    """``log`` as a path whose folder can be written (checked now, before the bus is opened: a
+    log that cannot be written would only show at ``reset()``), or None."""
+    if log is None:
+        return None
+    if not isinstance(log, (str, os.PathLike)):
+        raise TypeError(f"log={log!r}: expected a folder, a .csv path, or None")
+    target = pathlib.Path(log)
+    if target.suffix == ".csv" and target.is_dir():
+        raise ValueError(f"log={str(log)!r} is a folder; a log file's name must end in .csv")
+    folder = target.parent if target.suffix == ".csv" else target
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"log={str(log)!r}: {probe} is a file, not a folder the log can go in")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as err:
+        raise ValueError(
+            f"log={str(log)!r}: cannot write in {probe} ({err.strerror or err}); give a writable "
+            "folder or log=None"
+        ) from err
+    return target
+
+
+@dataclass(frozen=True)
+class HardwareConfig:
+    """Every argument of ``TestbedHardware-v0``, checked (``ValueError``/``TypeError`` naming the
+    argument and what is accepted). After construction the fields hold the resolved values:
+    ``port`` a str, ``calibration`` a :class:`Calibration` (a TOML path is read; None gives the
+    datasheet defaults with a warning), ``target`` a float (the task's default for None),
+    ``torque_limit`` N m (the model's for None), ``angle_limits`` a pair of floats (rad), ``log``
+    a ``pathlib.Path`` or None, ``model`` a :class:`TestbedParams`, ``reward_weights`` the full
+    dict of weights. The units and meanings are the env's (``TestbedHardwareEnv``)."""
+
+    port: Any = "/dev/ttyUSB0"
+    baudrate: int = 1_000_000
+    motor_id: int = 1
+    encoder_id: int = 2
+    calibration: Any = None
+    task: str = "regulate"
+    target: Any = None
+    control_hz: float = 200.0
+    torque_limit: Any = None
+    angle_limits: Any = (-2.5, 2.5)
+    current_limit: int = 1193
+    watchdog_ms: int = 100
+    retries: int = 3
+    encoder_velocity: str = "board"
+    velocity_cutoff_hz: float = 20.0
+    log: Any = "runs/hardware"
+    start: float = 0.0
+    model: Any = None
+    coupling: Any = "linear"
+    compensate_friction: bool = False
+    reward_weights: Mapping[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        def put(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        if not isinstance(self.port, (str, os.PathLike)):
+            raise TypeError(
+                f"port={self.port!r}: expected the serial port's path, e.g. /dev/ttyUSB0"
+            )
+        put("port", os.fspath(self.port))
+        if self.task not in TESTBED_TASKS:
+            raise ValueError(
+                f"task={self.task!r}: expected {' or '.join(map(repr, TESTBED_TASKS))}"
+            )
+        put(
+            "control_hz",
+            _number("control_hz", self.control_hz, low=0.0, what="a rate in Hz >= 0 (0: no wait)"),
+        )
+        if self.encoder_velocity not in ("board", "filter"):
+            raise ValueError(
+                f"encoder_velocity={self.encoder_velocity!r}: expected 'board' or 'filter'"
+            )
+        if isinstance(self.baudrate, bool) or self.baudrate not in BAUD_RATES.values():
+            raise ValueError(
+                f"baudrate={self.baudrate}: expected one of {sorted(BAUD_RATES.values())}"
+            )
+        put("baudrate", int(self.baudrate))
+        put("motor_id", check_number("motor_id", self.motor_id, low=0, high=252, integer=True))
+        put(
+            "encoder_id", check_number("encoder_id", self.encoder_id, low=0, high=252, integer=True)
+        )
+        if self.motor_id == self.encoder_id:
+            raise ValueError(
+                f"motor_id and encoder_id are both {self.motor_id}: each device needs its own id"
+            )
+        put("retries", check_number("retries", self.retries, low=0, high=100, integer=True))
+        put(
+            "watchdog_ms",
+            check_number(
+                "watchdog_ms", self.watchdog_ms, low=0, high=LONGEST_WATCHDOG_MS, integer=True
+            ),
+        )
+        put(
+            "current_limit",
+            check_number(
+                "current_limit",
+                self.current_limit,
+                low=0,
+                high=XM430["current_limit"].high,
+                integer=True,
+            ),
+        )
+        try:
+            lo, hi = (float(v) for v in self.angle_limits)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"angle_limits={self.angle_limits!r}: expected (low, high) with low < high in rad"
+            ) from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(
+                f"angle_limits={self.angle_limits!r}: expected (low, high) with low < high in rad"
+            )
+        put("angle_limits", (lo, hi))
+        put(
+            "velocity_cutoff_hz",
+            _number(
+                "velocity_cutoff_hz", self.velocity_cutoff_hz, low=0.0, open_low=True, what="Hz > 0"
+            ),
+        )
+        put("start", self.checked_start(self.start))
+        put(
+            "compensate_friction",
+            check_bool("compensate_friction", self.compensate_friction, error=TypeError),
+        )
+        put("reward_weights", step_contract.reward_weights(self.reward_weights))
+        if isinstance(self.calibration, Calibration):
+            pass
+        elif self.calibration is None:
+            warnings.warn(
+                "TestbedHardware-v0 without a calibration: using datasheet defaults (zero at "
+                "ticks 2048/1024, directions +1, 1.78 N m/A); run `softrigid calibrate` first",
+                stacklevel=4,  # the env's caller (HardwareConfig <- __init__ <- env <- caller)
+            )
+            put("calibration", Calibration())
+        else:
+            put("calibration", Calibration.load(self.calibration))
+        put("model", params_from(TestbedParams, self.model))
+        given = self.torque_limit
+        limit = float(self.model.torque_limit[0]) if given is None else given
+        put("torque_limit", _number("torque_limit", limit, low=0.0, open_low=True, what="N m > 0"))
+        put(
+            "target",
+            self.checked_target(
+                self.task_spec.default_target[0] if self.target is None else self.target
+            ),
+        )
+        put("log", checked_log_target(self.log))
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def task_spec(self) -> Task:
+        """The task (``TESTBED_TASKS`` of the simulated testbed) named by ``task``."""
+        return TESTBED_TASKS[self.task]
+
+    @property
+    def period(self) -> float:
+        """s between steps (0: no waiting)."""
+        return 1.0 / self.control_hz if self.control_hz > 0 else 0.0
+
+    # ------------------------------------------------------------------ checks reset() shares
+    def checked_start(self, start: Any) -> float:
+        """``start`` (rad) if it is a finite angle inside ``angle_limits``."""
+        value = _number("start", start, what="rad")
+        lo, hi = self.angle_limits
+        if not lo <= value <= hi:
+            raise ValueError(
+                f"start={start!r}: expected an angle inside angle_limits={self.angle_limits!r}"
+            )
+        return value
+
+    def checked_target(self, target: Any) -> float:
+        """One finite number: rad inside ``angle_limits``, or N >= 0 for the force task."""
+        force = self.task_spec.kind == "force"
+        try:
+            values = np.asarray(target, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            values = np.array([])
+        unit = "N" if force else "rad"
+        if values.shape != (1,) or not math.isfinite(values[0]):
+            raise ValueError(f"target={target!r}: expected one finite number in {unit}")
+        value = float(values[0])
+        lo, hi = self.angle_limits
+        if not force and not lo <= value <= hi:
+            raise ValueError(
+                f"target={target!r}: outside angle_limits={self.angle_limits!r}, link 1 cannot "
+                "reach it"
+            )
+        if force and value < 0:
+            raise ValueError(f"target={target!r}: expected a force >= 0 N")
+        return value
+
+
+def _number(
+    name: str,
+    value: Any,
+    *,
+    low: float | None = None,
+    open_low: bool = False,
+    what: str = "a number",
+) -> float:
+    """:func:`check_number` with the env's words for what is accepted (``"a rate in Hz >= 0"``)."""
+    try:
+        return check_number(name, value, low=low, low_open=open_low)
+    except ValueError as err:
+        raise ValueError(f"{err} ({what})") from None
