@@ -312,7 +312,7 @@ class Simulation:
         expected = f"{self.m} torque(s) in N m per env, shape {self.act_shape}"
         if self.B == 1:
             expected += f" or ({self.m},)"
-        if arr.dtype.kind not in "biuf":
+        if arr.dtype.kind not in "iuf":  # a bool is not a torque (True would be 1 N m)
             raise ValueError(f"action {action!r} has dtype {arr.dtype}; expected real {expected}")
         if arr.shape != self.act_shape and not (self.B == 1 and arr.shape == (self.m,)):
             raise ValueError(f"action has shape {arr.shape}; expected {expected}")

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from .env_spec import RobotSpec, RobotView
 from .single_env import env_spaces
+from .validation import check_number
 
 # Fewer copies than this step on one thread: numba's threads (sleeping between steps, see
 # envs/__init__.py) cost more to wake than a chunk of a small batch takes (measured on 2 cores,
@@ -100,9 +101,11 @@ class SoftRigidVectorEnv(RobotView, VectorEnv):
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed has {len(seed)} entries, expected num_envs={self.num_envs}")
-            seeds = list(seed)
+            seeds = [None if s is None else _seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
         else:
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+            # as the single env (Gymnasium's seeding) takes it: an integer >= 0, never truncated
+            first = None if seed is None else _seed("seed", seed)
+            seeds = [None if first is None else first + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
         if self._rngs is None or seed is not None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
@@ -175,3 +178,9 @@ def _with_masks(info: dict[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]
         out[key] = value
         out["_" + key] = mask
     return out
+
+
+def _seed(name: str, value: Any) -> int:
+    """A seed as the single env accepts it: an integer >= 0 (``1.7`` or ``True`` refused, not
+    truncated)."""
+    return check_number(name, value, low=0, integer=True)

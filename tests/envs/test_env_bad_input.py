@@ -58,6 +58,9 @@ STEP = [
     (np.array([np.nan, 0.0]), r"not finite"),
     (np.array([0.0, np.inf]), r"not finite"),
     (0.5, r"shape \(\)"),
+    # issue 20: a bool action was read as a torque of 1 N m
+    (np.array([True, False]), r"dtype bool; expected real"),
+    ([False, True], r"dtype bool"),
 ]
 
 
@@ -122,6 +125,25 @@ VECTOR_RESET = [
     ({"reset_mask": np.ones(N)}, r"dtype float64; expected a bool array"),
     ({"reset_mask": np.ones((N, 1), bool)}, r"shape \(4, 1\)"),
 ]
+
+# issue 20: the vector env truncated seed=1.7 to 1 where the single env refuses it
+VECTOR_SEEDS = [
+    (1.7, r"seed=1.7 is not an integer"),
+    (-1, r"seed=-1 is out of range"),
+    ([0, 1, 2.5, 3], r"seed\[2\]=2.5 is not an integer"),
+]
+
+
+@pytest.mark.parametrize(("seed", "message"), VECTOR_SEEDS)
+def test_vector_env_refuses_the_seeds_the_single_env_refuses(seed, message):
+    venv = gym.make_vec("softrigid/Finger-v0", num_envs=N, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match=message):
+        venv.reset(seed=seed)
+    env = gym.make("softrigid/Finger-v0")
+    if not isinstance(seed, list):
+        with pytest.raises(Exception):  # Gymnasium's own refusal  # noqa: B017
+            env.reset(seed=seed)
+    venv.reset(seed=np.int64(3))  # a NumPy integer is an integer
 
 
 @pytest.mark.parametrize(("options", "message"), VECTOR_RESET)
