@@ -27,7 +27,7 @@ import math
 import pathlib
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
 
@@ -47,11 +47,11 @@ from softrigid.controllers import (
 
 from .checks import (
     UsageError,
-    atomic_write_text,
     check_env_id,
     check_number,
     check_output_dir,
     check_policy_for_env,
+    number_problem,
 )
 from .run_record import json_safe, write_run_record
 
@@ -65,7 +65,10 @@ __all__ = [
     "POLICY_SPECS",
     "default_gains",
     "policy_gains",
+    "EvaluationJob",
+    "GAIN_NAMES",
     "check_evaluation",
+    "check_controller",
     "write_evaluation",
 ]
 
@@ -458,26 +461,72 @@ def _mean_metrics(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def check_evaluation(
-    env_id: str,
-    specs: Sequence[str],
-    *,
-    episodes: int = 1,
-    seed: int = 0,
-    env_kwargs: dict[str, Any] | None = None,
-    gains: dict[str, Any] | None = None,
-) -> None:
-    """Everything :func:`evaluate` checks before it makes an env: the env id (``softrigid
-    list``), each policy spec and whether it serves the env (``force-pid``: the force task only),
-    the episode count, the seed and the gains; a :class:`~.checks.UsageError` otherwise."""
-    check_env_id(env_id, command="evaluate")
-    check_number("episodes", episodes, low=1, integer=True)
-    check_number("seed", seed, low=0, integer=True)
-    if not specs:
+#: the gains a job may set (``None``: the env's default, :func:`policy_gains`)
+GAIN_NAMES = ("K_P", "K_D", "K_I")
+#: the keys of a job's ``controller``: the model-based controllers' own model
+CONTROLLER_KEYS = ("coupling", "model")
+
+
+@dataclass(frozen=True)
+class EvaluationJob:
+    """What an evaluation runs, checked once at construction (a :class:`~.checks.UsageError`
+    naming what was wrong, before any env is made) and then passed whole.
+
+    - ``env_id``: an id of ``softrigid list``;
+    - ``policies``: the policy specs (``POLICY_SPECS``, ``sb3:PATH``), each serving the env
+      (``force-pid``: the force task only), at least one;
+    - ``episodes`` (>= 1) and ``seed`` (>= 0): episode ``i`` is reset with ``seed + i``;
+    - ``env_kwargs``: the ``gymnasium.make`` arguments (``max_episode_steps``, when given, an
+      integer >= 1: an evaluation keeps every step, so an episode must end);
+    - ``gains``: ``{name: number >= 0 or a list of them (a diagonal), or None}`` with names of
+      ``GAIN_NAMES``, over the env's defaults (:func:`policy_gains`); None for the defaults;
+    - ``controller``: the model-based controllers' own model where it differs from the plant's,
+      ``{"coupling": name, "model": {param: value}}`` (both optional; :func:`make_policy`).
+
+    The mappings are copied at construction, so changing the caller's dict later changes no
+    job; ``policies`` becomes a tuple."""
+
+    env_id: str
+    policies: tuple[str, ...]
+    episodes: int = 1
+    seed: int = 0
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    gains: dict[str, Any] | None = None
+    controller: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        check_env_id(self.env_id, command="evaluate")
+        set_ = functools.partial(object.__setattr__, self)
+        set_("episodes", check_number("episodes", self.episodes, low=1, integer=True))
+        set_("seed", check_number("seed", self.seed, low=0, integer=True))
+        set_("policies", _check_policies(self.policies, self.env_id, self.env_kwargs))
+        set_("env_kwargs", _check_env_kwargs(self.env_kwargs))
+        set_("gains", _check_gains(self.gains))
+        check_controller(self.controller)
+        if self.controller is not None:
+            set_("controller", copy.deepcopy(dict(self.controller)))
+
+    @property
+    def seeds(self) -> list[int]:
+        """The ``reset`` seed of every episode, in order."""
+        return [self.seed + i for i in range(self.episodes)]
+
+    def policy_gains(self, spec: str) -> dict[str, Any] | None:
+        """The gains policy ``spec`` uses in this job (:func:`policy_gains`)."""
+        return policy_gains(spec, self.env_id, self.gains)
+
+
+def _check_policies(policies: Any, env_id: str, env_kwargs: Any) -> tuple[str, ...]:
+    if isinstance(policies, str) or not isinstance(policies, Sequence):
+        raise UsageError(f"policies={policies!r}: expected a list of policy specs, e.g. ['zero']")
+    if not policies:
         raise UsageError("no policy given; pass at least one --policy")
-    if env_kwargs is not None and not isinstance(env_kwargs, dict):
-        raise UsageError(f"env_kwargs={env_kwargs!r}: expected a dict of gymnasium.make arguments")
-    for spec in specs:
+    kwargs = env_kwargs if isinstance(env_kwargs, dict) else None
+    for spec in policies:
+        if not isinstance(spec, str):
+            raise UsageError(
+                f"policy {spec!r}: expected a spec string; one of {', '.join(POLICY_SPECS)}"
+            )
         if spec.startswith("sb3:"):
             _, path = parse_agent_spec(spec)
             if importlib.util.find_spec("stable_baselines3") is None:
@@ -494,15 +543,68 @@ def check_evaluation(
             raise UsageError(
                 f"policy {spec!r} is not known; choose one of: {', '.join(POLICY_SPECS)}"
             )
-        check_policy_for_env(spec, env_id, env_kwargs)
-    for name, value in (gains or {}).items():
+        check_policy_for_env(spec, env_id, kwargs)
+    return tuple(policies)
+
+
+def _check_env_kwargs(env_kwargs: Any) -> dict[str, Any]:
+    if env_kwargs is None:
+        return {}
+    if not isinstance(env_kwargs, dict):
+        raise UsageError(f"env_kwargs={env_kwargs!r}: expected a dict of gymnasium.make arguments")
+    steps = env_kwargs.get("max_episode_steps")
+    if steps is not None:
+        problem = number_problem(steps, 1, integer=True)
+        if problem is not None:
+            # gymnasium reads a negative limit as none: the episode would never end, and its
+            # trajectory (every step is kept) would grow until memory runs out
+            raise UsageError(
+                f"--env-kwargs max_episode_steps={steps!r} is {problem}; expected an integer "
+                ">= 1 (steps per episode), or None for the env's own limit: an evaluation keeps "
+                "every step, so an episode must end"
+            )
+    return copy.deepcopy(env_kwargs)
+
+
+def _check_gains(gains: Any) -> dict[str, Any] | None:
+    if gains is None:
+        return None
+    if not isinstance(gains, dict):
+        raise UsageError(f"gains={gains!r}: expected a mapping of {', '.join(GAIN_NAMES)}")
+    for name, value in gains.items():
+        if name not in GAIN_NAMES:
+            raise UsageError(
+                f"gains: unknown gain {name!r}; expected {', '.join(GAIN_NAMES)} (None for the "
+                "env's default)"
+            )
         if value is None:
             continue
         for v in value if isinstance(value, (list, tuple)) else [value]:
             check_number(name, v, low=0)
+    return copy.deepcopy(gains)
 
 
-CONTROLLER_KEYS = ("coupling", "model")
+def check_evaluation(
+    env_id: str,
+    specs: Sequence[str],
+    *,
+    episodes: int = 1,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    gains: dict[str, Any] | None = None,
+    controller: dict[str, Any] | None = None,
+) -> EvaluationJob:
+    """The job of these fields, checked (:class:`EvaluationJob`): a :class:`~.checks.UsageError`
+    when it cannot run. For callers that hold the fields apart; the job is the same check."""
+    return EvaluationJob(
+        env_id,
+        specs,
+        episodes=episodes,
+        seed=seed,
+        env_kwargs=env_kwargs,
+        gains=gains,
+        controller=controller,
+    )
 
 
 def check_controller(controller: Any) -> None:
@@ -528,170 +630,199 @@ def check_controller(controller: Any) -> None:
             raise UsageError(f"controller.model={value!r}: expected a mapping of parameters")
 
 
+def _job_of(job: Any, specs: Any, fields: dict[str, Any]) -> EvaluationJob:
+    """``evaluate``'s job: ``job`` itself, or (the keyword form, kept while callers switch) the
+    job of ``env_id=job``, ``specs`` and the other ``fields`` given."""
+    given = {k: v for k, v in fields.items() if v is not None}
+    if isinstance(job, EvaluationJob):
+        if specs is not None or given:
+            raise TypeError(
+                "evaluate(job): give an EvaluationJob, or its fields (env_id, specs, episodes, "
+                f"...), not both (also given: {', '.join(['specs'] * (specs is not None) + list(given))})"
+            )
+        return job
+    env_id = given.pop("env_id", None) if job is None else job
+    if job is not None and "env_id" in given:
+        raise TypeError("evaluate: env_id given twice (the first argument and env_id=)")
+    if specs is None:
+        raise UsageError("no policy given; pass at least one --policy")
+    return EvaluationJob(env_id, specs, **given)
+
+
 def evaluate(
-    env_id: str,
-    specs: Sequence[str],
+    job: EvaluationJob | str | None = None,
+    specs: Sequence[str] | None = None,
     *,
-    episodes: int = 1,
-    seed: int = 0,
-    env_kwargs: dict[str, Any] | None = None,
-    gains: dict[str, Any] | None = None,
     out: str | pathlib.Path | None = None,
     force: bool = False,
     progress: bool | None = None,
     argv: Sequence[str] | None = None,
     vectorized: bool = False,
+    env_id: str | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    gains: dict[str, Any] | None = None,
     controller: dict[str, Any] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, list[Trajectory]]]:
-    """Evaluate each policy spec on ``env_id`` over the same ``episodes`` seeds.
+    """Run the :class:`EvaluationJob` ``job``: each of its policies over the same episodes.
+
+    ``evaluate(job)`` is the form to use. The keyword form ``evaluate(env_id, specs,
+    episodes=..., seed=..., env_kwargs=..., gains=..., controller=...)`` builds the same job (it
+    is kept while the sweep and the reproduction switch to the job; give one or the other).
 
     ``vectorized=True``: all episodes of a policy run at once in one native batched env
     (:func:`rollout_vector`), the policy called on the whole batch; the same episodes and the
     same metrics as the sequential path (to rounding; ``action_time_us`` is a wall time, and
-    ``random``'s draws come in another order). ``controller``: the controllers' own model
-    (:func:`make_policy`).
+    ``random``'s draws come in another order).
 
     Returns ``({spec: {metric: value}}, {spec: [Trajectory, ...]})``; with ``out``, writes
     ``metrics.json``, the plots and the run record ``run.yml`` there (:func:`write_evaluation`;
-    ``argv`` is the command line it records, default ``sys.argv``). Before any episode the input
-    is checked (:func:`check_evaluation`) and so is ``out``: a new or empty folder, or with
-    ``force`` any folder (``experiments.checks.check_output_dir``).
+    ``argv`` is the command line it records, default ``sys.argv``). The job is checked when it
+    is made, and ``out`` before any episode: a new or empty folder, or with ``force`` any folder
+    (``experiments.checks.check_output_dir``).
     """
     started = datetime.now(timezone.utc)
-    check_evaluation(
-        env_id, specs, episodes=episodes, seed=seed, env_kwargs=env_kwargs, gains=gains
+    job = _job_of(
+        job,
+        specs,
+        {
+            "env_id": env_id,
+            "episodes": episodes,
+            "seed": seed,
+            "env_kwargs": env_kwargs,
+            "gains": gains,
+            "controller": controller,
+        },
     )
-    check_controller(controller)
     if out is not None:
         out = check_output_dir(out, force=force)
-    env_kwargs = dict(env_kwargs or {})
     results: dict[str, dict[str, Any]] = {}
     trajectories: dict[str, list[Trajectory]] = {}
-    total = episodes * len(specs)
+    total = job.episodes * len(job.policies)
     bar = None
     if progress or (progress is None and total > 3):
         from tqdm import tqdm
 
-        bar = tqdm(total=total, desc=f"evaluate {env_id}", unit="episode")
+        bar = tqdm(total=total, desc=f"evaluate {job.env_id}", unit="episode")
     try:
-        for spec in specs:
-            env = gym.make(env_id, **env_kwargs)
-            try:
-                policy = make_policy(spec, env, gains, seed=seed, controller=controller)
-                layout = ObservationLayout.from_env(env)
-                per_episode, trajs = [], []
-                if vectorized:
-                    venv = gym.make_vec(
-                        env_id,
-                        num_envs=episodes,
-                        vectorization_mode="vector_entry_point",
-                        **env_kwargs,
-                    )
-                    try:
-                        trajs = rollout_vector(venv, policy, seed)
-                    finally:
-                        venv.close()
-                    for traj in trajs:
-                        per_episode.append(
-                            episode_metrics(traj, layout.actuated, layout.task, layout.dt)
-                        )
-                    if bar is not None:
-                        bar.update(episodes)
-                for i in range(0 if vectorized else episodes):
-                    traj = rollout(env, policy, seed + i)
-                    trajs.append(traj)
-                    per_episode.append(
-                        episode_metrics(traj, layout.actuated, layout.task, layout.dt)
-                    )
-                    if bar is not None:
-                        bar.update(1)
-            finally:
-                env.close()
-            results[spec] = _mean_metrics(per_episode)
-            if any(t.termination_reason for t in trajs):
-                results[spec]["terminated_episodes"] = sum(
-                    bool(t.termination_reason) for t in trajs
-                )
-            trajectories[spec] = trajs
+        for spec in job.policies:
+            results[spec], trajectories[spec] = _evaluate_policy(job, spec, vectorized, bar)
     finally:
         if bar is not None:
             bar.close()
     if out is not None:
         write_evaluation(
             out,
-            env_id,
-            specs,
+            job,
             results,
             trajectories,
-            episodes=episodes,
-            seed=seed,
-            env_kwargs=env_kwargs,
-            gains=gains,
             force=force,
             argv=argv,
             started=started,
             vectorized=vectorized,
-            controller=controller,
         )
     return results, trajectories
 
 
+def _evaluate_policy(
+    job: EvaluationJob, spec: str, vectorized: bool, bar: Any
+) -> tuple[dict[str, Any], list[Trajectory]]:
+    """The mean metrics and the trajectories of policy ``spec`` over the job's episodes."""
+    env = gym.make(job.env_id, **job.env_kwargs)
+    try:
+        policy = make_policy(spec, env, job.gains, seed=job.seed, controller=job.controller)
+        layout = ObservationLayout.from_env(env)
+        if vectorized:
+            venv = gym.make_vec(
+                job.env_id,
+                num_envs=job.episodes,
+                vectorization_mode="vector_entry_point",
+                **job.env_kwargs,
+            )
+            try:
+                trajs = rollout_vector(venv, policy, job.seed)
+            finally:
+                venv.close()
+            if bar is not None:
+                bar.update(job.episodes)
+        else:
+            trajs = []
+            for episode_seed in job.seeds:
+                trajs.append(rollout(env, policy, episode_seed))
+                if bar is not None:
+                    bar.update(1)
+    finally:
+        env.close()
+    metrics = _mean_metrics(
+        [episode_metrics(t, layout.actuated, layout.task, layout.dt) for t in trajs]
+    )
+    if any(t.termination_reason for t in trajs):
+        metrics["terminated_episodes"] = sum(bool(t.termination_reason) for t in trajs)
+    return metrics, trajs
+
+
 def write_evaluation(
     out: str | pathlib.Path,
-    env_id: str,
-    specs: Sequence[str],
+    job: EvaluationJob,
     results: dict[str, dict[str, Any]],
     trajectories: dict[str, list[Trajectory]],
     *,
-    episodes: int,
-    seed: int,
-    env_kwargs: dict[str, Any] | None = None,
-    gains: dict[str, Any] | None = None,
     force: bool = False,
     argv: Sequence[str] | None = None,
     started: datetime | None = None,
     vectorized: bool = False,
-    controller: dict[str, Any] | None = None,
 ) -> list[pathlib.Path]:
-    """Write what :func:`evaluate` returned to the folder ``out``: ``metrics.json``, the plots,
-    and last the run record ``run.yml`` (its own key ``policies`` holds the gains each policy
-    used, :func:`policy_gains`). Returns the files written, the record last."""
-    out = pathlib.Path(out)
-    env_kwargs = dict(env_kwargs or {})
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "metrics.json", json.dumps(json_safe(results), indent=2) + "\n")
+    """Write what :func:`evaluate` returned for ``job`` to the folder ``out``: ``metrics.json``,
+    the plots, and last the run record ``run.yml`` (its own key ``policies`` holds the gains each
+    policy used, :func:`policy_gains`). Returns the files written, the record last.
+
+    Each file appears whole or not at all; when a write fails (a full disk) the files already
+    complete are kept, what holds nothing is removed, and an
+    :class:`~.output_folder.OutputWriteError` names both (no ``run.yml``: not a finished run)."""
+    from .output_folder import OutputFolder
     from .plots import plot_evaluation
 
-    plots = plot_evaluation(env_id, trajectories, out, env_kwargs)
-    given = {k: v for k, v in (gains or {}).items() if v is not None}
+    if not isinstance(job, EvaluationJob):
+        raise TypeError(f"write_evaluation: job={job!r}: expected an EvaluationJob")
+    out = pathlib.Path(out)
+    given = {k: v for k, v in (job.gains or {}).items() if v is not None}
     call_args = {
-        "specs": list(specs),
-        "episodes": episodes,
-        "seed": seed,
-        "env_kwargs": env_kwargs,
-        "gains": dict(gains) if gains is not None else None,
+        "specs": list(job.policies),
+        "episodes": job.episodes,
+        "seed": job.seed,
+        "env_kwargs": dict(job.env_kwargs),
+        "gains": dict(job.gains) if job.gains is not None else None,
         "out": str(out),
         "force": bool(force),
     }
     if vectorized:  # recorded only when used: records of the sequential path are unchanged
         call_args["vectorized"] = True
-    if controller:
-        call_args["controller"] = dict(controller)
-    record = write_run_record(
-        out,
-        "evaluate",
-        argv=argv,
-        env_id=env_id,
-        env_kwargs=env_kwargs,
-        gains=default_gains(env_id) | given,
-        seed=seed,
-        seeds=[seed + i for i in range(episodes)],
-        args=call_args,
-        policies={spec: policy_gains(spec, env_id, gains) for spec in specs},
-        outputs=[out / "metrics.json", *plots],
-        started=started,
-    )
-    return [out / "metrics.json", *plots, record]
+    if job.controller:
+        call_args["controller"] = dict(job.controller)
+    with OutputFolder(out, "evaluate", ["metrics.json", "the plots", "run.yml"]) as folder:
+        metrics = folder.text("metrics.json", json.dumps(json_safe(results), indent=2) + "\n")
+        plots = folder.files(
+            "the plots",
+            lambda tmp: plot_evaluation(job.env_id, trajectories, tmp, dict(job.env_kwargs)),
+        )
+        record = folder.record(
+            lambda: write_run_record(
+                out,
+                "evaluate",
+                argv=argv,
+                env_id=job.env_id,
+                env_kwargs=dict(job.env_kwargs),
+                gains=default_gains(job.env_id) | given,
+                seed=job.seed,
+                seeds=job.seeds,
+                args=call_args,
+                policies={spec: job.policy_gains(spec) for spec in job.policies},
+                outputs=[metrics, *plots],
+                started=started,
+            )
+        )
+    return [metrics, *plots, record]
 
 
 def format_table(results: dict[str, dict[str, Any]]) -> str:

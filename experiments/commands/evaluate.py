@@ -62,39 +62,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..evaluate import check_evaluation, evaluate, format_table, write_evaluation
+    from ..evaluate import EvaluationJob, evaluate, format_table, write_evaluation
 
     started = datetime.now(timezone.utc)
-    env_kwargs = parse_env_kwargs(args.env_kwargs)
-    gains = {"K_P": args.kp, "K_D": args.kd, "K_I": args.ki}
-    check_evaluation(
+    job = EvaluationJob(
         args.env_id,
-        args.policy,
+        tuple(args.policy),
         episodes=args.episodes,
         seed=args.seed,
-        env_kwargs=env_kwargs,
-        gains=gains,
+        env_kwargs=parse_env_kwargs(args.env_kwargs),
+        gains={"K_P": args.kp, "K_D": args.kd, "K_I": args.ki},
     )
     out = out_dir(args, default_out("evaluate", args.env_id.split("/")[-1]))
-    results, trajectories = evaluate(
-        args.env_id,
-        args.policy,
-        episodes=args.episodes,
-        seed=args.seed,
-        env_kwargs=env_kwargs,
-        gains=gains,
-    )
+    results, trajectories = evaluate(job)
     print(format_table(results), flush=True)  # printed before anything is written
     write_evaluation(
         out,
-        args.env_id,
-        args.policy,
+        job,
         results,
         trajectories,
-        episodes=args.episodes,
-        seed=args.seed,
-        env_kwargs=env_kwargs,
-        gains=gains,
         force=args.force,
         argv=argv_of(args),
         started=started,

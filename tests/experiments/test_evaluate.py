@@ -142,3 +142,65 @@ def test_batched_law_equals_the_papers_formula(env_id, kw, compensation, with_re
                 got = policy(obs[0]) if B == 1 else policy(obs)
                 np.testing.assert_allclose(got.reshape(B, m), expected, rtol=0, atol=SAME_FORMULA)
                 assert got.flags.c_contiguous
+
+
+# ------------------------------------------------------------------------------ the evaluation job
+def test_evaluation_job_is_checked_once_copied_and_frozen():
+    from dataclasses import FrozenInstanceError
+
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.evaluate import EvaluationJob, check_evaluation
+
+    kwargs = {"random_target": True, "model": {"link_mass": 0.2}}
+    gains = {"K_P": [1.0, 2.0], "K_D": None}
+    job = EvaluationJob("softrigid/Finger-v0", ["pd:none", "zero"], 3, 5, kwargs, gains)
+    assert job.policies == ("pd:none", "zero") and job.seeds == [5, 6, 7]
+    kwargs["model"]["link_mass"] = 9.0  # the caller's dict changes later: the job does not
+    gains["K_P"].append(3.0)
+    assert job.env_kwargs["model"]["link_mass"] == 0.2 and job.gains["K_P"] == [1.0, 2.0]
+    assert job.policy_gains("pd:none") == {"K_P": [1.0, 2.0], "K_D": 0.5}  # K_D: the default
+    with pytest.raises(FrozenInstanceError):
+        job.episodes = 4
+    assert check_evaluation("softrigid/Finger-v0", ["zero"], episodes=3) == EvaluationJob(
+        "softrigid/Finger-v0", ("zero",), 3
+    )
+    for bad, fragment in [
+        ({"policies": "zero"}, "expected a list of policy specs"),
+        ({"gains": {"Kp": 1.0}}, "unknown gain 'Kp'"),
+        ({"controller": {"coupling": "nope"}}, "controller.coupling='nope'"),
+        ({"env_kwargs": {"max_episode_steps": 0}}, "max_episode_steps=0 is out of range"),
+        ({"env_kwargs": {"max_episode_steps": 2.5}}, "max_episode_steps=2.5 is not an integer"),
+    ]:
+        with pytest.raises(UsageError) as err:
+            EvaluationJob(**({"env_id": "softrigid/Finger-v0", "policies": ["zero"]} | bad))
+        assert fragment in str(err.value)
+
+
+def test_evaluate_runs_a_job_and_the_keyword_form_builds_the_same_one(tmp_path):
+    from softrigid.experiments.evaluate import EvaluationJob, evaluate
+    from softrigid.experiments.run_record import read_run_record
+
+    fields = {
+        "episodes": 2,
+        "seed": 4,
+        "env_kwargs": {"random_target": True, "max_episode_steps": 15},
+        "gains": {"K_P": 2.0},
+    }
+    job = EvaluationJob("softrigid/Testbed-v0", ("pd:feedback",), **fields)
+    by_job, tjob = evaluate(job, progress=False, out=tmp_path / "a")
+    by_kw, tkw = evaluate(
+        env_id="softrigid/Testbed-v0", specs=["pd:feedback"], progress=False, **fields
+    )
+
+    def timeless(results):  # action_time_us is a wall time; NaN (never settled) compares as text
+        return repr(
+            {s: {k: v for k, v in m.items() if k != "action_time_us"} for s, m in results.items()}
+        )
+
+    assert timeless(by_job) == timeless(by_kw)
+    np.testing.assert_array_equal(tjob["pd:feedback"][1].q, tkw["pd:feedback"][1].q)
+    record = read_run_record(tmp_path / "a")
+    assert record["seeds"] == [4, 5] and record["policies"]["pd:feedback"]["K_P"] == 2.0
+    assert record["args"]["specs"] == ["pd:feedback"] and record["outputs"][0] == "metrics.json"
+    with pytest.raises(TypeError, match="not both"):
+        evaluate(job, episodes=3)
