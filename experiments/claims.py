@@ -747,7 +747,8 @@ def differences(results: Results) -> list[dict[str, Any]]:
         }
     )
     if "identification" in results:
-        fits = results["identification"]["fits"]
+        r = results["identification"]
+        fits = r["fits"]
         out.append(
             {
                 "id": "identification_r2",
@@ -761,10 +762,16 @@ def differences(results: Results) -> list[dict[str, Any]]:
                         f"{m} {f['r2_coupling']:.3f} (of tau {f['r2']:.3f})"
                         for m, f in fits.items()
                     )
-                    + ". The plant here is a simulated neo-Hookean testbed with measurement noise "
-                    f"({results['identification']['noise_q']:g} rad, "
-                    f"{results['identification']['noise_tau']:g} N m), so the neo-Hookean model is "
-                    "right by construction; the paper's silicone was no model exactly."
+                    + ". The plant is the twin: neo-Hookean silicone with the testbed's effects "
+                    "(the XM430's current-to-torque curve, friction and stiction, gear backlash, "
+                    "a viscoelastic branch, encoder ticks), identified from the commanded torque "
+                    "as the hardware logs it; "
+                    + r.get("range_note", "")
+                    + ". On the ideal plant (no effects, noise "
+                    + f"{r['ideal']['noise_q']:g} rad, {r['ideal']['noise_tau']:g} N m) the "
+                    "neo-Hookean law is right by construction: "
+                    + ", ".join(f"{m} {v:.4f}" for m, v in r["ideal"]["r2"].items())
+                    + "."
                 ),
                 "numbers": {
                     m: {"r2": f["r2"], "r2_coupling_torque": f["r2_coupling"]}
@@ -851,9 +858,13 @@ def differences(results: Results) -> list[dict[str, Any]]:
                 "title": "Sign convention and stiffness of the force controller",
                 "text": (
                     "The paper writes e_f = F_k(q) - F_d and leaves the gains' signs implicit; the "
-                    "code uses e_f = F_d - F_k(q) with all gains >= 0. The mismatched controller "
-                    "here has the linear law at the plant's small-angle stiffness "
-                    f"({f['coupling_stiffness']:g} N m/rad); the paper calibrated its own."
+                    "code uses e_f = F_d - F_k(q) with all gains >= 0. The uncalibrated controller "
+                    "has the linear law at the plant's small-angle stiffness "
+                    f"({f['coupling_stiffness']:g} N m/rad); calibrated, its estimate is "
+                    f"{f['calibration']['gain']:.4g} F_k {f['calibration']['offset_N']:+.3g} N "
+                    f"(least squares over {f['calibration']['trials']} calibration trials; the "
+                    "neo-Hookean twin stiffens, so one line cannot fit the whole range: largest "
+                    f"relative residual {f['calibration']['max_relative_residual']:.2g})."
                 ),
                 "numbers": {"coupling_stiffness": f["coupling_stiffness"]},
             }

@@ -133,7 +133,13 @@ def _zero_dynamics_jacobian(model: Any, q_star: NDArray, h: float = 1e-6) -> NDA
 
 
 def zero_dynamics_check(
-    env_id: str, *, samples: int, seed: int, q_range: float = 1.0, qd_range: float = 1.0
+    env_id: str,
+    *,
+    samples: int,
+    seed: int,
+    q_range: float = 1.0,
+    qd_range: float = 1.0,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Theorem 1 checked on ``env_id``'s robot: its actuated joints held at ``qbar_a`` (drawn in
     the env's target range), ``samples`` starts of the unactuated joints drawn in ``rest +-
@@ -141,7 +147,8 @@ def zero_dynamics_check(
     integrated (the model's RK4) for 12 time constants of the slowest zero-dynamics mode; each
     start's final distance to ``(q_u,eq(qbar_a), 0)`` and the largest rise of the energy ``V``
     between control steps (the proof's ``Vdot = -q_u'^T D_uu q_u' <= 0``), as a fraction of ``V``'s
-    initial distance from its final value."""
+    initial distance from its final value. ``env_kwargs``: for ``gymnasium.make`` (e.g. ``model``
+    overrides)."""
     from dataclasses import replace
 
     import gymnasium as gym
@@ -149,7 +156,7 @@ def zero_dynamics_check(
 
     from ..claims import ZERO_DYNAMICS_TOLERANCE
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
     try:
         sim = env.unwrapped.simulation
         plant = sim.model

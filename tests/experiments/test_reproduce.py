@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 import pytest
 from softrigid.controllers import CollocatedPD
+from softrigid.experiments import claims as cl
 from softrigid.experiments import reproduce as rp
 from softrigid.experiments.checks import UsageError
 from softrigid.experiments.claims import CLAIMS
@@ -24,6 +25,7 @@ EXPECTED_FILES = {
         "flipper-regulate.png",
         "flipper-track.png",
         "flipper-snapshots.png",
+        "flipper-grid.png",
         "flipper.json",
     ],
     "identification": [
@@ -70,13 +72,19 @@ def test_quick_run_writes_every_file_and_every_claim(quick_run):
     on_disk = json.loads((out / "summary.json").read_text())
     assert {c["id"] for c in on_disk["claims"]} == {c.id for c in CLAIMS}
     for c in on_disk["claims"]:
-        assert set(c) >= {"id", "claim", "paper", "ours", "agrees", "note"}
+        assert set(c) >= {"id", "kind", "claim", "paper", "ours", "agrees", "note"}
+        assert c["kind"] in ("paper", "consistency"), c
         assert isinstance(c["agrees"], bool) and isinstance(c["ours"], dict), c
     assert {"versions", "seed", "wall_time_s", "parts"} <= set(on_disk)
     for part in rp.PARTS:
         assert {"ok", "wall_time_s", "files"} <= set(on_disk["parts"][part])
     md = (out / "summary.md").read_text()
     assert "## Where we differ from the paper" in md
+    paper_table = md.index("## Claims of the paper")
+    own_table = md.index("## Checks of our own code")
+    assert md.index("| force_same_model |") > own_table > md.index("| force_calibrated |")
+    assert md.index("| finger_feedforward_converges |") > paper_table
+    assert "## Flipper tracking over frequency and K_P" in md
     for title in (
         "neo-Hookean force law",
         "What R^2 measures",
@@ -134,17 +142,20 @@ def test_finger_numbers_are_evaluates(quick_run):
 
 def test_flipper_numbers_are_evaluates(quick_run):
     _, summary = quick_run
-    track, _ = evaluate(**rp.flipper_settings(QUICK, "track"), progress=False)
-    for spec in ("pd:feedforward", "pd:feedback"):
-        row = _claim(summary, f"flipper_tracking_{spec[3:]}")["ours"]
-        assert row["rms_tracking_error_rad"] == pytest.approx(
-            track[spec]["rms_tracking_error"], rel=1e-12
-        )
     regulate, _ = evaluate(**rp.flipper_settings(QUICK, "regulate"), progress=False)
     row = _claim(summary, "flipper_regulation_naive_worse")["ours"]
     assert row["pd:none_steady_state_error_rad"] == pytest.approx(
         regulate["pd:none"]["steady_state_error"], rel=1e-12
     )
+    grid = summary["parts"]["flipper"]["results"]["grid"]
+    kw = rp.flipper_grid_settings(QUICK)
+    assert grid["frequencies_hz"] == kw["frequencies_hz"] and 0.5 in kw["frequencies_hz"]
+    i, j = kw["K_P"].index(2.0), kw["frequencies_hz"].index(0.5)
+    track, _ = evaluate(**rp.flipper_settings(QUICK, "track"), progress=False)  # 0.5 Hz, K_P 2
+    for spec in rp.PD_SPECS:
+        assert grid["rms_tracking_error"][spec][i][j] == pytest.approx(
+            track[spec]["rms_tracking_error"], rel=1e-9
+        )
 
 
 def test_identification_numbers_are_identifys(quick_run, tmp_path):
@@ -160,6 +171,7 @@ def test_identification_numbers_are_identifys(quick_run, tmp_path):
         trials=c["trials"],
         out=path,
         env_kwargs=c["env_kwargs"],
+        angle_range=c["angle_range"],
         noise_q=c["noise_q"],
         noise_tau=c["noise_tau"],
         seed=c["seed"],
@@ -176,33 +188,48 @@ def test_identification_numbers_are_identifys(quick_run, tmp_path):
     row = _claim(summary, "identification_rejection_small_angle")["ours"]
     assert row["r2_rejection"] == pytest.approx(small["rejection"].r2, rel=1e-12)
     assert c["trials"] == 90  # the paper's N, in the quick run too
+    assert c["env_kwargs"]["effects"] == "testbed"
+
+
+def test_identification_range_ends_at_the_motor_curve():
+    """The held trial at the range's end needs the torque at the end of the XM430's graph."""
+    from softrigid.envs.coupling import NeoHookean
+
+    reach = rp.settings.identification_range()
+    q = reach["angle_max"]
+    assert 0.05 * q + 0.25 * float(NeoHookean().dphi(q)) == pytest.approx(reach["torque_limit"])
+    assert reach["torque_limit"] == pytest.approx((1.8 - 0.13) / 0.56)  # e-Manual reading
 
 
 def test_force_numbers_are_evaluates(quick_run):
     import gymnasium as gym
-    from softrigid.controllers import SensorlessForcePID
     from softrigid.experiments.evaluate import episode_metrics, policy_gains
 
     _, summary = quick_run
     kw = rp.force_settings(QUICK)
     F = 1.0
     same, _ = evaluate(
-        kw["env_id"],
-        ["force-pid"],
-        seed=kw["seed"],
-        env_kwargs={"coupling": kw["plant"], "target": F},
-        progress=False,
+        kw["env_id"], ["force-pid"], seed=kw["seed"], env_kwargs={**kw["ideal"], "target": F}
     )
     row = _claim(summary, "force_same_model")["ours"]
     assert row["error_at_1N"] == pytest.approx(same["force-pid"]["force_error_rel"], rel=1e-9)
-    env = gym.make(kw["env_id"], coupling=kw["plant"], target=F)
+    part = summary["parts"]["force"]["results"]
+    cal = part["calibration"]
     gains = policy_gains("force-pid", kw["env_id"])
-    traj = rollout(env, SensorlessForcePID.for_env(env, **gains, coupling="linear"), kw["seed"])
+    env = gym.make(kw["env_id"], **kw["twin"], target=F)
+    policy = rp.force.CalibratedForcePID(
+        rp.force._linear_controller(env, gains, cal["gain"]), cal["offset_N"]
+    )
+    traj = rollout(env, policy, kw["seed"])
     layout = rp.common.layout_of(env)
     env.close()
     m = episode_metrics(traj, layout.actuated, layout.task, layout.dt)
-    row = _claim(summary, "force_linear_on_neo_hookean")["ours"]
+    row = _claim(summary, "force_calibrated")["ours"]
     assert row["error_at_1N"] == pytest.approx(m["force_error_rel"], rel=1e-9)
+    # the calibration: a line through the sensor readings of the trials in the operating range
+    used = np.array(cal["used"])
+    x, y = np.array(cal["estimate_N"])[used], np.array(cal["sensor_N"])[used]
+    assert np.polyfit(x, y, 1) == pytest.approx([cal["gain"], cal["offset_N"]], rel=1e-9)
 
 
 def test_disturbance_numbers_are_evaluates(quick_run):
@@ -374,3 +401,280 @@ def test_rl_part_skips_cleanly_without_agents(tmp_path, monkeypatch):
     result = rp.part_rl(tmp_path, QUICK, rp.Progress("rl", 1, None, False))
     assert result["skipped"].startswith("skipped: no committed agent under experiments/agents/")
     assert (tmp_path / "rl.txt").read_text().startswith("skipped")
+
+
+# --------------------------------------------------------------------------------- each judge
+# Synthetic results either side of each claim's tolerance. The numbers are the paper's (15%, the
+# R^2 it prints) or the tolerance's documented value written here, not read from claims.py: a
+# changed tolerance fails these tests.
+def _finger(ours_e2=3e-5, none=(1e-5, 0.25), kau=(1e-5, 0.15), ff=3e-5, fb=3e-5):
+    m = {
+        "pd:feedforward": {
+            "steady_state_error": ff,
+            "steady_state_error_per_joint": [1e-5, ours_e2],
+        },
+        "pd:feedback": {"steady_state_error": fb, "steady_state_error_per_joint": [1e-5, 1e-5]},
+        "pd:none": {"steady_state_error_per_joint": list(none)},
+        "pd:no-K_au": {"steady_state_error_per_joint": list(kau)},
+    }
+    return {"metrics": m, "episode_s": 20.0}
+
+
+def _flipper(ff=1e-15, fb=1e-15, none=0.06, track_none=0.2, track_ff=0.15, track_fb=0.09):
+    reg = {"pd:feedforward": ff, "pd:feedback": fb, "pd:none": none}
+    table = {"pd:feedforward": track_ff, "pd:feedback": track_fb, "pd:none": track_none}
+    return {
+        "regulate": {
+            "metrics": {s: {"steady_state_error": e} for s, e in reg.items()},
+            "target": 0.6,
+        },
+        "episode_s": 10.0,
+        "grid": {
+            "frequencies_hz": [0.5, 1.0],
+            "K_P": [2.0],
+            "K_D": 0.3,
+            "amplitude": 0.5,
+            "rms_tracking_error": {s: [[v, v]] for s, v in table.items()},
+        },
+    }
+
+
+def _ident(nh=0.90, lin=0.89, dist=0.89, rej=0.75, small_rej=0.95, ideal_nh=0.9997):
+    r2 = {"neo_hookean": nh, "linear": lin, "distance": dist, "rejection": rej}
+    return {
+        "fits": {m: {"r2": v, "r2_coupling": v} for m, v in r2.items()},
+        "trials": 90,
+        "plant": "neo_hookean",
+        "effects": "testbed",
+        "small_angle": {"delta_max": 0.3, "r2": {**{m: 0.97 for m in r2}, "rejection": small_rej}},
+        "ideal": {"plant": "neo_hookean", "r2": {**r2, "neo_hookean": ideal_nh}},
+    }
+
+
+def _force(cal=0.10, raw=0.40, same=1e-9, est=0.05, demo=0.10):
+    def case(e, est_e=0.05):
+        return {"plant": "p", "controller": "c", "errors": [e] * 4, "estimate_errors": [est_e] * 4}
+
+    return {
+        "forces": [0.5, 1.0, 1.5, 2.0],
+        "calibrated": case(cal, est),
+        "uncalibrated": case(raw),
+        "same_model": case(same),
+        "calibration": {"gain": 1.5, "offset_N": -0.2, "trials": 8},
+        "demo": {"F_d": 2.7, "force": 2.7 * (1 + demo), "error": demo, "plant": "p"},
+    }
+
+
+def _dist(ff=1e-15, fb=1e-15, none=0.03, ff_pulse=0.07, fb_pulse=0.004):
+    m = {
+        "pd:feedforward": {"error_before_pulses": ff, "max_error_during_pulses": ff_pulse},
+        "pd:feedback": {"error_before_pulses": fb, "max_error_during_pulses": fb_pulse},
+        "pd:none": {"error_before_pulses": none, "max_error_during_pulses": 0.1},
+    }
+    return {"metrics": m, "pulse_torque": 0.05}
+
+
+def _stab(frac=1.0, final=1e-5, eig=-3.0, rise=1e-12, vdot=0.1, basin=1.0, eig2=-0.4):
+    z = {
+        "converged_fraction": frac,
+        "worst_final_error": final,
+        "max_real_eig": eig,
+        "max_energy_rise": rise,
+        "converged": int(32 * frac),
+        "samples": 32,
+        "horizon_s": 2.0,
+    }
+    return {
+        "zero_dynamics": {"finger": z},
+        "report": {
+            "counterexample": {"Vdot": vdot, "e_a": [0, 0.1], "e_u": [0.5], "eps_range": 0.2},
+            "numerical": {
+                "max_real_eig": [eig2],
+                "locally_stable": eig2 < 0,
+                "basin_fraction": basin,
+                "basin_samples": 32,
+                "basin_converged": int(32 * basin),
+                "targets": [[0, 0]],
+                "horizon_s": 10.0,
+            },
+        },
+    }
+
+
+def _hil(whole=0.002, tail=0.0015):
+    return {
+        "max_abs_diff": [whole, 0.0],
+        "max_abs_diff_tail": [tail, 0.0],
+        "spec": "pd:feedback",
+        "steps": 400,
+        "dt": 0.005,
+        "quantization_rad": 1.5e-3,
+    }
+
+
+JUDGE_CASES = {  # claim id: (results that agree, results that do not)
+    "finger_feedforward_converges": (_finger(ff=0.0099), _finger(ff=0.0101)),
+    "finger_feedback_converges": (_finger(fb=0.0099), _finger(fb=0.0101)),
+    # 10x ours, ours floored at 1e-3 rad: 0.011 rad against ours at 1e-15 agrees, 0.0099 does not
+    "finger_pd_error_q2": (_finger(ours_e2=1e-15, none=(0, 0.011)), _finger(none=(0, 0.0099))),
+    "finger_pd_error_q2_kau_only": (
+        _finger(ours_e2=0.002, kau=(0, 0.021)),
+        _finger(ours_e2=0.002, kau=(0, 0.019)),
+    ),
+    "flipper_regulation": (_flipper(fb=0.0099), _flipper(fb=0.0101)),
+    # 2x ours floored at 1e-3: against an exact regulator 0.0021 agrees and 0.0019 does not
+    "flipper_regulation_naive_worse": (_flipper(none=0.0021), _flipper(none=0.0019)),
+    "flipper_tracking_naive_worse": (_flipper(track_none=0.151), _flipper(track_none=0.149)),
+    "identification_r2_neo_hookean": (_ident(nh=0.949), _ident(nh=0.951)),
+    "identification_r2_linear": (_ident(lin=0.841), _ident(lin=0.839)),
+    "identification_r2_distance": (_ident(dist=0.939), _ident(dist=0.941)),
+    "identification_r2_rejection": (_ident(rej=0.701), _ident(rej=0.699)),
+    "identification_neo_hookean_best": (_ident(), _ident(lin=0.91)),
+    "identification_rejection_worst": (_ident(), _ident(dist=0.70)),
+    "identification_linear_marginal": (_ident(lin=0.851), _ident(lin=0.849)),
+    "identification_rejection_small_angle": (_ident(small_rej=0.921), _ident(small_rej=0.919)),
+    "identification_no_model_exact": (_ident(nh=0.994), _ident(nh=0.996)),
+    "identification_ideal_recovers_law": (_ident(ideal_nh=0.991), _ident(ideal_nh=0.989)),
+    "force_estimate_follows_force": (_force(est=0.149), _force(est=0.151)),
+    "force_calibrated": (_force(cal=0.149), _force(cal=0.151)),
+    "force_demo_2_7N": (_force(demo=0.149), _force(demo=0.151)),
+    "force_same_model": (_force(same=0.149), _force(same=0.151)),
+    "force_calibration_matters": (_force(cal=0.10, raw=0.11), _force(cal=0.10, raw=0.09)),
+    "disturbance_both_reach": (_dist(fb=0.0099), _dist(fb=0.0101)),
+    "disturbance_none_fails": (_dist(none=0.0101), _dist(none=0.0099)),
+    "disturbance_feedforward_moved": (_dist(ff_pulse=0.0101), _dist(ff_pulse=0.0099)),
+    "disturbance_feedback_rejects": (_dist(fb_pulse=0.0099), _dist(fb_pulse=0.0101)),
+    "theorem1_zero_dynamics_converge": (_stab(final=0.00099), _stab(final=0.00101)),
+    "theorem1_vdot_nonpositive": (_stab(rise=0.99e-6), _stab(rise=1.01e-6)),
+    "theorem2_vdot_bound": (_stab(vdot=-1e-9), _stab(vdot=1e-9)),
+    "theorem2_convergence": (_stab(), _stab(basin=31 / 32)),
+    "hil_matches_simulation": (_hil(tail=0.0049), _hil(tail=0.0051)),
+}
+
+
+def test_every_claim_has_a_judge_case():
+    assert set(JUDGE_CASES) == {c.id for c in CLAIMS}
+
+
+@pytest.mark.parametrize("claim", CLAIMS, ids=lambda c: c.id)
+def test_each_judge_either_side_of_its_tolerance(claim):
+    agree, disagree = JUDGE_CASES[claim.id]
+    ours, agrees, note = claim.judge(agree)
+    assert agrees is True or agrees == True, (ours, note)  # noqa: E712 (numpy bools)
+    ours, agrees, note = claim.judge(disagree)
+    assert not agrees, (ours, note)
+
+
+def test_the_more_subtle_judges_see_their_second_condition():
+    judge = {c.id: c.judge for c in CLAIMS}
+    # the zero dynamics: every start converged and a stable Jacobian, not only a small final error
+    assert not judge["theorem1_zero_dynamics_converge"](_stab(frac=31 / 32))[1]
+    assert not judge["theorem1_zero_dynamics_converge"](_stab(eig=0.01))[1]
+    assert not judge["theorem2_convergence"](_stab(eig2=0.01))[1]
+    # the finger's uncompensated PD must still regulate q_a,1
+    assert not judge["finger_pd_error_q2"](_finger(none=(0.0101, 0.25)))[1]
+    # the flipper's ours must regulate for "naive worse" to be judged
+    assert not judge["flipper_regulation_naive_worse"](_flipper(ff=0.0101, none=0.5))[1]
+    # the hil transient bound, not only the tail's
+    assert not judge["hil_matches_simulation"](_hil(whole=0.0301))[1]
+    # the tracking grid: worse at one point is enough to disagree
+    r = _flipper()
+    r["grid"]["rms_tracking_error"]["pd:none"] = [[0.2, 0.14]]
+    assert not judge["flipper_tracking_naive_worse"](r)[1]
+
+
+def test_claim_kinds():
+    kinds = {c.id: c.kind for c in CLAIMS}
+    assert set(kinds.values()) == {"paper", "consistency"}
+    assert kinds["force_same_model"] == kinds["hil_matches_simulation"] == "consistency"
+    assert kinds["identification_ideal_recovers_law"] == "consistency"
+    assert kinds["force_calibrated"] == kinds["theorem1_zero_dynamics_converge"] == "paper"
+    with pytest.raises(ValueError, match="kind='papr'"):
+        cl.Claim("x", "finger", "c", "p", "t", lambda r: ({}, True, ""), kind="papr")
+
+
+# --------------------------------------------------------------------------------- broken things
+# Each paper claim judged on the quick run's own results with the thing it checks broken (a
+# compensation dropped, the calibration dropped, the twin's effects dropped, ...): it disagrees.
+def _broken(results):
+    import copy
+
+    r = copy.deepcopy(results)
+    fi, fl, fo, di = r["finger"], r["flipper"], r["force"], r["disturbance"]
+    m = fi["metrics"]
+    dm = di["metrics"]
+    grid = fl["grid"]["rms_tracking_error"]
+    ideal = r["identification"]
+    ideal["fits"] = {k: {"r2": v, "r2_coupling": v} for k, v in ideal["ideal"]["r2"].items()}
+    return {
+        # the regulator without its compensation (pd:none's numbers as ours)
+        "finger_feedforward_converges": (
+            "finger",
+            fi | {"metrics": m | {"pd:feedforward": m["pd:none"]}},
+        ),
+        "finger_feedback_converges": (
+            "finger",
+            fi | {"metrics": m | {"pd:feedback": m["pd:none"]}},
+        ),
+        # the baseline given the compensation (ours as the baseline)
+        "finger_pd_error_q2": ("finger", fi | {"metrics": m | {"pd:none": m["pd:feedforward"]}}),
+        "finger_pd_error_q2_kau_only": (
+            "finger",
+            fi | {"metrics": m | {"pd:no-K_au": m["pd:feedforward"]}},
+        ),
+        "flipper_tracking_naive_worse": (
+            "flipper",
+            fl
+            | {
+                "grid": fl["grid"] | {"rms_tracking_error": grid | {"pd:none": grid["pd:feedback"]}}
+            },
+        ),
+        # the calibration dropped: the uncalibrated controller's numbers
+        "force_calibrated": ("force", fo | {"calibrated": fo["uncalibrated"]}),
+        "force_estimate_follows_force": ("force", fo | {"calibrated": fo["uncalibrated"]}),
+        # the twin's effects dropped: the ideal plant's R^2
+        "identification_no_model_exact": ("identification", ideal),
+        "identification_linear_marginal": ("identification", ideal),
+        "identification_r2_neo_hookean": ("identification", ideal),
+        # feedback compensation without the measured q_u (feedforward's numbers)
+        "disturbance_feedback_rejects": (
+            "disturbance",
+            di | {"metrics": dm | {"pd:feedback": dm["pd:feedforward"]}},
+        ),
+        # the uncompensated case compensated
+        "disturbance_none_fails": (
+            "disturbance",
+            di | {"metrics": dm | {"pd:none": dm["pd:feedback"]}},
+        ),
+        "disturbance_both_reach": (
+            "disturbance",
+            di | {"metrics": dm | {"pd:feedforward": dm["pd:none"]}},
+        ),
+        "disturbance_feedforward_moved": (
+            "disturbance",
+            di | {"metrics": dm | {"pd:feedforward": dm["pd:feedback"]}},
+        ),
+    }
+
+
+def test_paper_claims_disagree_when_what_they_check_is_broken(quick_run):
+    _, summary = quick_run
+    results = {n: e["results"] for n, e in summary["parts"].items()}
+    judge = {c.id: c.judge for c in CLAIMS}
+    for claim_id, (_part, broken) in _broken(results).items():
+        assert _claim(summary, claim_id)["agrees"] or claim_id.startswith("identification_r2")
+        ours, agrees, note = judge[claim_id](broken)
+        assert not agrees, (claim_id, ours, note)
+
+
+def test_theorem1_check_sees_zero_dynamics_that_do_not_converge():
+    """Without damping on the unactuated joint the zero dynamics oscillate for ever (Theorem 1
+    needs D_uu > 0): the convergence claim disagrees, V is conserved (still never rises)."""
+    judge = {c.id: c.judge for c in CLAIMS}
+    for damping, converges in (((0.02, 0.002), True), ((0.02, 0.0), False)):
+        z = rp.stability.zero_dynamics_check(
+            "softrigid/Testbed-v0", samples=8, seed=0, env_kwargs={"model": {"damping": damping}}
+        )
+        results = {"zero_dynamics": {"testbed": z}}
+        assert bool(judge["theorem1_zero_dynamics_converge"](results)[1]) is converges, z
+        assert judge["theorem1_vdot_nonpositive"](results)[1], z
