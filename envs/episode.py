@@ -70,6 +70,7 @@ class EpisodeStarts:
     target_low: NDArray[np.float64]
     target_high: NDArray[np.float64]
     target_dim: int
+    push_only: bool = False  # the force task: a target F_d must be >= 0 N
 
     @classmethod
     def from_options(
@@ -98,7 +99,11 @@ class EpisodeStarts:
             )
         q0 = finite_vector(joint_rest if start is None else start, n, "start")
         tdim = task.target_dim(m)
-        default = finite_vector(task.default_target if target is None else target, tdim, "target")
+        default = _push_only(
+            task,
+            finite_vector(task.default_target if target is None else target, tdim, "target"),
+            "target",
+        )
         if target_range is None:
             lo, hi = np.array(task.target_low), np.array(task.target_high)
         else:
@@ -111,6 +116,7 @@ class EpisodeStarts:
                 ) from err
             if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
                 raise ValueError(f"target_range={target_range!r}: expected finite low <= high")
+            _push_only(task, lo, "target_range low")
         return cls(
             q_start=q0,
             start_noise=noise,
@@ -120,6 +126,7 @@ class EpisodeStarts:
             target_low=np.array(lo, dtype=np.float64),
             target_high=np.array(hi, dtype=np.float64),
             target_dim=tdim,
+            push_only=task.kind == "force",
         )
 
     def draw(
@@ -145,4 +152,20 @@ class EpisodeStarts:
             qd[:] = finite_vector(options["qd"], n, "options['qd']")
         if "target" in options:
             target[:] = finite_vector(options["target"], self.target_dim, "options['target']")
+            if self.push_only:
+                _push_only_values(target[0], "options['target']")
         return q, qd, target
+
+
+def _push_only_values(values: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    if np.any(values < 0):
+        raise ValueError(
+            f"{name}={values.tolist()}: a desired force F_d < 0 N; the force sensor only pushes "
+            "back (contact is push-only), so F_d must be >= 0 N"
+        )
+    return values
+
+
+def _push_only(task: Any, values: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    """``values`` if the task can ask for them: the force task's ``F_d`` is >= 0 N."""
+    return _push_only_values(values, name) if task.kind == "force" else values

@@ -191,3 +191,21 @@ def test_parameter_files(tmp_path):
     for path, message in cases:
         with pytest.raises(ValueError, match=message):
             gym.make("softrigid/Finger-v0", model=str(path))
+
+
+# issue 20: TestbedForce-v0 accepted F_d < 0 on its push-only sensor and reported a pose for it
+NEGATIVE_FORCE = [
+    ({"target": -1.0}, None, r"target=\[-1.0\]: a desired force F_d < 0 N"),
+    ({"target_range": (-1.0, 2.0)}, None, r"target_range low=\[-1.0\]: a desired force"),
+    ({}, {"target": [-0.5]}, r"options\['target'\]=\[-0.5\]: a desired force F_d < 0 N"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "options", "message"), NEGATIVE_FORCE)
+def test_force_task_refuses_a_negative_desired_force(kwargs, options, message):
+    with pytest.raises(ValueError, match=message):
+        env = gym.make("softrigid/TestbedForce-v0", **kwargs)
+        env.reset(seed=0, options=options)
+    env = gym.make("softrigid/TestbedForce-v0", target=0.0)  # F_d = 0: no contact asked, accepted
+    assert env.reset(seed=0)[0][-1] == 0.0
+    gym.make("softrigid/Testbed-v0", target=-1.0).reset(seed=0)  # an angle may be negative
