@@ -826,9 +826,10 @@ def _gear(F, k, tw, twd):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fx_rates(q, v, xs, u, P, F, a, ue, tg, rs, theta, omega, W, r, n):
+def _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n):
     """Rates ``rs`` (ns,) of the effects' states ``xs`` (ns,) and the joint accelerations ``a``
-    (n,) at ``(q, v)`` under the input ``u`` (n,); ``ue`` (n,), ``tg`` (nb,) are scratch."""
+    (n,) at ``(q, v)`` under the input ``u`` (n,), each friction joint's Coulomb force against
+    the direction ``fsign`` (nf,; 0: none); ``ue`` (n,), ``tg`` (nb,) are scratch."""
     nz = F.km.shape[0]
     nb = F.bj.shape[0]
     for i in range(n):
@@ -855,8 +856,8 @@ def _fx_rates(q, v, xs, u, P, F, a, ue, tg, rs, theta, omega, W, r, n):
             wdot += F.cg[k] * twd * twd
     for k in range(F.fj.shape[0]):
         j = F.fj[k]
-        ue[j] -= F.fv[k] * v[j]
-        wdot += F.fv[k] * v[j] * v[j]
+        ue[j] -= F.fv[k] * v[j] + fsign[k] * F.fc[k]
+        wdot += F.fv[k] * v[j] * v[j] + fsign[k] * F.fc[k] * v[j]
     accel(q, v, ue, P, a, theta, omega, W, r, n)
     for k in range(nb):
         j = F.bj[k]
@@ -889,54 +890,28 @@ def _mass_diag(P, q, j, theta, n):
     return m
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _friction_fix(x, prev, h, P, F, theta, n):
-    """The stick-slip correction of one sub-step ``h`` (``prev`` its start), in place: a joint at
-    rest stays (position back, velocity 0) while the impulse that holds it, ``M_jj v``, is within
-    ``h * stiction``; a sliding one loses ``h * coulomb / M_jj`` of speed, stopping at 0."""
-    nz = F.km.shape[0]
-    nb = F.bj.shape[0]
-    cw = 2 * n + nz + 2 * nb
-    for k in range(F.fj.shape[0]):
-        j = F.fj[k]
-        v0 = prev[n + j]
-        v1 = x[n + j]
-        M = _mass_diag(P, x, j, theta, n)
-        dv = h * F.fc[k] / M
-        if v0 == 0.0 and abs(M * v1) <= h * F.fs[k]:
-            q_new = prev[j]
-            v_new = 0.0
-        else:
-            q_new = x[j]
-            if abs(v1) > dv:
-                v_new = v1 - dv if v1 > 0.0 else v1 + dv
-            else:
-                v_new = 0.0
-        x[cw] += 0.5 * M * (v1 * v1 - v_new * v_new)
-        for b in range(nb):
-            if F.bj[b] == j:  # the rotor keeps its own motion
-                x[2 * n + nz + b] += x[j] - q_new
-                x[2 * n + nz + nb + b] += v1 - v_new
-        x[j] = q_new
-        x[n + j] = v_new
-
-
 @njit(cache=True, error_model="numpy")
 def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
-    """:func:`_rk4_one` on the extended state ``x`` (2n + ns,), then the friction correction,
-    each sub-step; ``S`` (4, max(n, 3), n) and ``Z`` (6, 2n + ns) are scratch."""
+    """:func:`_rk4_one` on the extended state ``x`` (2n + ns,) with friction's stick-slip
+    (docs/models.md, "Friction"), each sub-step: a friction joint at rest whose holding torque
+    ``M_jj q_j''`` (the other forces, from rest) is within the break-away torque is locked for the
+    sub-step; else Coulomb friction opposes its motion (or, from rest, the torque that starts
+    it), and a sub-step that reverses its velocity ends it at rest. ``S`` (4, max(n, 3), n) and
+    ``Z`` (6, 2n + ns) are scratch."""
     n = _size(tag, u)
     ns = x.shape[0] - 2 * n
+    nz = F.km.shape[0]
+    nb = F.bj.shape[0]
+    nf = F.fj.shape[0]
+    cw = 2 * n + nz + 2 * nb
     q, v, a = S[0, 0], S[0, 1], S[0, 2]
     theta, omega, r = S[1, 0], S[1, 1], S[1, 2]
     W = S[2]
     sq, sv = S[3, 0], S[3, 1]
     xs, rs, ss, ue = Z[0], Z[1], Z[2], Z[3]
     tg = Z[4]
-    prev = Z[5]
+    fsign = Z[5]
     for _ in range(nsub):
-        for i in range(x.shape[0]):
-            prev[i] = x[i]
         for i in range(n):
             q[i] = x[i]
             v[i] = x[n + i]
@@ -945,8 +920,20 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
         for i in range(ns):
             xs[i] = x[2 * n + i]
             ss[i] = 0.0
+        for k in range(nf):
+            v0 = x[n + F.fj[k]]
+            fsign[k] = 1.0 if v0 > 0.0 else (-1.0 if v0 < 0.0 else 0.0)
+        for k in range(nf):
+            j = F.fj[k]
+            if fsign[k] == 0.0 and P.free[j]:
+                _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n)
+                hold = _mass_diag(P, q, j, theta, n) * a[j]
+                if abs(hold) <= F.fs[k]:
+                    P.free[j] = False  # stuck for this sub-step
+                else:
+                    fsign[k] = 1.0 if hold > 0.0 else -1.0
         for stage in range(4):
-            _fx_rates(q, v, xs, u, P, F, a, ue, tg, rs, theta, omega, W, r, n)
+            _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n)
             w = 2.0 if stage == 1 or stage == 2 else 1.0
             c = dt if stage == 2 else 0.5 * dt
             for i in range(n):
@@ -962,7 +949,17 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
             x[n + i] += dt / 6.0 * sv[i]
         for i in range(ns):
             x[2 * n + i] += dt / 6.0 * ss[i]
-        _friction_fix(x, prev, dt, P, F, theta, n)
+        for k in range(nf):
+            j = F.fj[k]
+            if fsign[k] == 0.0:
+                P.free[j] = True  # (a friction joint is never one the model locks)
+            elif fsign[k] * x[n + j] < 0.0:  # friction reversed it: at rest instead
+                vj = x[n + j]
+                x[cw] += 0.5 * _mass_diag(P, x, j, theta, n) * vj * vj
+                for b in range(nb):
+                    if F.bj[b] == j:  # the rotor keeps its own motion
+                        x[2 * n + nz + nb + b] += vj
+                x[n + j] = 0.0
 
 
 @njit(cache=True, error_model="numpy")

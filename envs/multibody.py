@@ -19,6 +19,7 @@ Every method takes arrays with any leading batch axes: ``q`` and ``qd`` of shape
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -130,6 +131,9 @@ class MultibodyModel:
                     f"effects has {fx.n_maxwell} Maxwell branches, expected 0 or one per coupling "
                     f"element ({len(self.couplings)})"
                 )
+            for j in fx.friction_joints:
+                if self.locked is not None and self.locked[j]:
+                    raise ValueError(f"effects: joint {j} has friction but is locked")
             for j in fx.friction_joints + fx.backlash_joints:
                 if j not in self.actuated:
                     raise ValueError(
@@ -507,9 +511,10 @@ class MultibodyModel:
         n, h = self.n, dt / substeps
         if self.effects is not None:
             for _ in range(substeps):
-                prev = x.copy()
-                x[:] = _rk4_numpy(lambda s: self._xdot_effects(s, u), x, h)
-                self._friction_numpy(x, prev, h)
+                fsign, stuck = self._friction_phase(x, u)
+                rates = functools.partial(self._xdot_effects, u=u, fsign=fsign, stuck=stuck)
+                x[:] = _rk4_numpy(rates, x, h)
+                self._friction_stop(x, fsign)
             return
         for _ in range(substeps):
             x[:] = _rk4_numpy(lambda s: self._xdot(s, u, n), x, h)
@@ -537,9 +542,13 @@ class MultibodyModel:
         )
         return tau_g, engaged, dz
 
-    def _xdot_effects(self, s: Array, u: Array) -> Array:
+    def _xdot_effects(
+        self, s: Array, u: Array, fsign: Array | None = None, stuck: Array | None = None
+    ) -> Array:
         """Rates of the extended state ``s`` (B, state_dim) under the input ``u`` (B, n) (on a
-        backlash joint, ``u`` drives the rotor); the NumPy twin of ``_kernels._fx_rates``."""
+        backlash joint, ``u`` drives the rotor), Coulomb friction against the directions
+        ``fsign`` (B, nf), the friction joints ``stuck`` (B, nf) held; the NumPy twin of
+        ``_kernels._fx_rates``."""
         fx, n = self.effects, self.n
         sz, sphi, sphid, sw = self._effect_slices()
         q, v = s[:, :n], s[:, n : 2 * n]
@@ -562,10 +571,16 @@ class MultibodyModel:
             wdot += np.sum(np.where(engaged, np.asarray(fx.gear_damping) * phid * phid, 0.0), 1)
         fj = list(fx.friction_joints)
         if fj:
-            fv = np.asarray(fx.viscous)
-            ue[:, fj] -= fv * v[:, fj]
-            wdot += np.sum(fv * v[:, fj] ** 2, axis=1)
+            fv, fc = np.asarray(fx.viscous), np.asarray(fx.coulomb)
+            sign = np.zeros((s.shape[0], len(fj))) if fsign is None else fsign
+            ue[:, fj] -= fv * v[:, fj] + sign * fc
+            wdot += np.sum(fv * v[:, fj] ** 2 + sign * fc * v[:, fj], axis=1)
         a = self.forward_dynamics(q, v, ue)
+        if stuck is not None and stuck.any():
+            for pattern in {tuple(row) for row in stuck[stuck.any(axis=1)]}:
+                rows = (stuck == np.array(pattern)).all(axis=1)
+                held = self._held_variant(pattern)
+                a[rows] = held.forward_dynamics(q[rows], v[rows], ue[rows])
         rates[:, :n] = v
         rates[:, n : 2 * n] = a
         if bj:
@@ -575,29 +590,75 @@ class MultibodyModel:
         rates[:, sw] = wdot
         return rates
 
-    def _friction_numpy(self, x: Array, prev: Array, h: float) -> None:
-        """The stick-slip correction after one sub-step ``h`` of ``x`` (from ``prev``), in place;
-        the NumPy twin of ``_kernels._friction_fix`` (docs/models.md, "Friction")."""
+    def _held_variant(self, pattern: tuple[bool, ...]) -> MultibodyModel:
+        """This model with the friction joints flagged in ``pattern`` locked too (cached)."""
+        cache = self._derived.setdefault("held_variants", {})
+        if pattern not in cache:
+            locked = list(self.locked)
+            for j, held in zip(self.effects.friction_joints, pattern):
+                locked[j] = locked[j] or held
+            cache[pattern] = MultibodyModel(
+                parent=self.parent,
+                length=self.length,
+                mass=self.mass,
+                com=self.com,
+                inertia=self.inertia,
+                gravity=self.gravity,
+                joint_stiffness=self.joint_stiffness,
+                joint_rest=self.joint_rest,
+                damping=self.damping,
+                actuated=self.actuated,
+                couplings=self.couplings,
+                walls=self.walls,
+                locked=tuple(locked),
+            )
+        return cache[pattern]
+
+    def _friction_phase(self, x: Array, u: Array) -> tuple[Array | None, Array | None]:
+        """Each friction joint's state for the next sub-step from ``x`` (B, state_dim):
+        ``(fsign, stuck)`` (B, nf) each; the NumPy twin of the kernel's (``_rk4_fx_one``): a
+        joint at rest whose holding torque ``M_jj q_j''`` is within the break-away torque is
+        stuck, else Coulomb friction opposes its velocity, or from rest the starting torque."""
         fx, n = self.effects, self.n
-        if not fx.friction_joints:
+        fj = list(fx.friction_joints)
+        if not fj:
+            return None, None
+        v0 = x[:, [n + j for j in fj]]
+        fsign = np.sign(v0)
+        stuck = np.zeros(v0.shape, dtype=bool)
+        rest = v0 == 0.0
+        if rest.any():
+            # Joint by joint, as the kernel: a later joint sees the earlier ones' decisions.
+            for k, j in enumerate(fj):
+                rows = rest[:, k]
+                if not rows.any():
+                    continue
+                a = self._xdot_effects(x[rows], u[rows], fsign[rows], stuck[rows])[:, n + j]
+                M = np.diagonal(self.mass_matrix(x[rows, :n]), axis1=-2, axis2=-1)[:, j]
+                hold = M * a
+                held = np.abs(hold) <= fx.stiction[k]
+                stuck[rows, k] = held
+                fsign[rows, k] = np.where(held, 0.0, np.sign(hold))
+        return fsign, stuck
+
+    def _friction_stop(self, x: Array, fsign: Array | None) -> None:
+        """After a sub-step: a friction joint whose velocity friction reversed ends it at rest
+        (its kinetic energy ``1/2 M_jj v^2`` counted as dissipated; a rotor behind backlash keeps
+        its own motion)."""
+        fx, n = self.effects, self.n
+        if fsign is None:
             return
-        _, sphi, sphid, sw = self._effect_slices()
-        Mdiag = np.diagonal(self.mass_matrix(x[:, :n]), axis1=-2, axis2=-1)
+        _, _, sphid, sw = self._effect_slices()
         for k, j in enumerate(fx.friction_joints):
-            v0, v1 = prev[:, n + j], x[:, n + j]
-            M = Mdiag[:, j]
-            stuck = (v0 == 0.0) & (np.abs(M * v1) <= h * fx.stiction[k])
-            dv = h * fx.coulomb[k] / M
-            v_new = np.where(np.abs(v1) > dv, v1 - np.sign(v1) * dv, 0.0)
-            q_new = np.where(stuck, prev[:, j], x[:, j])
-            v_new = np.where(stuck, 0.0, v_new)
-            x[:, sw] += 0.5 * M * (v1 * v1 - v_new * v_new)
-            if j in fx.backlash_joints:  # the rotor keeps its own motion
-                b = fx.backlash_joints.index(j)
-                x[:, sphi.start + b] += x[:, j] - q_new
-                x[:, sphid.start + b] += v1 - v_new
-            x[:, j] = q_new
-            x[:, n + j] = v_new
+            vj = x[:, n + j].copy()
+            rev = fsign[:, k] * vj < 0.0
+            if not rev.any():
+                continue
+            M = np.diagonal(self.mass_matrix(x[rev, :n]), axis1=-2, axis2=-1)[:, j]
+            x[rev, sw] += 0.5 * M * vj[rev] ** 2
+            if j in fx.backlash_joints:
+                x[rev, sphid.start + fx.backlash_joints.index(j)] += vj[rev]
+            x[rev, n + j] = 0.0
 
     def effect_energy(self, x: Array) -> Array:
         """Energy (B,) J stored by the effects in states ``x`` (B, state_dim): the Maxwell
@@ -617,6 +678,20 @@ class MultibodyModel:
             rotor = x[:, [n + j for j in fx.backlash_joints]] + x[:, sphid]
             e += 0.5 * np.sum(np.asarray(fx.rotor_inertia) * rotor**2, axis=1)
         return e
+
+    def coupling_force(self, x: Array) -> Array:
+        """The force (B, E) N m of each coupling element in states ``x`` (B, state_dim) along
+        ``delta``: the elastic law's ``k phi'(delta)`` plus, with the viscoelastic effect, its
+        Maxwell branch ``k_m (delta - z)`` (what a torque sensor between the links would read)."""
+        deltas = self.coupling_deltas(x[:, : self.n])
+        f = np.stack(
+            [e.k * e.model.dphi(deltas[:, i]) for i, e in enumerate(self.couplings)], axis=1
+        ).reshape(deltas.shape)
+        fx = self.effects
+        if fx is not None and fx.n_maxwell:
+            sz = self._effect_slices()[0]
+            f = f + np.asarray(fx.maxwell_k) * (deltas - x[:, sz])
+        return f
 
     def dissipated_energy(self, x: Array) -> Array:
         """Energy (B,) J the effects have dissipated (friction, gear damping, the Maxwell
