@@ -27,17 +27,26 @@ DIR`` continues from the last checkpoint with the run's own config.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime
 import importlib
+import inspect
+import json
 import math
+import os
 import pathlib
+import signal
+import sys
+import threading
 import time
+import zipfile
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import yaml
+from softrigid.envs.validation import check_number, number_problem
 
 from .zoo_expressions import ExpressionError, parse_expression
 
@@ -189,17 +198,20 @@ def resolve_hyperparams(
     for key in ("frame_stack",):
         if h.get(key):
             raise TrainError(f"{key} is not supported for the softrigid envs")
+    n_envs_ = n_envs if n_envs is not None else h.get("n_envs", 1)
+    steps_ = timesteps if timesteps is not None else h.get("n_timesteps", 1e5)
+    if isinstance(steps_, float) and steps_.is_integer():
+        steps_ = int(steps_)  # the zoo writes !!float 2e6
+    for key, value in (("n_envs", n_envs_), ("n_timesteps", steps_)):
+        if number_problem(value, 1, integer=True):
+            raise TrainError(f"{key}={value!r}: expected an integer >= 1")
     out: dict[str, Any] = {
-        "n_envs": int(n_envs if n_envs is not None else h.get("n_envs", 1)),
-        "n_timesteps": int(
-            float(timesteps if timesteps is not None else h.get("n_timesteps", 1e5))
-        ),
+        "n_envs": int(n_envs_),
+        "n_timesteps": int(steps_),
         "normalize": h.get("normalize", False),
         "env_kwargs": {**dict(h.get("env_kwargs") or {}), **dict(env_kwargs or {})},
         "env_wrapper": _wrapper_entries(h.get("env_wrapper")),
     }
-    if out["n_envs"] < 1 or out["n_timesteps"] < 1:
-        raise TrainError(f"n_envs={out['n_envs']}, n_timesteps={out['n_timesteps']}: expected >= 1")
     wrappers = out["env_wrapper"]
     names = [n for n, _ in wrappers]
     if residual is not None:
@@ -218,6 +230,102 @@ def resolve_hyperparams(
     out["algo_kwargs"] = {k: v for k, v in h.items() if k not in _ZOO_KEYS}
     out["algo_kwargs"].setdefault("policy", "MlpPolicy")
     return out
+
+
+#: Ranges of the algorithms' numeric hyperparameters: (low, high, low_open, integer). A value out
+#: of range (a NaN gamma, a negative learning rate) trains into NaN weights or nonsense silently.
+_RANGES: dict[str, tuple[float | None, float | None, bool, bool]] = {
+    "gamma": (0.0, 1.0, True, False),
+    "gae_lambda": (0.0, 1.0, False, False),
+    "learning_rate": (0.0, None, True, False),
+    "batch_size": (1, None, False, True),
+    "n_steps": (1, None, False, True),
+    "n_epochs": (1, None, False, True),
+    "clip_range": (0.0, None, True, False),
+    "clip_range_vf": (0.0, None, True, False),
+    "vf_coef": (0.0, None, False, False),
+    "max_grad_norm": (0.0, None, True, False),
+    "target_kl": (0.0, None, True, False),
+    "tau": (0.0, 1.0, True, False),
+    "buffer_size": (1, None, False, True),
+    "learning_starts": (0, None, False, True),
+    "policy_delay": (1, None, False, True),
+    "target_policy_noise": (0.0, None, False, False),
+    "target_noise_clip": (0.0, None, False, False),
+    "target_update_interval": (1, None, False, True),
+    "top_quantiles_to_drop_per_net": (0, None, False, True),
+    "sde_sample_freq": (-1, None, False, True),
+    "stats_window_size": (1, None, False, True),
+}
+_NULLABLE = {"clip_range_vf", "target_kl"}
+
+
+def _finite_everywhere(key: str, value: Any) -> None:
+    """Refuse a NaN or an infinity anywhere in ``value`` (nested lists and dicts too)."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _finite_everywhere(f"{key}.{k}", v)
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _finite_everywhere(f"{key}[{i}]", v)
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise TrainError(f"{key}={value!r} is not finite; expected a finite number")
+
+
+def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
+    """Refuse, before anything is written, what the algorithm ``cls`` would take silently: an
+    unknown key, a non-finite number anywhere, a value out of its range (:data:`_RANGES`),
+    a bad ``ent_coef``, ``train_freq`` or ``gradient_steps``. ``raw``: the algorithm's
+    arguments as written (schedules ``lin_X`` and ``policy_kwargs`` strings included)."""
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "env"}
+    fixed = {"verbose", "seed", "device", "_init_setup_model", "tensorboard_log"}
+    for key in raw:
+        if key in fixed:
+            raise TrainError(f"{key!r} is set by softrigid train itself; remove it from the file")
+        if key not in accepted:
+            raise TrainError(
+                f"{key!r} is not a hyperparameter of {cls.__name__}; accepted: "
+                f"{', '.join(sorted(accepted - fixed))}, and the zoo's {', '.join(_ZOO_KEYS)}"
+            )
+    kw = _algo_kwargs(raw)
+    for key, value in kw.items():
+        _finite_everywhere(key, value)
+    for key, (low, high, low_open, integer) in _RANGES.items():
+        if key not in kw or (key in _NULLABLE and kw[key] is None):
+            continue
+        value = kw[key]
+        if callable(value):  # a lin_X schedule: its initial value
+            value = value(1.0)
+        check_number(
+            key, value, low=low, high=high, low_open=low_open, integer=integer, error=TrainError
+        )
+    ent = kw.get("ent_coef")
+    if isinstance(ent, str):
+        kind, _, start = ent.partition("_")
+        bad = kind != "auto" or (start and number_problem(_float(start), 0.0, low_open=True))
+        if bad:
+            raise TrainError(f"ent_coef={ent!r}: expected a number >= 0, 'auto' or 'auto_<init>'")
+    elif ent is not None:
+        check_number("ent_coef", ent, low=0.0, error=TrainError)
+    freq = kw.get("train_freq")
+    if freq is not None:
+        n, unit = (freq, "step") if not isinstance(freq, tuple) else (freq + ("step",))[:2]
+        check_number("train_freq", n, low=1, integer=True, error=TrainError)
+        if unit not in ("step", "episode"):
+            raise TrainError(f"train_freq={freq!r}: the unit must be 'step' or 'episode'")
+    steps = kw.get("gradient_steps")
+    if steps is not None and steps != -1:
+        check_number("gradient_steps", steps, low=1, integer=True, error=TrainError)
+    log_std = kw["policy_kwargs"].get("log_std_init")
+    if log_std is not None:
+        check_number("policy_kwargs.log_std_init", log_std, error=TrainError)
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
 
 
 def _algo_kwargs(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -312,18 +420,21 @@ def _eval_callback(
     from stable_baselines3.common.callbacks import BaseCallback
 
     class PeriodicEvaluation(BaseCallback):
-        """Every ``every`` steps: deterministic episodes on the fixed seeds, a row in
-        ``evaluations.csv``, ``best_model.zip`` (and its statistics) when the return improves."""
+        """Every ``every`` env steps (of the whole vector env): deterministic episodes on the fixed
+        seeds, a row in ``evaluations.csv``, ``best_model.zip`` (and its statistics) when the
+        return improves. At most one evaluation per crossing of a multiple of ``every``, so a
+        run never evaluates more often than its length allows."""
 
         def __init__(self) -> None:
             super().__init__()
             self.best = -math.inf
             self.next_at = every
             self.last_step = -1
+            self.count = 0
             self.path = out / "evaluations.csv"
 
         def _on_training_start(self) -> None:
-            self.next_at = self.num_timesteps + every
+            self.next_at = (self.num_timesteps // every + 1) * every
             if not self.path.exists():
                 self.path.write_text("timesteps,mean_return,final_error,wall_time_s\n")
             else:
@@ -334,7 +445,7 @@ def _eval_callback(
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_at:
-                self.next_at += every
+                self.next_at = (self.num_timesteps // every + 1) * every
                 self.evaluate()
             return True
 
@@ -343,6 +454,7 @@ def _eval_callback(
                 eval_env.obs_rms = vecnorm.obs_rms
             mean_return, error = evaluate_agent(self.model, eval_env, n_episodes, w_error)
             self.last_step = self.num_timesteps
+            self.count += 1
             with self.path.open("a") as f:
                 f.write(
                     f"{self.num_timesteps},{mean_return:.6g},{error:.6g},"
@@ -352,9 +464,9 @@ def _eval_callback(
             self.logger.record("eval/final_error", error)
             if mean_return > self.best:
                 self.best = mean_return
-                self.model.save(out / "best_model.zip")
+                save_model(self.model, out / "best_model.zip")
                 if vecnorm is not None:
-                    vecnorm.save(str(out / "best_vecnormalize.pkl"))
+                    save_stats(vecnorm, out / "best_vecnormalize.pkl")
 
     return PeriodicEvaluation()
 
@@ -383,18 +495,44 @@ def _checkpoint_callback(out: pathlib.Path, every: int, vecnorm: Any) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoint(BaseCallback):
-        """``checkpoints/step-N.zip`` (and ``step-N-vecnormalize.pkl``) every ``every`` steps."""
+        """``checkpoints/step-N.zip`` (and ``step-N-vecnormalize.pkl``) every ``every`` env
+        steps."""
 
         def _on_training_start(self) -> None:
-            self.next_at = self.num_timesteps + every
+            self.next_at = (self.num_timesteps // every + 1) * every
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_at:
-                self.next_at += every
+                self.next_at = (self.num_timesteps // every + 1) * every
                 save_checkpoint(out, self.model, vecnorm)
             return True
 
     return Checkpoint()
+
+
+def _replace_atomically(path: pathlib.Path, write: Any) -> pathlib.Path:
+    """``write(tmp)`` into a temporary file beside ``path``, then rename it onto ``path``: a full
+    disk or a kill leaves the previous file (or none), never a truncated one."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return path
+
+
+def save_model(model: Any, path: pathlib.Path) -> pathlib.Path:
+    """``model.save`` to ``path`` (a ``.zip``) atomically."""
+    return _replace_atomically(path, lambda tmp: model.save(tmp))
+
+
+def save_stats(vecnorm: Any, path: pathlib.Path) -> pathlib.Path:
+    """``VecNormalize.save`` to ``path`` atomically."""
+    return _replace_atomically(path, lambda tmp: vecnorm.save(str(tmp)))
 
 
 def save_checkpoint(out: pathlib.Path, model: Any, vecnorm: Any) -> pathlib.Path:
@@ -402,26 +540,119 @@ def save_checkpoint(out: pathlib.Path, model: Any, vecnorm: Any) -> pathlib.Path
     folder = out / "checkpoints"
     folder.mkdir(exist_ok=True)
     path = folder / f"step-{model.num_timesteps}.zip"
-    model.save(path)
-    if vecnorm is not None:
-        vecnorm.save(str(folder / f"step-{model.num_timesteps}-vecnormalize.pkl"))
-    return path
+    if vecnorm is not None:  # the statistics first: a model file always has its statistics
+        save_stats(vecnorm, folder / f"step-{model.num_timesteps}-vecnormalize.pkl")
+    return save_model(model, path)
+
+
+def saved_steps(path: pathlib.Path) -> int | None:
+    """The ``num_timesteps`` recorded in an SB3 model file, or None when the file is not a
+    readable model (0 bytes, truncated, not a zip)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data").decode("utf-8"))
+            if zf.testzip() is not None:
+                return None
+        return int(data["num_timesteps"])
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile, EOFError):
+        return None
+
+
+def resume_candidates(
+    out: pathlib.Path,
+) -> list[tuple[int, pathlib.Path, pathlib.Path | None]]:
+    """The models a run can resume from, newest (most steps) first: ``(steps, model, its
+    statistics or None)`` for ``checkpoints/step-N.zip`` and ``model.zip``; files that are not
+    readable models are left out (:func:`saved_steps`)."""
+    found = []
+    for p in sorted((out / "checkpoints").glob("step-*.zip")):
+        stats = p.with_name(f"{p.stem}-vecnormalize.pkl")
+        found.append((p, stats if stats.exists() else None))
+    final_stats = out / "vecnormalize.pkl"
+    found.append((out / "model.zip", final_stats if final_stats.exists() else None))
+    out_list = []
+    for path, stats in found:
+        if not path.exists():
+            continue
+        steps = saved_steps(path)
+        if steps is not None:
+            out_list.append((steps, path, stats))
+    # at equal steps the final model.zip wins (its statistics are the run's last)
+    return sorted(out_list, key=lambda c: (c[0], c[1].name == "model.zip"), reverse=True)
 
 
 def latest_checkpoint(out: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path | None] | None:
-    """The newest checkpoint of a run (``model.zip`` counts when it is newer), or None."""
-    candidates = []
-    for p in (out / "checkpoints").glob("step-*.zip"):
-        try:
-            step = int(p.stem.split("-")[1])
-        except (IndexError, ValueError):
-            continue
-        stats = p.with_name(f"{p.stem}-vecnormalize.pkl")
-        candidates.append((step, p, stats if stats.exists() else None))
-    if not candidates:
-        return None
-    _, p, stats = max(candidates)
-    return p, stats
+    """The newest readable model of a run (a checkpoint or ``model.zip``), or None."""
+    found = resume_candidates(out)
+    return (found[0][1], found[0][2]) if found else None
+
+
+def rollout_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> int:
+    """The env steps SB3 collects between two updates: ``n_steps`` per copy for on-policy
+    algorithms, ``train_freq`` steps per copy otherwise (one vector step when it counts
+    episodes)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    defaults = {
+        k: p.default
+        for k, p in inspect.signature(cls.__init__).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+    if issubclass(cls, OnPolicyAlgorithm):
+        return int(algo_kwargs.get("n_steps", defaults.get("n_steps", 1))) * n_envs
+    freq = algo_kwargs.get("train_freq", defaults.get("train_freq", 1))
+    n, kind = (freq, "step") if not isinstance(freq, (tuple, list)) else tuple(freq)
+    return int(n) * n_envs if kind == "step" else n_envs
+
+
+def run_length(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int, timesteps: int) -> int:
+    """The env steps that ``learn(timesteps)`` really runs: whole rollouts
+    (:func:`rollout_size`), so the first multiple of a rollout at or past ``timesteps``."""
+    unit = rollout_size(cls, algo_kwargs, n_envs)
+    return -(-timesteps // unit) * unit
+
+
+def _check_device(device: str) -> str:
+    """The torch device that will run: ``cuda`` only when torch sees a GPU; ``auto`` resolved."""
+    if device not in ("cpu", "cuda", "auto"):
+        raise TrainError(f"--device {device!r}: expected cpu, cuda or auto")
+    import torch
+
+    has_gpu = torch.cuda.is_available()
+    if device == "cuda" and not has_gpu:
+        raise TrainError(
+            "--device cuda: torch sees no CUDA GPU on this machine (torch "
+            f"{torch.__version__}); use --device cpu, or auto to take a GPU when there is one"
+        )
+    if device == "auto":
+        return "cuda" if has_gpu else "cpu"
+    return device
+
+
+@contextlib.contextmanager
+def _signals_as_interrupt() -> Any:
+    """SIGTERM and SIGHUP raise KeyboardInterrupt as SIGINT does, so a killed run (a batch
+    scheduler, a closed terminal) saves its model, statistics and run record too."""
+    caught: list[str] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield caught
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        caught.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    names = [n for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    previous = {n: signal.signal(getattr(signal, n), handler) for n in names}
+    try:
+        yield caught
+    finally:
+        for n, old in previous.items():
+            signal.signal(getattr(signal, n), old)
+
+
+def _note(text: str) -> None:
+    print(f"softrigid train: {text}", file=sys.stderr, flush=True)
 
 
 # --------------------------------------------------------------------------- the command
@@ -448,8 +679,11 @@ def train(
 ) -> pathlib.Path:
     """Train ``algo`` on ``env_id`` into the run folder ``out`` (module docstring); returns it.
 
-    With ``resume=True`` the run in ``out`` continues from its last checkpoint with its own
-    ``config.yml`` (the other options must then be left at their defaults)."""
+    Everything is checked (hyperparameters, env kwargs, wrappers, device, the model built in
+    memory) before the first file is written. With ``resume=True`` the run in ``out`` continues
+    from its newest model that loads with its own ``config.yml`` (the other options must then be
+    left at their defaults). ``eval_freq`` and ``checkpoint_freq`` count env steps of the whole
+    vector env."""
     import gymnasium as gym
     import softrigid.envs  # noqa: F401  (registers the ids)
     from softrigid.controllers.sb3_agent import algorithm_class
@@ -462,18 +696,29 @@ def train(
     started_at = datetime.datetime.now(datetime.timezone.utc)
     out = pathlib.Path(out)
     algo = algo.lower()
-    if device not in ("cpu", "cuda", "auto"):
-        raise TrainError(f"--device {device!r}: expected cpu, cuda or auto")
+    ran_on = _check_device(device)
     if env_id not in gym.registry:
         raise TrainError(f"{env_id!r} is not a registered env id; see `softrigid list`")
+    check_number("eval_episodes", eval_episodes, low=1, integer=True, error=TrainError)
+    for key, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
+        if value is not None:
+            check_number(key, value, low=1, integer=True, error=TrainError)
     cls = algorithm_class(algo)
     if resume:
-        config = yaml.safe_load((out / "config.yml").read_text(encoding="utf-8"))
-        env_id, algo, seed = config["env_id"], config["algo"], int(config["seed"])
-        resolved = config["resolved"]
-        resolved["env_wrapper"] = [tuple(w) for w in resolved["env_wrapper"]]
+        try:
+            config = yaml.safe_load((out / "config.yml").read_text(encoding="utf-8"))
+            env_id, algo, seed = config["env_id"], config["algo"], int(config["seed"])
+            resolved = config["resolved"]
+            resolved["env_wrapper"] = [tuple(w) for w in resolved["env_wrapper"]]
+        except (OSError, yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError) as err:
+            raise TrainError(
+                f"--resume {out}: its config.yml cannot be read as a softrigid train "
+                f"configuration ({type(err).__name__}: {err})"
+            ) from None
+        cls = algorithm_class(algo)
         if timesteps is not None:
             resolved["n_timesteps"] = int(timesteps)
+        entry = config.get("hyperparams", {})
     else:
         entry = load_hyperparams(algo, env_id, hyperparams)
         resolved = resolve_hyperparams(
@@ -485,25 +730,19 @@ def train(
             residual=residual,
             randomize=randomize,
         )
-        _algo_kwargs(resolved["algo_kwargs"])  # refuse a bad expression before the first file
-        out.mkdir(parents=True, exist_ok=True)
-        config = {
-            "env_id": env_id,
-            "algo": algo,
-            "seed": int(seed),
-            "device": device,
-            "hyperparams_file": str(hyperparams or CONFIG_DIR / f"{algo}.yml"),
-            "hyperparams": entry,
-            "overrides": dict(overrides or {}),
-            "resolved": {**resolved, "env_wrapper": [list(w) for w in resolved["env_wrapper"]]},
-            "versions": package_versions(),
-        }
-        (out / "config.yml").write_text(
-            "# softrigid train: the resolved configuration of this run\n"
-            + yaml.safe_dump(_plain(config), sort_keys=False)
-        )
+    check_algo_kwargs(cls, resolved["algo_kwargs"])
     n_timesteps = int(resolved["n_timesteps"])
-    train_env = make_train_env(env_id, resolved, seed, monitor_dir=out)
+    # Everything below builds in memory: an unknown env kwarg, a bad wrapper argument, a
+    # hyperparameter the algorithm refuses all fail here, before the run folder holds a file.
+    try:
+        train_env = make_train_env(env_id, resolved, seed)
+    except TrainError:
+        raise
+    except (TypeError, ValueError, KeyError) as err:
+        raise TrainError(
+            f"the training env cannot be made from env_kwargs={resolved['env_kwargs']} and "
+            f"env_wrapper={[n for n, _ in resolved['env_wrapper']]}: {err}"
+        ) from None
     normalize = resolved["normalize"]
     vecnorm = None
     algo_kwargs = _algo_kwargs(resolved["algo_kwargs"])
@@ -511,7 +750,10 @@ def train(
         norm_kwargs = dict(normalize) if isinstance(normalize, dict) else {}
         if "gamma" in algo_kwargs:
             norm_kwargs.setdefault("gamma", algo_kwargs["gamma"])
-        train_env = vecnorm = VecNormalize(train_env, **norm_kwargs)
+        try:
+            train_env = vecnorm = VecNormalize(train_env, **norm_kwargs)
+        except TypeError as err:
+            raise TrainError(f"normalize={normalize!r}: {err}") from None
     # evaluation on the nominal plant: the same wrappers but the randomization
     nominal = {
         **resolved,
@@ -523,46 +765,93 @@ def train(
     if normalize:
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
     w_error = float(resolved["env_kwargs"].get("reward_weights", {}).get("error", 1.0))
-    tensorboard = importlib.util.find_spec("tensorboard") is not None
-    formats = ["csv"] + (["tensorboard"] if tensorboard else [])
     initial = 0
     if resume:
-        found = latest_checkpoint(out)
-        final = out / "model.zip"
-        if found is None and not final.exists():
-            raise TrainError(f"--resume {out}: no checkpoint and no model.zip to continue from")
-        path, stats = found if found is not None else (final, None)
-        if final.exists() and (found is None or final.stat().st_mtime > path.stat().st_mtime):
-            path = final
-            stats = out / "vecnormalize.pkl" if (out / "vecnormalize.pkl").exists() else stats
-        model = cls.load(str(path), env=train_env, device=device)
-        if vecnorm is not None and stats is not None:
-            loaded = VecNormalize.load(str(stats), train_env.venv)
-            vecnorm.obs_rms, vecnorm.ret_rms = loaded.obs_rms, loaded.ret_rms
+        model = None
+        for steps, path, stats in resume_candidates(out):
+            try:
+                loaded_model = cls.load(str(path), env=train_env, device=ran_on)
+                if vecnorm is not None:
+                    if stats is None:
+                        raise ValueError("its VecNormalize statistics are missing")
+                    loaded = VecNormalize.load(str(stats), train_env.venv)
+                    vecnorm.obs_rms, vecnorm.ret_rms = loaded.obs_rms, loaded.ret_rms
+            except Exception as err:  # a file that does not load: the next newest
+                _note(f"--resume: skipped {path} ({steps} steps): {type(err).__name__}: {err}")
+                continue
+            model = loaded_model
+            _note(f"--resume: continuing from {path} ({steps} steps)")
+            break
+        if model is None:
+            skipped = sorted(p.name for p in out.glob("*.zip")) + sorted(
+                p.name for p in (out / "checkpoints").glob("*.zip")
+            )
+            raise TrainError(
+                f"--resume {out}: no checkpoint and no model.zip that loads"
+                + (f" (unreadable: {', '.join(skipped)})" if skipped else "")
+            )
         initial = int(model.num_timesteps)
     else:
-        model = cls(env=train_env, seed=seed, device=device, verbose=0, **algo_kwargs)
+        try:
+            model = cls(env=train_env, seed=seed, device=ran_on, verbose=0, **algo_kwargs)
+        except (TypeError, ValueError, AssertionError) as err:
+            raise TrainError(f"{cls.__name__} refuses these hyperparameters: {err}") from None
+    remaining = max(n_timesteps - initial, 0)
+    will_run = run_length(cls, algo_kwargs, resolved["n_envs"], remaining) if remaining else 0
+    if will_run != remaining:
+        _note(
+            f"{remaining} steps asked; {cls.__name__} collects whole rollouts, so {will_run} will "
+            "run"
+        )
+    # ----- the run folder: nothing was written before this line
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        config = {
+            "env_id": env_id,
+            "algo": algo,
+            "seed": int(seed),
+            "device": ran_on,
+            "device_requested": device,
+            "hyperparams_file": _portable(hyperparams or CONFIG_DIR / f"{algo}.yml"),
+            "hyperparams": entry,
+            "overrides": dict(overrides or {}),
+            "resolved": {**resolved, "env_wrapper": [list(w) for w in resolved["env_wrapper"]]},
+            "versions": package_versions(),
+        }
+        (out / "config.yml").write_text(
+            "# softrigid train: the resolved configuration of this run\n"
+            + yaml.safe_dump(_plain(config), sort_keys=False)
+        )
+    _attach_monitor(train_env, out / "monitor.csv", append=resume)
+    tensorboard = importlib.util.find_spec("tensorboard") is not None
+    formats = ["csv"] + (["tensorboard"] if tensorboard else [])
     model.set_logger(configure(str(out), formats))
-    every = int(eval_freq or max(n_timesteps // 10, 1))
+    unit = rollout_size(cls, algo_kwargs, resolved["n_envs"])
+    # by default ten evaluations a run, but none inside a rollout: each costs eval_episodes whole
+    # episodes, as much as a short run's training
+    every = int(eval_freq or max(will_run // 10, unit))
     callbacks = [
         _eval_callback(out, eval_env, every, eval_episodes, vecnorm, w_error),
-        _checkpoint_callback(out, int(checkpoint_freq or max(n_timesteps // 4, 1)), vecnorm),
+        _checkpoint_callback(out, int(checkpoint_freq or max(will_run // 4, unit, 1)), vecnorm),
     ]
     if progress:
-        callbacks.append(_progress_callback(n_timesteps, initial))
-    interrupted = False
-    remaining = max(n_timesteps - initial, 0)
-    try:
-        if remaining:
-            model.learn(remaining, callback=callbacks, reset_num_timesteps=not resume)
-    except KeyboardInterrupt:  # Ctrl-C: keep what was learned
-        interrupted = True
-    finally:
-        model.save(out / "model.zip")
-        if vecnorm is not None:
-            vecnorm.save(str(out / "vecnormalize.pkl"))
-    if not interrupted and remaining and callbacks[0].last_step != model.num_timesteps:
-        callbacks[0].evaluate()  # the curve ends at the final model
+        callbacks.append(_progress_callback(initial + will_run, initial))
+    interrupted = ""
+    with _signals_as_interrupt() as caught:
+        try:
+            if remaining:
+                model.learn(remaining, callback=callbacks, reset_num_timesteps=not resume)
+        except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: keep what was learned
+            interrupted = caught[-1] if caught else "SIGINT"
+        finally:
+            if vecnorm is not None:
+                save_stats(vecnorm, out / "vecnormalize.pkl")
+            save_model(model, out / "model.zip")
+        if not interrupted and remaining and callbacks[0].last_step != model.num_timesteps:
+            try:
+                callbacks[0].evaluate()  # the curve ends at the final model
+            except KeyboardInterrupt:
+                interrupted = caught[-1] if caught else "SIGINT"
     plot_training(out)
     write_run_record(
         out,
@@ -577,12 +866,14 @@ def train(
             "algo": algo,
             "timesteps": n_timesteps,
             "n_envs": resolved["n_envs"],
-            "device": device,
+            "device": ran_on,
             "residual": residual,
             "randomize": dict(randomize or {}),
             "resume": resume,
-            "interrupted": interrupted,
+            "interrupted": bool(interrupted),
+            "signal": interrupted or None,
             "trained_timesteps": int(model.num_timesteps),
+            "evaluations": callbacks[0].count,
             "wall_time_s": round(time.perf_counter() - started_wall, 3),
         },
         outputs=sorted(p for p in out.iterdir() if p.is_file()),
@@ -591,8 +882,34 @@ def train(
     train_env.close()
     eval_env.close()
     if interrupted:
-        raise KeyboardInterrupt(f"training interrupted at {model.num_timesteps} steps; saved {out}")
+        raise KeyboardInterrupt(
+            f"training interrupted ({interrupted}) at {model.num_timesteps} steps; saved {out}"
+        )
     return out
+
+
+def _attach_monitor(venv: Any, path: pathlib.Path, append: bool = False) -> None:
+    """Give the VecMonitor under ``venv`` its ``monitor.csv`` (made without one, so that nothing
+    is written before every check passed)."""
+    from stable_baselines3.common.monitor import ResultsWriter
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    monitor = venv
+    while not isinstance(monitor, VecMonitor):
+        monitor = monitor.venv
+    header = {"t_start": monitor.t_start, "env_id": "softrigid"}
+    monitor.results_writer = ResultsWriter(str(path), header=header, override_existing=not append)
+
+
+def _portable(path: str | pathlib.Path) -> str:
+    """A path as a committed config may hold it: relative to the repository when inside it (a
+    shipped file is named ``experiments/config/ppo.yml``, not by this machine's absolute path)."""
+    p = pathlib.Path(path).resolve()
+    root = CONFIG_DIR.parent.parent.resolve()
+    try:
+        return str(p.relative_to(root))
+    except ValueError:
+        return str(path)
 
 
 def plot_training(out: pathlib.Path) -> pathlib.Path | None:

@@ -62,7 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="domain randomization per episode: coupling_stiffness=LOW:HIGH (N m/rad), "
         "link_mass=LOW:HIGH (factors), coupling=linear,neo_hookean, seed=N (default: none)",
     )
-    parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda or auto")
+    parser.add_argument(
+        "--device",
+        default="cpu",
+        choices=("cpu", "cuda", "auto"),
+        help="torch device: cpu, cuda (refused without a GPU) or auto (config.yml says which ran)",
+    )
     parser.add_argument(
         "--out",
         help="run folder, new or empty (default: runs/train-ENV-ALGO, numbered when taken)",
@@ -76,7 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--eval-freq",
         type=number_type(1, integer=True),
-        help="steps between evaluations (default: a tenth of the run)",
+        help="env steps between evaluations, counting every copy of the vector env (default: a "
+        "tenth of the run)",
     )
     parser.add_argument(
         "--eval-episodes",

@@ -176,7 +176,9 @@ def test_resolve_hyperparams_adds_rescaling_residual_and_randomization():
         (lambda: load_hyperparams("ppo", "x", "/nonexistent.yml"), "no hyperparameter file"),
         (lambda: parse_set(["gamma"]), "expected KEY=VALUE"),
         (lambda: parse_set(["gamma=[1"]), "not valid YAML"),
-        (lambda: resolve_hyperparams({"n_envs": 0}), "expected >= 1"),
+        (lambda: resolve_hyperparams({"n_envs": 0}), "expected an integer >= 1"),
+        (lambda: resolve_hyperparams({"n_timesteps": float("nan")}), "n_timesteps=nan"),
+        (lambda: resolve_hyperparams({"n_envs": True}), "n_envs=True"),
     ],
 )
 def test_bad_hyperparams(call, message):

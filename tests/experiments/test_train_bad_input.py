@@ -1,0 +1,215 @@
+"""`softrigid train` refuses what would train silently wrong, before the run folder holds a file,
+and keeps what it learned when it is stopped (issue 20's training cases, one row each)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import yaml
+from softrigid.experiments.cli import main
+from softrigid.experiments.train import (
+    latest_checkpoint,
+    resume_candidates,
+    run_length,
+    save_model,
+    saved_steps,
+)
+
+COMMON = [
+    "--timesteps", "128", "--n-envs", "2", "--env-kwargs", "max_episode_steps=40",
+    "--eval-episodes", "1", "--no-progress",
+]  # fmt: skip
+TINY = [*COMMON, "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_epochs=1"]
+
+# (arguments after `softrigid train`, a part of the message). Each trains silently wrong (NaN
+# weights, a CPU run recorded as cuda) or wrote config.yml/monitor.csv before refusing.
+REFUSED = [
+    (["--set", "gamma=.nan"], "gamma=nan is not finite"),
+    (["--set", "gamma=1.5"], "gamma=1.5 is out of range"),
+    (["--set", "gamma=0"], "gamma=0 is out of range"),
+    (["--set", "learning_rate=-0.001"], "learning_rate=-0.001 is out of range"),
+    (["--set", "learning_rate=lin_-1e-3"], "learning_rate=-0.001 is out of range"),
+    (["--set", "learning_rate=.inf"], "learning_rate=inf is not finite"),
+    (["--set", "batch_size=0"], "batch_size=0 is out of range"),
+    (["--set", "n_epochs=2.5"], "n_epochs=2.5 is not an integer"),
+    (["--set", "gae_lambda=-0.1"], "gae_lambda=-0.1 is out of range"),
+    (["--set", "ent_coef=-1"], "ent_coef=-1 is out of range"),
+    (["--set", "clip_range=0"], "clip_range=0 is out of range"),
+    (["--set", "policy_kwargs={log_std_init: .nan}"], "policy_kwargs.log_std_init=nan is not"),
+    (["--set", "not_a_key=1"], "'not_a_key' is not a hyperparameter of PPO"),
+    (["--set", "seed=3"], "'seed' is set by softrigid train itself"),
+    (["--env-kwargs", "not_a_kwarg=1"], "the training env cannot be made"),
+    (["--env-kwargs", "coupling=rubber"], "the training env cannot be made"),
+    (["--randomize", "coupling_stiffness=4:1"], "coupling_stiffness=(4.0, 1.0)"),
+    (["--randomize", "coupling=rubber"], "not a coupling model"),
+    (["--residual", "pd:bogus"], "the training env cannot be made"),
+    (["--algo", "sac", "--set", "tau=2"], "tau=2 is out of range"),
+    (["--algo", "sac", "--set", "ent_coef=auto_-1"], "ent_coef='auto_-1'"),
+    (["--algo", "sac", "--set", "gradient_steps=0"], "gradient_steps=0 is out of range"),
+    (["--algo", "sac", "--set", "train_freq=[1, 'hour']"], "the unit must be"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
+def test_refused_before_the_first_file(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    tiny = COMMON if "sac" in args else TINY
+    status = main(["train", "softrigid/Finger-v0", "--out", str(out), *tiny, *args])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert message in err, err
+    assert "Traceback" not in err
+    assert not out.exists() or not any(out.iterdir()), sorted(out.iterdir())
+
+
+def test_cuda_without_a_gpu_is_refused_and_auto_says_what_ran(tmp_path, capsys):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU: --device cuda is honest here")
+    out = tmp_path / "cuda"
+    assert main(["train", "--out", str(out), *TINY, "--device", "cuda"]) == 2
+    assert "torch sees no CUDA GPU" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
+    auto = tmp_path / "auto"
+    assert main(["train", "--out", str(auto), *TINY, "--device", "auto"]) == 0
+    config = yaml.safe_load((auto / "config.yml").read_text())
+    assert config["device"] == "cpu" and config["device_requested"] == "auto"
+
+
+def test_a_refused_run_leaves_the_folder_usable(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY, "--set", "gamma=.nan"]) == 2
+    assert main(["train", "--out", str(out), *TINY]) == 0, capsys.readouterr().err
+    config = yaml.safe_load((out / "config.yml").read_text())
+    assert config["hyperparams_file"] == "experiments/config/ppo.yml"  # no machine path
+
+
+# ------------------------------------------------------------------------- atomic writes, resume
+class _HalfWriter:
+    """A model whose save writes part of a file and then fails, as on a full disk."""
+
+    def save(self, path):
+        with open(path, "wb") as f:
+            f.write(b"PK\x03\x04 half")
+        raise OSError(28, "No space left on device")
+
+
+def test_a_failed_save_keeps_the_previous_model(tmp_path):
+    path = tmp_path / "model.zip"
+    path.write_bytes(b"the previous model")
+    with pytest.raises(OSError, match="No space left"):
+        save_model(_HalfWriter(), path)
+    assert path.read_bytes() == b"the previous model"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]  # no partial file left
+
+
+def _truncate(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+@pytest.mark.parametrize(
+    ("damage", "skipped"),
+    [
+        (lambda out: (out / "model.zip").write_bytes(b""), "model.zip"),
+        (lambda out: _truncate(out / "model.zip"), "model.zip"),
+        (lambda out: (out / "model.zip").write_bytes(b"not a zip at all"), "model.zip"),
+    ],
+    ids=["0-byte model.zip", "truncated model.zip", "not a zip"],
+)
+def test_resume_takes_the_newest_model_that_loads(tmp_path, capsys, damage, skipped):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY, "--timesteps", "256"]) == 0
+    checkpoints = sorted((out / "checkpoints").glob("step-*.zip"), key=saved_steps)
+    assert saved_steps(out / "model.zip") == 256
+    damage(out)
+    assert saved_steps(out / "model.zip") is None
+    newest = latest_checkpoint(out)
+    assert newest is not None and newest[0] == checkpoints[-1]
+    assert [c[1] for c in resume_candidates(out)] == checkpoints[::-1]
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--timesteps", "384", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"continuing from {checkpoints[-1]}" in err, err
+    assert saved_steps(out / "model.zip") == 384
+    assert zipfile.is_zipfile(out / "model.zip")
+    del skipped
+
+
+def test_resume_refuses_when_nothing_loads(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY]) == 0
+    for p in [out / "model.zip", *(out / "checkpoints").glob("*.zip")]:
+        p.write_bytes(b"")
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 2
+    assert "no checkpoint and no model.zip that loads" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------- how long a run is
+def test_2048_steps_run_one_rollout_and_one_evaluation(tmp_path, capsys):
+    """The shipped PPO entry collects 16 x 512 steps a rollout: --timesteps 2048 runs 8192 steps
+    (said), evaluates once, and the progress total is what runs (was: 41 evaluations, 4 min)."""
+    out = tmp_path / "run"
+    t0 = time.perf_counter()
+    assert main(["train", "--out", str(out), "--timesteps", "2048"]) == 0
+    err = capsys.readouterr().err
+    assert "2048 steps asked; PPO collects whole rollouts, so 8192 will run" in err
+    assert "/8192" in err  # the progress bar's total
+    record = yaml.safe_load((out / "run.yml").read_text())
+    assert record["args"]["trained_timesteps"] == 8192
+    assert record["args"]["evaluations"] == 1
+    assert len((out / "evaluations.csv").read_text().splitlines()) == 2
+    assert time.perf_counter() - t0 > 0
+
+
+def test_run_length_counts_whole_rollouts():
+    from stable_baselines3 import PPO, SAC
+
+    assert run_length(PPO, {"n_steps": 512}, 16, 2048) == 8192
+    assert run_length(PPO, {"n_steps": 512}, 16, 8193) == 16384
+    assert run_length(PPO, {}, 1, 10) == 2048  # PPO's own n_steps
+    assert run_length(SAC, {}, 4, 10) == 12
+    assert run_length(SAC, {"train_freq": [2, "step"]}, 4, 10) == 16
+
+
+# ------------------------------------------------------------------------- signals
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_sigterm_and_sighup_save_like_ctrl_c(tmp_path, sig):
+    out = tmp_path / "sig"
+    proc = subprocess.Popen(
+        ["softrigid", "train", "softrigid/Finger-v0", "--out", str(out), "--timesteps", "1000000",
+         "--n-envs", "2", "--set", "n_steps=64", "--set", "batch_size=64", "--no-progress",
+         "--eval-episodes", "1", "--env-kwargs", "max_episode_steps=40"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )  # fmt: skip
+    deadline = time.monotonic() + 240
+
+    def rows() -> int:
+        path = out / "progress.csv"
+        return len(path.read_text().splitlines()) - 1 if path.exists() else 0
+
+    while rows() < 2:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.5)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    assert f"training interrupted ({sig.name})" in err, err
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "model.zip")
+    assert 0 < model.num_timesteps < 1_000_000
+    assert (out / "vecnormalize.pkl").exists()
+    record = yaml.safe_load((out / "run.yml").read_text())
+    assert record["args"]["interrupted"] and record["args"]["signal"] == sig.name
+    assert np.isfinite(record["args"]["wall_time_s"])
