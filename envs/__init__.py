@@ -19,9 +19,10 @@ import os
 # OpenMP; a value the user has set wins (OMP_WAIT_POLICY=ACTIVE brings the spinning back).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from gymnasium.envs.registration import register, registry  # noqa: E402
-
-from .coupling import (
+# The ids and their registration live in the top package (envs/_root: importing softrigid
+# registers them without this package's imports), which importing softrigid.envs imports first.
+from .. import ENV_IDS, HARDWARE_ENV_ID  # noqa: E402
+from .coupling import (  # noqa: E402
     CouplingModel,
     Distance,
     Linear,
@@ -74,31 +75,3 @@ __all__ = [
     "HARDWARE_ENV_ID",
     "warm_up",
 ]
-
-# id -> (env class, vector env class, max_episode_steps at the default 10 ms step)
-_ENVS = {
-    "softrigid/Finger-v0": ("FingerEnv", "FingerVectorEnv", 2000),
-    "softrigid/Flipper-v0": ("FlipperEnv", "FlipperVectorEnv", 1000),
-    "softrigid/Testbed-v0": ("TestbedEnv", "TestbedVectorEnv", 1000),
-    "softrigid/TestbedForce-v0": ("TestbedForceEnv", "TestbedForceVectorEnv", 1000),
-}
-ENV_IDS = tuple(_ENVS)
-
-HARDWARE_ENV_ID = "softrigid/TestbedHardware-v0"
-if HARDWARE_ENV_ID not in registry:
-    # The real testbed over dynamixel-sdk (softrigid.hardware); 10 s at its default 200 Hz.
-    register(
-        id=HARDWARE_ENV_ID,
-        entry_point="softrigid.hardware.env:TestbedHardwareEnv",
-        max_episode_steps=2000,
-        nondeterministic=True,  # a real device: the same seed does not give the same steps
-    )
-
-for _id, (_env, _vec, _steps) in _ENVS.items():
-    if _id not in registry:
-        register(
-            id=_id,
-            entry_point=f"softrigid.envs:{_env}",
-            vector_entry_point=f"softrigid.envs:{_vec}",
-            max_episode_steps=_steps,
-        )
