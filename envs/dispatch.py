@@ -19,12 +19,16 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels
+from . import _kernels, kernel_cache
 from .effects import delivered_torque
 from .step_contract import StepLayout, reward_terms, step_status
 
 if TYPE_CHECKING:
     from .multibody import MultibodyModel
+
+# A wheel ships the kernels compiled: file them where numba looks before any kernel is called
+# (nothing to do from a source checkout, or once they are there; envs/kernel_cache.py).
+kernel_cache.seed()
 
 __all__ = [
     "use_compiled",
