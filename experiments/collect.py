@@ -6,7 +6,7 @@ option; on hardware a person holds link 2 and the command waits for a key press 
 Each trial starts from ``reset()``, runs the collocated PD (feedback compensation) towards its set
 point until both links are static (``|q'| < settle_velocity`` for ``settle_time`` s, or
 ``max_time``; the default 0.03 rad/s is about one unit of the XM430's velocity, 0.229 rpm, below
-which a servo's quantization dithers), and logs every sample in the trial-log format (SPEC section 6). Simulated
+which a servo's quantization dithers), and logs every sample in the trial-log format (docs/identification.md). Simulated
 measurements can carry Gaussian noise (``noise_q`` rad, ``noise_tau`` N m).
 
 It serves ``Testbed-v0`` and ``TestbedHardware-v0`` (regulation task): the protocol holds link 2
@@ -61,9 +61,11 @@ class CollectReport:
     settled: int
     settle_times: tuple[float, ...]
     record: pathlib.Path | None = None  # the run record beside the log
+    #: (trial, reason) of the trials the env ended (a coupling outside its valid range, ...)
+    ended_early: tuple[tuple[int, str], ...] = ()
 
     def summary(self) -> str:
-        unsettled = self.trials - self.settled
+        unsettled = self.trials - self.settled - len(self.ended_early)
         times = np.array(self.settle_times)
         described = f" (described in {self.record})" if self.record is not None else ""
         text = (
@@ -72,6 +74,13 @@ class CollectReport:
         )
         if unsettled:
             text += f"; {unsettled} did not settle within the time limit (their samples are logged, identify leaves the non-static ones out)"
+        if self.ended_early:
+            reasons = sorted({reason for _, reason in self.ended_early})
+            text += (
+                f"; {len(self.ended_early)} ended early, the env terminated them "
+                f"({'; '.join(reasons)}): trial(s) "
+                + ", ".join(str(t + 1) for t, _ in self.ended_early)
+            )
         return text
 
 
@@ -165,6 +174,7 @@ def collect(
         envs[False] = gym.make(env_id, **env_kwargs)
         if not hardware:
             envs[True] = gym.make(env_id, **env_kwargs, clamp=held_angle)
+        _check_reach(envs[False].unwrapped, hardware, lo, hi, held_angle)
     except BaseException:
         for env in envs.values():
             env.close()
@@ -207,13 +217,16 @@ def collect(
     ask = prompt or input
     settled = 0
     settle_times: list[float] = []
+    ended: list[tuple[int, str]] = []  # trials the env terminated, and why
     bar = None
     created = _make_parents(out.parent)
     partial = _partial_name(out)
-    log = TrialLog(partial, extra_columns=("set_point",))
-    partial_record = record(partial, partial, finished=False)
+    log: TrialLog | None = None
     trial = 0
+    ran = False  # every trial ran (a failure after it is the final record's or the renames')
     try:
+        log = TrialLog(partial, extra_columns=("set_point",))
+        partial_record = record(partial, partial, finished=False)
         if progress:
             from tqdm import tqdm
 
@@ -248,6 +261,7 @@ def collect(
                     held=int(held), trial=trial, set_point=set_point,
                 )  # fmt: skip
                 if terminated:
+                    ended.append((trial, str(info.get("termination_reason", "")) or "terminated"))
                     break
                 if abs(dq1) < settle_velocity and abs(dq2) < settle_velocity:
                     quiet += 1
@@ -261,21 +275,24 @@ def collect(
             if bar is not None:
                 bar.update(1)
         log.close()
+        ran = True
+        # every trial ran: the final record beside the partial log, then the two renames
+        record(partial, out, finished=True)
+        os.replace(partial, out)
+        os.replace(partial_record, record_out)
     except (Exception, KeyboardInterrupt) as err:
-        log.close()
+        if log is not None:
+            log.close()
         if bar is not None:
             bar.close()
             bar = None
-        raise _failed(err, trial, trials, out, partial, log.rows, created, record) from err
+        rows = log.rows if log is not None else 0
+        raise _failed(err, trial, trials, out, partial, rows, created, record, ran) from err
     finally:
         if bar is not None:
             bar.close()
         for env in envs.values():
             env.close()
-    # every trial ran: the final record beside the partial log, then the two renames
-    record(partial, out, finished=True)
-    os.replace(partial, out)
-    os.replace(partial_record, record_out)
     return CollectReport(
         path=out,
         trials=trials,
@@ -283,7 +300,44 @@ def collect(
         settled=settled,
         settle_times=tuple(settle_times),
         record=record_out,
+        ended_early=tuple(ended),
     )
+
+
+def _check_reach(env: Any, hardware: bool, lo: float, hi: float, held_angle: float) -> None:
+    """A :class:`~.checks.UsageError` when the set points ``lo .. hi`` (rad) leave what the
+    testbed can reach (the hardware env's ``angle_limits``; in simulation its default, the
+    twin's testbed) or, in simulation, put the held trials' ``delta = set point - held_angle``
+    (where they settle) outside the coupling model's valid range."""
+    from softrigid.hardware.config import HardwareConfig
+
+    if hardware:
+        reach = tuple(float(v) for v in env.angle_limits)
+        source = f"the hardware env's angle_limits={reach!r}"
+    else:
+        reach = tuple(float(v) for v in HardwareConfig.angle_limits)
+        source = f"the testbed's angle_limits {reach!r} (TestbedHardware-v0's default)"
+    if lo < reach[0] or hi > reach[1]:
+        raise UsageError(
+            f"--range {lo:g} {hi:g} rad: set points outside what link 1 can reach, {source}; "
+            f"choose a range inside ({reach[0]:g}, {reach[1]:g})"
+        )
+    if hardware:
+        return  # link 2 is held by a hand, wherever it is: the fit uses the measured angles
+    if not reach[0] <= held_angle <= reach[1]:
+        raise UsageError(
+            f"--held-angle {held_angle:g} rad: outside what link 2 can be held at, {source}"
+        )
+    law = env.model.couplings[0].model
+    vlo, vhi = law.valid_range
+    if lo - held_angle <= vlo or hi - held_angle >= vhi:
+        raise UsageError(
+            f"--range {lo:g} {hi:g} with --held-angle {held_angle:g} rad: the held trials would "
+            f"settle at delta = q1 - q2 from {lo - held_angle:.4g} to {hi - held_angle:.4g} rad, "
+            f"outside the {law.name} coupling's valid range ({vlo:.4g}, {vhi:.4g}) rad, where "
+            f"the model is not defined; choose set points inside ({held_angle + vlo:.4g}, "
+            f"{held_angle + vhi:.4g})"
+        )
 
 
 def _make_parents(folder: pathlib.Path) -> list[pathlib.Path]:
@@ -309,8 +363,11 @@ def _failed(
     samples: int,
     created: list[pathlib.Path],
     record: Callable[..., pathlib.Path],
+    ran: bool = False,
 ) -> BaseException:
-    """Clean up after a failed run (module docstring) and return the exception to raise."""
+    """Clean up after a failed run (module docstring) and return the exception to raise: its
+    message says which file holds the samples (whole rows only: ``TrialLog`` cuts a torn one) and
+    which is not written; a file that holds no sample is removed."""
     if isinstance(err, EOFError):
         cause = (
             "stdin was closed at the prompt (on the hardware env collect waits for Enter before "
@@ -318,10 +375,16 @@ def _failed(
         )
     elif isinstance(err, KeyboardInterrupt):
         cause = "interrupted"
+    elif isinstance(err, OSError) and err.strerror:
+        where = f" ({err.filename})" if err.filename else ""
+        cause = f"{err.strerror}{where}"
     else:
         cause = f"{type(err).__name__}: {err}"
+    partial_record = record_path(partial)
+    record_tmp = partial_record.with_name(partial_record.name + ".tmp")  # write_run_record's
+    record_tmp.unlink(missing_ok=True)
     if samples == 0:
-        for p in (partial, record_path(partial)):
+        for p in (partial, partial_record):
             p.unlink(missing_ok=True)
         for folder in created:
             try:
@@ -333,13 +396,24 @@ def _failed(
         try:
             rec = record(partial, partial, finished=False, error=cause)
             described = f" (described in {rec})"
-        except OSError:
-            described = ""
-        kept = f"the {samples} samples logged so far are kept in {partial}{described}"
+        except OSError as record_err:
+            record_tmp.unlink(missing_ok=True)
+            why = record_err.strerror or str(record_err)
+            described = (
+                f" ({partial_record} is its record as the run started: it could not be updated, "
+                f"{why})"
+                if partial_record.exists()
+                else f" (without a run record: it could not be written, {why})"
+            )
+        whole = "all" if ran else "the"
+        kept = (
+            f"{whole} {samples} samples logged so far are kept, whole rows, in {partial}{described}"
+        )
     unchanged = f"{out} was not written" + (
         " (the existing one is unchanged)" if out.exists() else ""
     )
-    message = f"collect stopped in trial {trial + 1}/{trials}: {cause}; {unchanged}; {kept}"
+    where = f"after all {trials} trials" if ran else f"in trial {trial + 1}/{trials}"
+    message = f"collect stopped {where}: {cause}; {unchanged}; {kept}"
     if isinstance(err, KeyboardInterrupt):
         return KeyboardInterrupt(message)
     return CollectError(message)

@@ -1,4 +1,4 @@
-"""The trial log (SPEC section 6): its columns, the writer and the reader, in one place.
+"""The trial log: its columns, the writer and the reader, in one place (docs/identification.md).
 
 A trial log is a CSV file with a header row and one row per sample. Columns, in this order:
 ``t`` s, ``q1`` rad, ``q2`` rad, ``dq1`` rad/s, ``dq2`` rad/s, ``tau`` N m (on link 1),
@@ -6,8 +6,9 @@ A trial log is a CSV file with a header row and one row per sample. Columns, in 
 adds ``set_point`` rad). The hardware env, the simulator (``softrigid collect``) and
 ``softrigid identify`` all use it.
 
-- :class:`TrialLog` writes it, flushing every row, so a crash loses at most the row being written;
-  floats are written as the shortest text that reads back to the same float.
+- :class:`TrialLog` writes it, each row straight to the file, so a crash loses at most the row being
+  written, and a failed write (a full disk) leaves whole rows only; floats are written as the
+  shortest text that reads back to the same float.
 - :func:`load_trials` reads it into a :class:`TrialData` of arrays; a file it cannot use raises
   :class:`TrialLogError` naming the file, row and column.
 """
@@ -15,7 +16,9 @@ adds ``set_point`` rad). The hardware env, the simulator (``softrigid collect``)
 from __future__ import annotations
 
 import csv
+import io
 import math
+import os
 import pathlib
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +37,11 @@ class TrialLogError(ValueError):
 
 class TrialLog:
     """Append rows to a trial-log CSV; the header is written on open. ``exclusive=True`` refuses
-    (``FileExistsError``) a file that exists instead of overwriting it."""
+    (``FileExistsError``) a file that exists instead of overwriting it.
+
+    Each row goes to the file in one write at its known end, so the file always holds whole rows:
+    a write that fails (a full disk) is cut back to the last whole row before the ``OSError`` is
+    raised, and ``rows`` counts the rows the file holds."""
 
     def __init__(
         self,
@@ -48,31 +55,52 @@ class TrialLog:
         self.columns = COLUMNS + tuple(extra_columns)
         # exclusive: create the file or fail (FileExistsError), never overwrite one, even when
         # another process makes the same name at the same moment
-        mode = "x" if exclusive else "w"
-        self._file = open(self.path, mode, newline="")  # noqa: SIM115 - kept open for the run
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(self.columns)
-        self._file.flush()
+        flags = os.O_WRONLY | os.O_CREAT | (os.O_EXCL if exclusive else os.O_TRUNC)
+        self._fd = os.open(self.path, flags, 0o666)
+        self._size = 0  # bytes of whole rows (the header included)
+        self._closed = False
         self.rows = 0
+        try:
+            self._append(self.columns)
+        except OSError:
+            self.close()
+            raise
 
     def write(self, **values: Any) -> None:
         """One sample; every standard column is required, extras default to empty."""
         missing = [c for c in COLUMNS if c not in values]
         if missing:
             raise ValueError(f"trial log row misses {', '.join(missing)}")
-        self._writer.writerow([_fmt(values.get(c, "")) for c in self.columns])
-        self._file.flush()
+        self._append([_fmt(values.get(c, "")) for c in self.columns])
         self.rows += 1
+
+    def _append(self, cells: Any) -> None:
+        if self._closed:
+            raise ValueError(f"trial log {self.path} is closed")
+        line = io.StringIO()
+        csv.writer(line).writerow(cells)
+        data = line.getvalue().encode("utf-8")
+        done = 0
+        try:
+            while done < len(data):
+                done += os.pwrite(self._fd, data[done:], self._size + done)
+        except OSError:
+            try:  # cut a torn row: the file keeps whole rows only (cutting needs no space)
+                os.ftruncate(self._fd, self._size)
+            except OSError:
+                pass
+            raise
+        self._size += len(data)
 
     @property
     def closed(self) -> bool:
         """True once the file is closed (read-only)."""
-        return self._file.closed
+        return self._closed
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.flush()
-            self._file.close()
+        if not self._closed:
+            self._closed = True
+            os.close(self._fd)
 
     def __enter__(self) -> TrialLog:
         return self
@@ -115,11 +143,12 @@ class TrialData:
 
 
 def load_trials(path: str | pathlib.Path) -> TrialData:
-    """Read a trial-log CSV (SPEC section 6); extra columns are allowed and ignored.
+    """Read a trial-log CSV; extra columns are allowed and ignored.
 
     Raises :class:`TrialLogError` (a ``ValueError``) naming the file, row and column when the file
-    is missing or empty, lacks a standard column, or holds a cell that is not a finite number
-    (``held`` must be 0 or 1). Blank rows are skipped.
+    is missing or empty, lacks a standard column or names a column twice, or holds a cell that is
+    not a finite number (``held`` must be 0 or 1, ``trial`` a whole number). Blank rows are
+    skipped.
     """
     path = pathlib.Path(path)
     try:
@@ -135,6 +164,17 @@ def load_trials(path: str | pathlib.Path) -> TrialData:
                 f"{path} is empty; expected a header row {','.join(COLUMNS)}"
             ) from None
         header = [h.strip() for h in header]
+        twice = sorted({h for h in header if h and header.count(h) > 1})
+        if twice:
+            # which of the two is the data? reading either would be a guess
+            where = "; ".join(
+                f"{c} in columns {', '.join(str(i + 1) for i, h in enumerate(header) if h == c)}"
+                for c in twice
+            )
+            raise TrialLogError(
+                f"{path}, row 1 (the header): column(s) named more than once: {where}; a trial "
+                "log names each column once"
+            )
         missing = [c for c in COLUMNS if c not in header]
         if missing:
             raise TrialLogError(
@@ -158,6 +198,11 @@ def load_trials(path: str | pathlib.Path) -> TrialData:
                 if c == "held" and v not in (0.0, 1.0):
                     raise TrialLogError(
                         f"{path}, row {row_number}, column held: expected 0 or 1, got {row[index[c]]!r}"
+                    )
+                if c == "trial" and not v.is_integer():
+                    raise TrialLogError(
+                        f"{path}, row {row_number}, column trial: expected a whole number (the "
+                        f"trial's id), got {row[index[c]]!r}"
                     )
                 values[c].append(v)
     data = {c: np.array(v, dtype=np.float64) for c, v in values.items()}

@@ -56,6 +56,12 @@ HELD_ONLY = _static_log(lambda i: True)
 FREE_ONLY = _static_log(lambda i: False)
 ONE_TRIAL = _log([(0.5, 0.0, 0.15 + 1e-3 * j, 1, 0) for j in range(5)])
 GOOD_LOG = _static_log(lambda i: i % 2 == 0)
+# a spreadsheet's export with a second tau (say, the commanded one) after set_point
+TWO_TAUS = "t,q1,q2,dq1,dq2,tau,held,trial,tau\n" + "".join(
+    line + ",0.0\n" for line in GOOD_LOG.splitlines()[1:]
+)
+_rows = GOOD_LOG.splitlines()
+HALF_TRIAL = "\n".join([_rows[0], _rows[1].rsplit(",", 1)[0] + ",0.5", *_rows[2:]]) + "\n"
 
 # (id, argv, files to create first {name: text or bytes}, fragment of the message)
 CASES = [
@@ -186,6 +192,48 @@ CASES = [
         ["collect", "softrigid/Testbed-v0", "--range", "-1", "inf"],
         {},
         "argument --range: 'inf' is not finite",
+    ),
+    (
+        "collect-range-beyond-reach",
+        ["collect", "softrigid/Testbed-v0", "--range", "-100", "100", "--out", "k.csv"],
+        {},
+        "--range -100 100 rad: set points outside what link 1 can reach, the testbed's "
+        "angle_limits (-2.5, 2.5)",
+    ),
+    (
+        "collect-range-beyond-the-model",
+        ["collect", "softrigid/Testbed-v0", "--range", "-1.6", "1.2"]
+        + ["--env-kwargs", "coupling=neo_hookean"],
+        {},
+        "the held trials would settle at delta = q1 - q2 from -1.6 to 1.2 rad, outside the "
+        "neo_hookean coupling's valid range (-1.571, 1.571) rad",
+    ),
+    (
+        "collect-held-angle-moves-delta-beyond-the-model",
+        ["collect", "softrigid/Testbed-v0", "--held-angle", "-0.5"]
+        + ["--env-kwargs", "coupling=neo_hookean"],
+        {},
+        "from -0.7 to 1.7 rad, outside the neo_hookean coupling's valid range",
+    ),
+    (
+        "collect-held-angle-beyond-reach",
+        ["collect", "softrigid/Testbed-v0", "--held-angle", "3"],
+        {},
+        "--held-angle 3 rad: outside what link 2 can be held at",
+    ),
+    (
+        "evaluate-episode-without-end",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero"]
+        + ["--env-kwargs", "max_episode_steps=-1"],
+        {},
+        "--env-kwargs max_episode_steps=-1 is out of range; expected an integer >= 1",
+    ),
+    (
+        "evaluate-episode-of-no-step",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero"]
+        + ["--env-kwargs", "max_episode_steps=0"],
+        {},
+        "max_episode_steps=0 is out of range",
     ),
     (
         "collect-held-angle-nan",
@@ -432,6 +480,18 @@ CASES = [
         "t.csv is not a text CSV file: byte 128 (0x80) is not utf-8",
     ),
     ("identify-missing", ["identify", "nope.csv"], {}, "cannot read trial log nope.csv"),
+    (
+        "identify-two-tau-columns",
+        ["identify", "t.csv"],
+        {"t.csv": TWO_TAUS},
+        "t.csv, row 1 (the header): column(s) named more than once: tau in columns 6, 9",
+    ),
+    (
+        "identify-non-integer-trial",
+        ["identify", "t.csv"],
+        {"t.csv": HALF_TRIAL},
+        "t.csv, row 2, column trial: expected a whole number (the trial's id), got '0.5'",
+    ),
     (
         "identify-unknown-model",
         ["identify", "t.csv", "--models", "hookean"],
