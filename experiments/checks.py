@@ -30,6 +30,7 @@ and what is accepted, and the command line turns it into exit status 2 without a
 from __future__ import annotations
 
 import difflib
+import functools
 import os
 import pathlib
 import tempfile
@@ -172,19 +173,8 @@ def number_type(
     return parse
 
 
-def check_number(
-    name: str,
-    value: Any,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-    integer: bool = False,
-) -> Any:
-    """:func:`softrigid.envs.validation.check_number` with the command line's :class:`UsageError`."""
-    return _check_number(
-        name, value, low=low, high=high, low_open=low_open, integer=integer, error=UsageError
-    )
+#: :func:`softrigid.envs.validation.check_number` raising the command line's :class:`UsageError`.
+check_number = functools.partial(_check_number, error=UsageError)
 
 
 # ------------------------------------------------------------------------------------- outputs
