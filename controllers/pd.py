@@ -1,6 +1,6 @@
 """The paper's collocated PD regulator with gravity and coupling compensation, and its tracking form.
 
-Paper eq. (controller), written for any coupling model (SPEC section 5):
+Paper eq. (controller), written for any coupling model (docs/collocated_pd.md):
 
     tau = G_a(q) + dU_K/dq_a(qbar_a, qbar_u) + K_P (qbar_a - q_a) - K_D q_a'
 

@@ -5,7 +5,7 @@ Every model is linear in one stiffness parameter: ``U = k * phi(delta)`` with ``
 A model gives ``phi``, ``dphi`` (= phi'), ``ddphi`` (= phi'') and its valid range of ``delta``; each is
 vectorized over any leading axes of ``delta``.
 
-Built-in models (SPEC section 3) carry a ``kernel_id`` so that the compiled integrator evaluates them
+Built-in models (docs/models.md, "Coupling models") carry a ``kernel_id`` so that the compiled integrator evaluates them
 inline; a user model (a subclass of :class:`CouplingModel`, or one registered with
 :func:`register_coupling`) runs through the NumPy integrator instead, with the same results.
 """
@@ -171,7 +171,7 @@ class Rejection(_Segments, CouplingModel):
 class NeoHookean(CouplingModel):
     """Paper's neo-Hookean shear model ``U = k (lambda^2 + lambda^-2 - 2)``.
 
-    Shear ``gamma = tan(delta)`` (this project's choice of kinematics, SPEC section 3), principal
+    Shear ``gamma = tan(delta)`` (this project's choice of kinematics, docs/models.md), principal
     stretch ``lambda = gamma/2 + sqrt(1 + gamma^2/4)``, and ``lambda^2 + lambda^-2 - 2 = gamma^2``, so
     ``phi = tan^2(delta)``. Valid for ``|delta| < pi/2``.
     """

@@ -1,4 +1,4 @@
-"""The paper's three robots as frozen parameter objects (SPEC section 4).
+"""The paper's three robots as frozen parameter objects (docs/models.md, "The robots").
 
 Each ``*Params`` holds the physical parameters of one robot, validated at construction, and
 ``build(coupling)`` turns it into a :class:`~softrigid.envs.multibody.MultibodyModel`. Override a field

@@ -1,6 +1,6 @@
 """Control tables of the testbed's two bus devices, their units, and how their bytes are read.
 
-The XM430-W350 items the project uses (SPEC section 7; ROBOTIS e-manual), and the encoder board, a
+The XM430-W350 items the project uses (docs/hardware.md; ROBOTIS e-manual), and the encoder board, a
 second Protocol 2.0 device that copies the XM430's layout where they overlap. This is the one place
 an address, a size or a signedness is written: the bus (``bus.py``), the emulator and the
 calibration walk-through read them from the :class:`Item` definitions here, and turn bytes into

@@ -9,7 +9,7 @@ BATCHED = 1e-12
 FINITE_DIFFERENCE = 1e-6
 # Adaptive quadrature of the paper's integrals.
 QUADRATURE = 1e-10
-# Energy drift of RK4 at 1 ms over 10 s of the undamped finger (SPEC target: 1e-6 relative).
+# Energy drift of RK4 at 1 ms over 10 s of the undamped finger (the design target: 1e-6 relative, docs/models.md).
 ENERGY_DRIFT = 1e-6
 # Deviation from a DOP853 reference at rtol 1e-10 over 10 s of the finger (issue target).
 ACCURACY = 1e-7

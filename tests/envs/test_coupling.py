@@ -1,4 +1,4 @@
-"""The four coupling models against the paper's definitions (SPEC section 3)."""
+"""The four coupling models against the paper's definitions (docs/models.md, "Coupling models")."""
 
 from __future__ import annotations
 

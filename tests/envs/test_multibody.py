@@ -1,4 +1,4 @@
-"""The multibody model against the properties the paper's proofs rely on (SPEC section 2)."""
+"""The multibody model against the properties the paper's proofs rely on (docs/models.md, "Dynamics")."""
 
 from __future__ import annotations
 

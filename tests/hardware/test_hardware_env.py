@@ -444,7 +444,7 @@ def test_no_calibration_warns():
 
 # ---------------------------------------------------------------------------- control table, bus
 def test_the_control_table_is_the_spec():
-    # SPEC section 7, restated once here as the check of the one table the code reads.
+    # docs/hardware.md's register map, restated once here as the check of the one table the code reads.
     spec = {
         "model_number": (0, 2),
         "id": (7, 1),
