@@ -104,7 +104,10 @@ def seed(shipped: str | os.PathLike = SHIPPED_DIR) -> int:
     """Copy the shipped kernels into numba's cache for this process's CPU, once: entries the
     cache already holds are left alone. Returns the number of entries added (0 when nothing is
     shipped, nothing matches this machine, or all are there already). Never raises: a cache that
-    cannot be seeded only means numba compiles on first use, as without a wheel."""
+    cannot be seeded only means numba compiles on first use, as without a wheel.
+    ``SOFTRIGID_SHIPPED_KERNELS=0`` in the environment turns it off."""
+    if os.environ.get("SOFTRIGID_SHIPPED_KERNELS", "1") == "0":
+        return 0  # asked for numba's own compile for this CPU (a benchmark's reference)
     shipped = Path(shipped)
     try:
         manifest = json.loads((shipped / MANIFEST).read_text())
