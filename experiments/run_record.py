@@ -1,62 +1,7 @@
-"""Run records: every run of a ``softrigid`` command says what made it, in one YAML file.
-
-``softrigid evaluate``, ``certify``, ``collect`` and ``identify`` (and the coming ``train``,
-``reproduce`` and ``sweep``) write one record per run, the way rl-baselines3-zoo writes
-``config.yml`` and ``args.yml`` into its run folders. Where it goes (:func:`record_path`):
-
-- a command that writes a folder (``evaluate --out DIR``, ``identify --out DIR``): ``DIR/run.yml``;
-- a command that writes one file (``collect --out k.csv``, ``certify --out r.json``): beside it,
-  ``k.run.yml``, ``r.run.yml``.
-
-The file is written with ``yaml.safe_dump`` and read with ``yaml.safe_load`` (:func:`read_run_record`
-returns the mapping). Keys, in the order written:
-
-``format``
-    int, the version of this layout (now 1).
-``command``
-    str, the subcommand: ``evaluate``, ``certify``, ``collect``, ``identify``, ...
-``argv``
-    list of str, the command line: ``["softrigid", "evaluate", ...]`` from the console script,
-    ``sys.argv`` when the run was started from Python.
-``cwd``
-    str, the working directory, against which relative paths in ``argv`` resolve.
-``time``
-    str, ISO 8601 UTC time at which the run started (``2026-12-14T05:30:00+00:00``).
-``duration_s``
-    float, wall-clock duration of the run in s; null in a record written as the run starts.
-``env_id``
-    str or null: the env the run used (``identify``: the env of the ``collect`` run that wrote the
-    trial log, from that log's record; null when it has none).
-``env_kwargs``
-    mapping: the ``gymnasium.make`` keyword arguments (empty when none; null when no env).
-``gains``
-    mapping gain name -> number or list (a diagonal), e.g. ``{K_P: 1.0, K_D: 0.5}``: the gains the
-    run's controller used, the env's defaults (``config/gains.yml``) overlaid with the ones given;
-    null when the run has no gain-parametrized controller (``identify``).
-``seed``
-    int or null: the run's base seed (``identify``: the fixed seed of its cross-validation split).
-``seeds``
-    list of int: the ``reset(seed=...)`` seed of every episode or trial, in order (empty if none).
-``args``
-    mapping: every argument of the run as it was resolved (the function's keyword arguments, or
-    the command-line options for ``certify``).
-``outputs``
-    list of str: the files the run wrote, relative to the record's folder.
-``git_commit``
-    str or null: ``HEAD`` of the source tree the package runs from, when that tree is a git
-    checkout; null otherwise (never an error).
-``git_dirty``
-    bool or null: whether tracked files differ from ``git_commit`` (null when not a checkout).
-``versions``
-    mapping package -> version string: ``python``, ``softrigid``, ``numpy``, ``gymnasium``,
-    ``scipy``, ``numba``, ``pyyaml``, and ``stable-baselines3``, ``torch``, ``dynamixel-sdk`` when
-    importable (absent otherwise; a version that cannot be found is null).
-``platform``
-    str, ``platform.platform()``.
-
-A command may add keys of its own after ``args`` (``evaluate``: ``policies``, the gains each
-policy used; ``identify``: ``inputs``). Values are made YAML-safe: tuples become lists, numpy
-scalars and arrays plain numbers and lists, paths strings, and any other object its ``repr``.
+"""Run records: every run of a ``softrigid`` command says what made it, in one YAML file, ``run.yml``
+in the folder it wrote or ``NAME.run.yml`` beside the one file it wrote (as rl-baselines3-zoo keeps
+``config.yml`` in its run folders). The keys are listed in :func:`write_run_record`'s docstring; an example and the
+rules are in docs/evaluation.md, "Run records".
 """
 
 from __future__ import annotations
@@ -265,7 +210,56 @@ def write_run_record(
         outputs: files the run wrote; paths inside the record's folder are written relative to it.
         fields: further keys of the command's own, written after ``args``.
 
-    The other arguments are the keys of the same name (module docstring).
+    The other arguments are the keys of the same name:
+
+    Keys, in the order written:
+
+    ``format``
+        int, the version of this layout (now 1).
+    ``command``
+        str, the subcommand: ``evaluate``, ``certify``, ``collect``, ``identify``, ...
+    ``argv``
+        list of str, the command line: ``["softrigid", "evaluate", ...]`` from the console script,
+        ``sys.argv`` when the run was started from Python.
+    ``cwd``
+        str, the working directory, against which relative paths in ``argv`` resolve.
+    ``time``
+        str, ISO 8601 UTC time at which the run started (``2026-12-14T05:30:00+00:00``).
+    ``duration_s``
+        float, wall-clock duration of the run in s; null in a record written as the run starts.
+    ``env_id``
+        str or null: the env the run used (``identify``: the env of the ``collect`` run that wrote the
+        trial log, from that log's record; null when it has none).
+    ``env_kwargs``
+        mapping: the ``gymnasium.make`` keyword arguments (empty when none; null when no env).
+    ``gains``
+        mapping gain name -> number or list (a diagonal), e.g. ``{K_P: 1.0, K_D: 0.5}``: the gains the
+        run's controller used, the env's defaults (``config/gains.yml``) overlaid with the ones given;
+        null when the run has no gain-parametrized controller (``identify``).
+    ``seed``
+        int or null: the run's base seed (``identify``: the fixed seed of its cross-validation split).
+    ``seeds``
+        list of int: the ``reset(seed=...)`` seed of every episode or trial, in order (empty if none).
+    ``args``
+        mapping: every argument of the run as it was resolved (the function's keyword arguments, or
+        the command-line options for ``certify``).
+    ``outputs``
+        list of str: the files the run wrote, relative to the record's folder.
+    ``git_commit``
+        str or null: ``HEAD`` of the source tree the package runs from, when that tree is a git
+        checkout; null otherwise (never an error).
+    ``git_dirty``
+        bool or null: whether tracked files differ from ``git_commit`` (null when not a checkout).
+    ``versions``
+        mapping package -> version string: ``python``, ``softrigid``, ``numpy``, ``gymnasium``,
+        ``scipy``, ``numba``, ``pyyaml``, and ``stable-baselines3``, ``torch``, ``dynamixel-sdk`` when
+        importable (absent otherwise; a version that cannot be found is null).
+    ``platform``
+        str, ``platform.platform()``.
+
+    A command may add keys of its own after ``args`` (``evaluate``: ``policies``, the gains each
+    policy used; ``identify``: ``inputs``). Values are made YAML-safe: tuples become lists, numpy
+    scalars and arrays plain numbers and lists, paths strings, and any other object its ``repr``.
     """
     path = record_path(path_or_dir)
     if not path.name.endswith(RECORD_NAME):
@@ -315,7 +309,7 @@ def write_run_record(
 
 def read_run_record(path_or_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """The record of the run that wrote ``path_or_dir`` (a folder, an output file, or the record
-    itself; :func:`record_path`), as the mapping of the module docstring.
+    itself; :func:`record_path`), as the mapping :func:`write_run_record` writes.
 
     Raises ``FileNotFoundError`` when there is none, :class:`RunRecordError` when the file is not
     a run record or has a newer ``format``.
