@@ -1,45 +1,13 @@
 """The paper's sufficient gain conditions for the collocated PD regulator, checked rather than quoted.
 
-From the proof of Theorem 2 (paper eqs. (cond1), (cond2), (gamma), (kp)): with
-
-- ``lambda_max(M)``: the largest eigenvalue of the inertia matrix over the configuration range,
-- ``gamma_C``: ``||C(q, q')|| <= gamma_C ||q'||`` over the range,
-- ``alpha_G >= ||G_a(q)||``, ``alpha_dG >= ||dG_a/dq||`` (the bounds of Pustina et al. 2022),
-- ``alpha_GK = 2 alpha_G + alpha_dG + 2 ||K_au|| ||qbar_u||`` (``||qbar_u||`` over the targets),
-- ``Dhat = D + diag(K_D, 0)``, ``Dhat_a`` its actuated rows,
-
-the paper's sufficient condition is ``gamma_1 > (gamma_C + 4 sqrt(2) lambda_max(M)) / (sqrt(2)
-lambda_min(Dhat))`` (gamma) and ``lambda_min(K_P + K_aa) > (2 gamma_1 alpha_GK + sigma_max(Dhat_a))^2 /
-(2 (gamma_1 lambda_min(Dhat) - gamma_C / sqrt(2) - 4 lambda_max(M)))`` (kp). ``gamma_1`` is free; the
-check picks the one that makes the bound on ``K_P`` smallest.
-
-Three readings of the cross term ``|Q_12|`` of the proof's matrix ``Q`` are reported side by side,
-each with its own best ``gamma_1``: ``2 gamma_1 alpha_GK + sigma_max(Dhat_a)`` (as printed in (cond2)
-and (kp): the verdict ``satisfied`` uses this one), ``gamma_1 alpha_GK + sigma_max(Dhat_a)`` (as printed
-for ``Q_12``), and ``gamma_1 alpha_GK / 2 + sigma_max(Dhat_a)``, re-derived from the paper's own
-``Vdot``: its bilinear terms are bounded by ``(gamma_1 alpha_GK + 2 sigma_max(Dhat_a)) z_1 z_2`` and
-``z^T Q z`` carries ``2 Q_12 z_1 z_2``. For a cross term ``a gamma_1 + sigma`` the best choice is
-``gamma_1* = 2 c / lambda_min(Dhat) + sigma / a`` with ``c = gamma_C / sqrt(2) + 4 lambda_max(M)``, and
-the bound is ``(2 a / lambda_min(Dhat)) (a c / lambda_min(Dhat) + sigma)``.
-
-**The condition is sufficient, not necessary, and where ``K_au != 0`` it does not prove
-convergence.** Putting the control law into the actuated rows gives ``M_a q'' = -(C_a + Dhat_a) q' -
-(K_P + K_aa) e_a - K_au e_u`` (``e_u = q_u - qbar_u``), so at ``q' = 0`` the proof's ``Vdot`` is
-``-2 e_a^T (K_P e_a + F_K,a(q) - F_K,a(qbar)) / s`` with ``s = 1 + 2 e_a^T e_a``: for the linear law
-``-2 e_a^T ((K_P + K_aa) e_a + K_au e_u) / s``. The proof keeps only the first part; the second changes
-sign with ``e_a`` and is linear in it, so for small ``e_a`` against a fixed ``e_u`` it wins and
-``Vdot > 0``, whatever ``gamma_1`` and ``K_P``. :func:`lyapunov_counterexample` finds such a point and
-evaluates ``Vdot`` as the directional derivative of the paper's ``V`` along the closed-loop vector
-field (no algebra of the proof used). The verdict is therefore worded "meets the paper's sufficient
-condition", never "proven", and the check adds a numerical test that does not depend on the proof
-(:func:`numerical_check`): the eigenvalues of the closed-loop Jacobian at the equilibria of the
-targets (Lyapunov's indirect method: all in the open left half plane means locally asymptotically
-stable), and a sampled estimate of the basin of attraction over the target range.
-
-The bounds are taken over sampled configurations of the given range (dense random samples plus the
-rest pose), so they are estimates of the suprema, not certified global bounds. The elastic-dominance
-test reports the smallest eigenvalue of ``K(q) + d^2 U_G / dq^2`` over the same samples (paper, end of
-section "Controllers"). See ``docs/stability.md``.
+:func:`check_stability` computes the bounds of Theorem 2's proof over sampled configurations of a
+range (``lambda_max(M)``, ``gamma_C``, ``alpha_G``, ``alpha_dG``, ``alpha_GK``, ``Dhat``), the lower bounds
+of eqs. (gamma) and (kp) on ``gamma_1`` and ``lambda_min(K_P + K_aa)`` under three readings of the
+proof's cross term, the verdict, and the elastic-dominance test; :func:`lyapunov_counterexample` shows
+where the proof's ``Vdot`` is positive when ``K_au != 0`` (the condition is sufficient, not necessary,
+and there it does not prove convergence); :func:`numerical_check` checks the closed loop itself
+(eigenvalues, a sampled basin); :func:`certify` runs all of it on a softrigid env as ``softrigid
+certify`` does. The derivations and the gap: docs/stability.md.
 """
 
 from __future__ import annotations
