@@ -1,32 +1,13 @@
 """The paper's collocated PD regulator with gravity and coupling compensation, and its tracking form.
 
-Paper eq. (controller), written for any coupling model (docs/collocated_pd.md):
-
-    tau = G_a(q) + dU_K/dq_a(qbar_a, qbar_u) + K_P (qbar_a - q_a) - K_D q_a'
-
-For the linear coupling ``dU_K/dq_a = K_aa qbar_a + K_au qbar_u`` and this is the paper's law exactly.
-``compensation`` chooses ``qbar_u``:
-
-- ``"feedforward"``: ``qbar_u = q_u,eq(qbar_a)``, Theorem 1's equilibrium of the target (paper, Theorem 2);
-- ``"feedback"``: ``qbar_u = q_u`` as measured (the paper's hardware variant that rejects disturbances
-  on the unactuated joints);
-- ``"none"``: the same law computed with the coupling removed from the controller's model (the
-  paper's "identical PD regulator without the coupling compensation"): joint springs and gravity
-  are still compensated, the coupling is not.
-- ``"no_kau"``: the other reading of that phrase, eq. (controller) without its ``K_au qbar_u`` term
-  only: ``tau = G_a(q) + dU_K/dq_a(qbar) - K_au qbar_u + K_P (qbar_a - q_a) - K_D q_a'`` at
-  ``qbar_u = q_u,eq(qbar_a)``, ``K_au`` the stiffness Hessian's block at ``qbar`` (for the linear law:
-  ``G_a + K_aa qbar_a + K_P (qbar_a - q_a) - K_D q_a'``, the coupling's ``K_aa`` share kept).
-
-Tracking: the same law with ``qbar_a(t)`` (from the observation, or ``reference(t)``) and
-``qbar_u(t) = q_u,eq(qbar_a(t))``.
-
-What depends on the target alone is computed once per target and cached row by row (a batch's
-rows change targets at their own resets): ``q_u,eq(qbar_a)`` (Theorem 1, so a regulation episode
-solves it once) and, for ``"feedforward"`` and ``"none"``, the elastic force ``dU_K/dq_a`` at the
-target. Each step then adds the terms that depend on the state, ``G_a(q)``, the PD terms and, for
-``"feedback"``, ``dU_K/dq_a(qbar_a, q_u)``. Gravity and elasticity are the controller's model's own
-functions (``gravity_force``, ``elastic_force``): the equations have one home, the model.
+Paper eq. (controller), written for any coupling model,
+``tau = G_a(q) + dU_K/dq_a(qbar_a, qbar_u) + K_P (qbar_a - q_a) - K_D q_a'`` (for the linear law
+``dU_K/dq_a = K_aa qbar_a + K_au qbar_u``, the paper's law exactly), with ``compensation`` choosing
+``qbar_u``: ``"feedforward"`` (``q_u,eq(qbar_a)``, Theorem 1), ``"feedback"`` (the measured ``q_u``),
+``"none"`` (the coupling removed from the controller's model: the paper's uncompensated PD) or
+``"no_kau"`` (only the ``K_au qbar_u`` term dropped). Tracking: the same law with ``qbar_a(t)`` and
+``qbar_u(t) = q_u,eq(qbar_a(t))``. The symbols, the per-target cache and examples:
+docs/collocated_pd.md.
 """
 
 from __future__ import annotations
