@@ -1,30 +1,12 @@
 """What every ``softrigid`` command checks before it starts work, in one place.
 
-A command refuses bad input before it runs an episode, opens a port or writes a byte: every
-refusal is a :class:`UsageError` (a ``ValueError``) whose one-line message names what was wrong
-and what is accepted, and the command line turns it into exit status 2 without a traceback.
-``evaluate``, ``certify``, ``collect`` and ``identify`` use these checks; the coming ``train``,
-``reproduce`` and ``sweep`` are meant to use the same ones.
-
-- :func:`check_env_id`: the id is a registered softrigid env (``softrigid list``), optionally one of
-  the ids a command serves; :func:`is_force_task` and :func:`check_policy_for_env` say whether a
-  policy spec fits an env, from the id and its keyword arguments alone (no env is made).
-- :func:`check_number`: a number that is finite, of the right kind and in range.
-- :func:`check_output_file` and :func:`check_output_dir`: the output can be written, and nothing
-  is overwritten without ``force``:
-
-  - a file output (``collect --out k.csv``, ``certify --out r.json``) that exists, or whose run
-    record (``k.run.yml``) exists, is refused unless ``force``;
-  - a folder output (``evaluate --out DIR``, ``identify --out DIR``) that exists and holds any
-    file is refused unless ``force`` (an empty folder is used as it is: nothing can be lost); a
-    default folder the command chose itself (``runs/evaluate-Finger-v0``) is not refused but
-    numbered instead (:func:`next_free_dir`: ``runs/evaluate-Finger-v0-2``, ``-3``, ...);
-  - the place must be writable: the folder, or the nearest folder above it that exists (which
-    must be a folder, not a file), is tried with a probe file that is removed at once.
-
-  Neither creates anything: a refused command changes no file.
-- :func:`atomic_write_text`: write a file through a temporary file in the same folder and a
-  rename, so a reader never sees half of it and a failed write leaves the old one.
+A command refuses bad input before it runs an episode, opens a port or writes a byte: every refusal
+is a :class:`UsageError` (a ``ValueError``) whose one-line message names what was wrong and what is
+accepted. Here: env ids and the policies an env serves (:func:`check_env_id`,
+:func:`check_policy_for_env`), numbers (:func:`check_number`, :func:`number_type`, from
+:mod:`softrigid.envs.validation`), and outputs: :func:`check_output_file` / :func:`check_output_dir`
+(writable, nothing overwritten without ``force``, a taken default folder numbered; neither creates
+anything) and :func:`atomic_write_text`. The rules with examples: docs/evaluation.md.
 """
 
 from __future__ import annotations

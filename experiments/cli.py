@@ -1,27 +1,11 @@
-"""The ``softrigid`` command line: one subcommand per job.
-
-softrigid reproduce [--out DIR] [--quick] [--only NAME[,NAME...]] [--jobs N]
-softrigid sweep SWEEP.yml [--address auto|HOST:PORT] [--out DIR] [--resume DIR]
-softrigid list
-softrigid train ENV_ID [--algo ALGO] [--timesteps N] [--seed S] [--out DIR] [--resume DIR] ...
-softrigid evaluate ENV_ID --policy SPEC [--policy SPEC ...] [--episodes N] [--seed S]
-                   [--env-kwargs k=v ...] [--kp ...] [--kd ...] [--ki ...] [--out DIR] [--force]
-softrigid certify ENV_ID [--kp ...] [--kd ...] [--env-kwargs k=v ...] [--q-range RAD] [--out FILE]
-softrigid collect ENV_ID [--trials N] [--out trials.csv] [--force] [--env-kwargs k=v ...] ...
-softrigid identify TRIALS_CSV [--models ...] [--out DIR] [--force] ...
-softrigid emulate [--motor-ids 1,3] [--encoder-id 2|none] [--calibration FILE] | calibrate ...
-softrigid --version
-
-Also ``python -m softrigid.experiments``. Every run that writes results also writes its run record
-(``experiments.run_record``): ``DIR/run.yml`` in the output folder (evaluate, identify),
-``NAME.run.yml`` beside a single output file ``NAME.ext`` (collect, certify).
-
-Each command is one module of :mod:`softrigid.experiments.commands`, which declares its options
-(``add_arguments``) and does its work (``run``); this module assembles them and alone turns an
-error into an exit status and a message. Every option is checked before any work (``experiments.checks``), and so is every output: nothing
-is overwritten without ``--force``, and a default output folder that is taken is numbered
-(``runs/evaluate-Finger-v0-2``). A refusal, or an error of the run, is one line on stderr,
-``softrigid COMMAND: error: ...``, and exit status 2 (130 after Ctrl-C); no traceback."""
+"""The ``softrigid`` command line: one subcommand per job, assembled from
+:mod:`softrigid.experiments.commands` (each declares its options and does its work), with one error
+policy: a refusal or an error of the run is one line ``softrigid COMMAND: error: ...`` on stderr and
+status 2, a check that ran and failed status 1, Ctrl-C 130; never a traceback for the input's or the
+world's errors. ``softrigid --help`` lists the commands, ``softrigid COMMAND --help`` their options;
+the conventions (checks before work, run records, no silent overwrite) are in docs/design.md and
+docs/evaluation.md.
+"""
 
 from __future__ import annotations
 
