@@ -19,8 +19,9 @@ The log is written to a temporary file beside ``out``, ``k.partial-<hex>.csv`` w
 record ``k.partial-<hex>.run.yml`` (flushed every sample, so a crashed session loses at most one
 sample), and renamed to ``out`` (and ``k.run.yml``) only when every trial has run. A run that fails
 (an error, stdin closed at the hardware prompt, Ctrl-C) leaves ``out`` and ``k.run.yml`` as they
-were: the samples logged so far stay in the partial file, whose record then says ``error:``; when
-there are none, the partial files are removed again.
+were: the samples logged so far stay in the partial file (whole rows only, a full disk included),
+whose record then says ``error:``, and the message names it; when there are none, the partial files
+are removed again. See docs/identification.md.
 """
 
 from __future__ import annotations

@@ -570,54 +570,68 @@ def identify(
     for text in [*summary["warnings"], *(w for f in fits.values() for w in f.warnings)]:
         warnings.warn(text, IdentificationWarning, stacklevel=2)
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        files = {m: f"fitted-{m}.toml" for m in ranking}
-        doc = {
-            m: json_safe(fits[m].as_dict())
-            | {
-                "rank": ranking.index(m) + 1 if m in ranking else None,
-                "parameter_file": files.get(m),
-            }
-            for m in rank_fits(fits)
+        call_args = {
+            "trials": str(path),
+            "models": models,
+            "joint_stiffness": joint_stiffness,
+            "static_velocity": static_velocity,
+            "link_lengths": list(link_lengths),
+            "folds": folds,
+            "delta_max": delta_max,
+            "out": str(out),
+            "force": bool(force),
         }
-        atomic_write_text(out / "identify.json", json.dumps(doc, indent=2) + "\n")
-        atomic_write_text(
-            out / "identify-summary.json", json.dumps(json_safe(summary), indent=2) + "\n"
-        )
-        for m, name in files.items():
-            write_model_file(fits[m], out / name)
-        plot_fits(subset, fits, out / "identify.png", link_lengths)
-        source = _source_record(path)
-        write_run_record(
-            out,
-            "identify",
-            argv=argv,
-            env_id=source.get("env_id"),
-            env_kwargs=source.get("env_kwargs"),
-            gains=None,
-            seed=CV_SEED,
-            seeds=[],
-            args={
-                "trials": str(path),
-                "models": models,
-                "joint_stiffness": joint_stiffness,
-                "static_velocity": static_velocity,
-                "link_lengths": list(link_lengths),
-                "folds": folds,
-                "delta_max": delta_max,
-                "out": str(out),
-                "force": bool(force),
-            },
-            inputs={"trials": str(path), "trials_record": source.get("_path")},
-            outputs=[
-                out / "identify.json",
-                out / "identify-summary.json",
-                out / "identify.png",
-                *(out / name for name in files.values()),
-            ],
-            started=started,
-        )
+        _write_outputs(out, path, subset, fits, summary, link_lengths, argv, started, call_args)
     return fits, summary
+
+
+def _write_outputs(
+    out: pathlib.Path,
+    path: str | pathlib.Path,
+    subset: TrialData,
+    fits: dict[str, ModelFit],
+    summary: dict[str, Any],
+    link_lengths: tuple[float, float],
+    argv: Sequence[str] | None,
+    started: datetime,
+    call_args: dict[str, Any],
+) -> None:
+    """The files of :func:`identify` in ``out``, each whole or not at all, ``run.yml`` last; a
+    failed write (a full disk) is an ``OutputWriteError`` naming what is complete and what is
+    not (``experiments.output_folder``)."""
+    from .output_folder import OutputFolder
+
+    ranking = summary["ranking"]
+    files = {m: f"fitted-{m}.toml" for m in ranking}
+    doc = {
+        m: json_safe(fits[m].as_dict())
+        | {"rank": ranking.index(m) + 1 if m in ranking else None, "parameter_file": files.get(m)}
+        for m in rank_fits(fits)
+    }
+    expected = ["identify.json", "identify-summary.json", *files.values(), "identify.png"]
+    with OutputFolder(out, "identify", [*expected, "run.yml"]) as folder:
+        folder.text("identify.json", json.dumps(doc, indent=2) + "\n")
+        folder.text("identify-summary.json", json.dumps(json_safe(summary), indent=2) + "\n")
+        for m, name in files.items():
+            folder.whole(name, lambda m=m, name=name: write_model_file(fits[m], out / name))
+        folder.file("identify.png", lambda tmp: plot_fits(subset, fits, tmp, link_lengths))
+        source = _source_record(path)
+        folder.record(
+            lambda: write_run_record(
+                out,
+                "identify",
+                argv=argv,
+                env_id=source.get("env_id"),
+                env_kwargs=source.get("env_kwargs"),
+                gains=None,
+                seed=CV_SEED,
+                seeds=[],
+                args=call_args,
+                inputs={"trials": str(path), "trials_record": source.get("_path")},
+                outputs=[out / name for name in expected],
+                started=started,
+            )
+        )
 
 
 def _source_record(path: str | pathlib.Path) -> dict[str, Any]:

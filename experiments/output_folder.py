@@ -105,6 +105,16 @@ class OutputFolder:
         self._done.add(what)
         return out
 
+    def whole(self, name: str, write: Callable[[], Any]) -> pathlib.Path:
+        """``write()`` writes ``folder/name`` itself, whole or not at all (through a temporary
+        file and a rename, as ``experiments.checks.atomic_write_text``)."""
+        self._step = name
+        write()
+        path = self.folder / name
+        self.complete.append(path)
+        self._done.add(name)
+        return path
+
     def record(self, write: Callable[[], pathlib.Path]) -> pathlib.Path:
         """Write the run record with ``write()`` (``experiments.run_record.write_run_record``,
         which writes ``run.yml.tmp`` and renames it), last."""
@@ -119,7 +129,8 @@ class OutputFolder:
         self, name: str, path: pathlib.Path, write: Callable[[pathlib.Path], Any]
     ) -> pathlib.Path:
         self._step = name
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        # the suffix kept last: a writer may choose the format by it (matplotlib's savefig)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
         self._temporary.append(tmp)
         write(tmp)
         os.replace(tmp, path)

@@ -791,3 +791,94 @@ def test_module_entry_point_refuses_like_the_script(tmp_path):
         cwd=tmp_path,
     )
     assert out.returncode == 2 and "collect does not serve softrigid/Finger-v0" in out.stderr
+
+
+# ------------------------------------------------------------------------------- a full disk
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real filesystem of 512 KiB (a tmpfs) to fill; skipped where it cannot be mounted (not
+    root, no mount(8), a container that refuses it)."""
+    import shutil
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small tmpfs needs root and mount(8)")
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)],
+        capture_output=True,
+        text=True,
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
+
+
+def _fill(disk: pathlib.Path, leave: int) -> None:
+    """Fill ``disk`` with one file, leaving ``leave`` bytes free."""
+    st = os.statvfs(disk)
+    (disk / "filler").write_bytes(b"\0" * (st.f_bavail * st.f_frsize - leave))
+    assert os.statvfs(disk).f_bavail * st.f_frsize == leave
+
+
+EVALUATE = ["evaluate", "softrigid/Finger-v0", "--policy", "zero"]
+EVALUATE += ["--env-kwargs", "max_episode_steps=20", "--out", "{disk}/run"]
+COLLECT = ["collect", "softrigid/Testbed-v0", "--trials", "6", "--out", "{disk}/run/k.csv"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "leave", "fragment"),
+    [
+        (EVALUATE, 8192, "No space left on device while writing the plots"),
+        (EVALUATE, 0, "No space left on device while writing metrics.json; nothing was kept"),
+        (["identify", "{tmp}/t.csv", "--out", "{disk}/run"], 8192, "No space left on device"),
+        (["identify", "{tmp}/t.csv", "--out", "{disk}/run"], 0, "nothing was kept"),
+        (COLLECT, 12288, "No space left on device"),
+        (COLLECT, 0, "no sample was logged and nothing was written"),
+    ],
+    ids=["evaluate", "evaluate-nothing", "identify", "identify-nothing", "collect", "collect-none"],
+)
+def test_a_full_disk_says_what_is_complete_and_leaves_nothing_empty(
+    small_disk, tmp_path, capsys, argv, leave, fragment
+):
+    """On a full disk: exit 2 with one line that names the files that are complete (kept, whole)
+    and what was not written; no file that holds nothing (a 0-byte or temporary file) is left,
+    and no run record pretends the run finished."""
+    import json
+
+    from softrigid.hardware.trial_log import load_trials
+
+    (tmp_path / "t.csv").write_text(GOOD_LOG)
+    _fill(small_disk, leave)
+    argv = [a.format(disk=small_disk, tmp=tmp_path) for a in argv]
+    rc, err = _run(argv, capsys)
+    assert rc == 2, err
+    lines = [line for line in err.splitlines() if line.startswith("softrigid ")]  # no bar
+    assert len(lines) == 1 and fragment in lines[0], err
+    assert lines[0].startswith(f"softrigid {argv[0]}: error: ") and "Traceback" not in err
+    left = sorted(p for p in small_disk.rglob("*") if p.is_file() and p.name != "filler")
+    assert all(p.stat().st_size > 0 and ".tmp" not in p.name for p in left), left
+    names = [p.name for p in left]
+    if argv[0] == "collect":
+        assert "k.csv" not in names and "k.run.yml" not in names  # the log was not finished
+        if left:
+            partial = small_disk / "run" / next(n for n in names if n.endswith(".csv"))
+            assert f"samples logged so far are kept, whole rows, in {partial}" in lines[0]
+            samples = int(lines[0].split(" samples logged so far")[0].rsplit(" ", 1)[1])
+            assert len(load_trials(partial)) == samples > 0  # every row whole, none torn
+        else:
+            assert not (small_disk / "run").exists()  # the folder it made, removed again
+        return
+    assert "run.yml" not in names  # a folder without run.yml: the run did not finish
+    if not left:
+        assert not (small_disk / "run").exists()
+        return
+    kept = lines[0].split("complete and kept: ")[1].split("; not written: ")[0].split(", ")
+    assert sorted(kept) == sorted(names)  # the message names exactly what is there
+    assert "run.yml" in lines[0].split("; not written: ")[1]
+    for p in left:
+        if p.suffix == ".json":
+            json.loads(p.read_text())  # whole
