@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import socket
+import sys
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -20,7 +22,7 @@ import yaml
 from ..checks import UsageError, check_number, check_output_dir
 from ..run_record import json_safe
 from .plots import plot_sweep
-from .results import _record, _write_csv, _write_result, read_results
+from .results import _record, _write_csv, _write_result, read_results, repair_results
 from .spec import SweepError, _describe, expand_trials, load_sweep
 from .trial import _DELAY_ENV, _PID_DIR_ENV, _trial_cpus, run_trial
 
@@ -79,6 +81,83 @@ def _plan_resources(
     return plan
 
 
+CONNECT_TIMEOUT_S = 5.0  # a head on a LAN answers in milliseconds; a dropped SYN waits this
+
+
+def check_address(address: str, timeout: float = CONNECT_TIMEOUT_S) -> str:
+    """``HOST:PORT`` of the Ray head that ``address`` names (``auto``: the cluster ``ray start``
+    recorded on this machine, or ``RAY_ADDRESS``; ``ray://HOST:PORT``: Ray Client), once
+    something accepts a TCP connection there within ``timeout`` seconds; a
+    :class:`~..checks.UsageError` saying what was wrong otherwise. Without it ``ray.init``
+    retries an address where nothing listens for minutes with only warnings."""
+    option = f"--address {address}"
+    target = address
+    if address == "auto":
+        try:
+            from ray._private.services import canonicalize_bootstrap_address
+
+            target = canonicalize_bootstrap_address("auto")
+        except ImportError:
+            return address  # ray.init says what is missing
+        except (ConnectionError, ValueError) as err:
+            raise UsageError(
+                f"{option}: no Ray cluster found on this machine ({' '.join(str(err).split())}); "
+                "start one with `ray start --head`, give its HOST:PORT, or leave out --address "
+                "to run on a local Ray instance"
+            ) from None
+        if target is None:
+            return address
+    host, sep, port_text = target.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise UsageError(
+            f"{option}: expected auto or HOST:PORT (a port 1-65535), e.g. 10.0.0.5:6379"
+        )
+    port = int(port_text)
+    try:
+        with socket.create_connection((host.strip("[]"), port), timeout=timeout) as conn:
+            answer = _http2_answer(conn)
+    except socket.gaierror as err:
+        raise UsageError(f"{option}: the host {host!r} is not known ({err.strerror})") from None
+    except OSError as err:
+        if isinstance(err, TimeoutError):
+            reason = f"no answer within {timeout:g} s"
+        else:
+            reason = err.strerror or str(err)
+        raise UsageError(
+            f"{option}: no Ray head at {host}:{port} ({reason}); start one "
+            f"there with `ray start --head --port={port}`, or leave out --address to run on a "
+            "local Ray instance"
+        ) from None
+    if not answer:
+        raise UsageError(
+            f"{option}: {host}:{port} accepts a connection but gives no gRPC answer within "
+            f"{timeout:g} s, so it is not a Ray head's port; give the port the head was started "
+            "with (`ray start --head --port=PORT`, 6379 by default)"
+        )
+    return f"{host}:{port}"
+
+
+# HTTP/2's client preface and an empty SETTINGS frame: a gRPC server (Ray's GCS, Ray Client)
+# answers with its own SETTINGS frame (frame type 4); anything else does not
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+
+
+def _http2_answer(conn: socket.socket) -> bool:
+    """Whether the server on ``conn`` answers HTTP/2's preface as a gRPC server does (within the
+    socket's timeout): the first frame it sends is a SETTINGS frame."""
+    try:
+        conn.sendall(_HTTP2_PREFACE)
+        head = b""
+        while len(head) < 9:
+            chunk = conn.recv(9 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except OSError:  # a timeout, a reset: no answer
+        return False
+    return head[3] == 4
+
+
 def run_sweep(
     sweep_file: str | os.PathLike[str] | None = None,
     *,
@@ -126,6 +205,10 @@ def run_sweep(
     if num_cpus is not None:
         check_number("--num-cpus", num_cpus, low=1, integer=True)
     trials = expand_trials(sweep)
+    if address is not None:
+        check_address(address)  # seconds, not Ray's minutes of retries, when nothing answers
+    for text in repair_results(out_dir):  # before a line is appended to a torn one
+        print(f"sweep {sweep['name']}: {text}", file=sys.stderr, flush=True)
     done = {k: v for k, v in read_results(out_dir).items() if v["status"] == "ok"}
     todo = [t for t in trials if t["id"] not in done]
     if resume is not None:

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import shutil
 from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
@@ -47,6 +48,63 @@ def read_results(folder: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
                 continue  # a line cut short by a crash: that trial runs again
             out[row["id"]] = row
     return out
+
+
+def _record_line(raw: bytes) -> dict[str, Any] | None:
+    """One ``results.jsonl`` line read as a trial's record, or None when it is not one."""
+    try:
+        row = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return row if isinstance(row, dict) and "id" in row and "status" in row else None
+
+
+def repair_results(folder: str | os.PathLike[str]) -> list[str]:
+    """Make ``results.jsonl`` whole before lines are appended to it (``--resume``, or a run into
+    a folder that holds one): a line cut short by a crash (the last, or one that an earlier run
+    appended a record to) is dropped, its bytes kept in ``results.jsonl.torn``, and its trial
+    runs again; a record glued to such a fragment is kept; a last record that lost only its
+    newline gets it back. Returns one sentence a repair (empty: the file was whole)."""
+    path = pathlib.Path(folder) / "results.jsonl"
+    if not path.is_file():
+        return []
+    data = path.read_bytes()
+    pieces = data.split(b"\n")
+    tail = pieces.pop()  # the bytes after the last newline: b"" when the file ends whole
+    keep: list[bytes] = []
+    torn: list[bytes] = []
+    said: list[str] = []
+    for number, raw in enumerate([*pieces, tail] if tail else pieces, start=1):
+        last = number == len(pieces) + 1
+        if not raw.strip(b" \t\r\0"):  # blanks, or the zeros a file system leaves
+            if raw:
+                torn.append(raw)
+                said.append(f"line {number}: {len(raw)} bytes of no record, dropped")
+            continue
+        if _record_line(raw) is not None:
+            keep.append(raw)
+            if last:
+                said.append(f"line {number}: a whole record without its newline, kept")
+            continue
+        # a fragment, then perhaps a whole record appended to it (before the file was repaired)
+        start = raw.rfind(b'{"id": ')
+        glued = _record_line(raw[start:]) if start > 0 else None
+        fragment = raw[:start] if glued is not None else raw
+        match = re.search(rb'"id": "([^"]+)"', fragment)
+        trial = f"trial {match.group(1).decode('utf-8', 'replace')}" if match else "a trial"
+        torn.append(fragment)
+        text = f"line {number}: {len(fragment)} bytes cut short ({trial}, which runs again)"
+        if glued is not None:
+            keep.append(raw[start:])
+            text += f", and the record of trial {glued['id']} after them kept"
+        said.append(text + "; the bytes are in results.jsonl.torn")
+    if not said:
+        return []
+    if torn:
+        with open(path.with_name("results.jsonl.torn"), "ab") as f:
+            f.write(b"\n".join(torn) + b"\n")
+    atomic_write_text(path, "".join(line.decode("utf-8") + "\n" for line in keep))
+    return [f"{path}: {s}" for s in said]
 
 
 def _write_csv(out: pathlib.Path, sweep: Mapping[str, Any], trials: list[dict], done: dict) -> None:

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import copy
 import itertools
+import json
 import math
 import os
 import pathlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -201,9 +202,14 @@ def validate_sweep(
         if key in job:
             job[key] = _check_type(where, f"job.{kind}.{key}", job[key], t)
 
-    axes_raw = raw.get("axes", [])
-    if not isinstance(axes_raw, list):
+    axes_raw = raw.get("axes")
+    if axes_raw is not None and not isinstance(axes_raw, list):
         raise SweepError(f"{where}: axes: expected a list of {{field, values}} mappings")
+    if not axes_raw:  # one trial: a sweep of nothing, most likely a file cut short
+        raise SweepError(
+            f"{where}: axes: none given; a sweep needs at least one axis ({{field, values}} or "
+            f"{{field, random}}); a single run is `softrigid {kind}`"
+        )
     rng = np.random.default_rng(seed)
     axes: list[dict[str, Any]] = []
     for i, axis in enumerate(axes_raw):
@@ -277,8 +283,20 @@ def validate_sweep(
             raise SweepError(f"{where}: {at}.name: expected a non-empty string")
         if any(a["name"] == name_ for a in axes):
             raise SweepError(f"{where}: {at}: the axis name {name_!r} is used twice")
+        for other in axes:
+            if _overlap(field, other["field"]):
+                raise SweepError(
+                    f"{where}: {at}.field={field!r} overlaps the axis {other['name']!r} "
+                    f"(field {other['field']!r}): one would overwrite the other's values; give "
+                    "each field one axis"
+                )
         if field == "hyperparams":  # read by the worker: a path that does not hang on its cwd
             values = [_absolute(v) for v in values]
+        _check_distinct(
+            values,
+            f"{where}: {at}.{'values' if 'values' in axis else 'random'} ({field})",
+            drawn="random" in axis,
+        )
         axes.append({"field": field, "name": name_, "values": values})
 
     # converged, certified, ...: computed by evaluation trials only
@@ -302,9 +320,41 @@ def validate_sweep(
         "seed": seed,
         "plots": plots,
     }
+    made: dict[str, Any] = {}
     for trial in expand_trials(sweep):
-        _check_job(kind, trial["job"], f"{where}: trial {trial['id']} ({_describe(trial)})")
+        _check_job(kind, trial["job"], f"{where}: trial {trial['id']} ({_describe(trial)})", made)
     return sweep
+
+
+def _overlap(a: str, b: str) -> bool:
+    """Whether two axis fields set the same value: equal, one inside the other
+    (``env_kwargs`` and ``env_kwargs.coupling``), or ``policy`` and ``policies``."""
+    a, b = ("policies" if f == "policy" else f for f in (a, b))
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def _value_key(value: Any) -> str:
+    """A value as the trial sees it: 1 and 1.0 alike, mappings whatever their key order."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return repr(float(value))
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _check_distinct(values: Sequence[Any], where: str, *, drawn: bool) -> None:
+    """A :class:`SweepError` when an axis holds a value twice: the same trial twice (seeds are
+    an axis of their own: ``{field: seed, values: [0, 1, 2]}``)."""
+    seen: dict[str, Any] = {}
+    for v in values:
+        k = _value_key(v)
+        if k in seen:
+            how = (
+                "the draws repeat a value (integer draws over a range narrower than n); "
+                "widen low..high or lower n"
+                if drawn
+                else "each value once; repeats of a trial are a seed axis"
+            )
+            raise SweepError(f"{where}: {v!r} is there twice (as {seen[k]!r} before); {how}")
+        seen[k] = v
 
 
 def _absolute(path: Any) -> Any:
@@ -315,7 +365,16 @@ def _describe(trial: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in trial["point"].items()) or "the base job"
 
 
-def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
+def _check_job(
+    kind: str, job: Mapping[str, Any], where: str, made: dict[str, Any] | None = None
+) -> None:
+    """A :class:`SweepError` (``where``: the trial) unless ``job`` is one ``evaluate`` /
+    ``train`` would run: its options checked as theirs are, then its env made with the trial's
+    kwargs and, for an evaluation, each policy made for it, as the trial will (so an unknown
+    kwarg or a negative stiffness is refused here, not by every trial on Ray). ``made``: the
+    env configurations checked already, shared over the trials (a make is milliseconds, but a
+    grid has many points)."""
+    made = {} if made is None else made
     try:
         if kind == "evaluate":
             from ..evaluate import check_controller, check_evaluation
@@ -330,11 +389,12 @@ def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
             )
             check_controller(job["controller"])
             check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
+            _check_configuration(job, made)
         else:
             from softrigid.controllers.sb3_agent import ALGORITHMS
 
             from ..checks import check_env_id
-            from ..train import TrainError, load_hyperparams
+            from ..train import TrainError, load_hyperparams, resolve_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
             algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
@@ -344,9 +404,21 @@ def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
                     + ", ".join(ALGORITHMS)
                 )
             try:
-                load_hyperparams(algo, job["env_id"], job["hyperparams"])
+                entry = load_hyperparams(algo, job["env_id"], job["hyperparams"])
+                resolved = resolve_hyperparams(
+                    entry,
+                    overrides=job["overrides"] or None,
+                    timesteps=job["timesteps"],
+                    n_envs=job["n_envs"],
+                    env_kwargs=job["env_kwargs"] or None,
+                )
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
+            _make_env(job["env_id"], resolved["env_kwargs"], "env_kwargs", made)
+            eval_kwargs = job["eval_env_kwargs"]
+            if eval_kwargs is None:  # as the trial evaluates its model (trial._train_trial)
+                eval_kwargs = {"random_target": True} | dict(job["env_kwargs"] or {})
+            _make_env(job["env_id"], eval_kwargs, "eval_env_kwargs", made)
             check_number("seed", job["seed"], low=0, integer=True)
             for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
                 if job.get(key) is not None:
@@ -355,6 +427,67 @@ def _check_job(kind: str, job: Mapping[str, Any], where: str) -> None:
                 raise UsageError(f"device={job['device']!r}: expected cpu, cuda or auto")
     except UsageError as err:
         raise SweepError(f"{where}: {err}") from None
+
+
+def _make_env(env_id: str, kwargs: Mapping[str, Any], field: str, made: dict[str, Any]) -> Any:
+    """The env ``env_id`` made with ``kwargs`` (closed; None when its task cannot be reached,
+    below), from ``made`` when this configuration was made already; a
+    :class:`~..checks.UsageError` naming ``field`` when the env refuses the kwargs."""
+    import gymnasium as gym
+    import softrigid.envs  # noqa: F401  (registers the ids)
+    from softrigid.envs.equilibrium import EquilibriumError
+
+    key = json.dumps([env_id, kwargs], sort_keys=True, default=str)
+    if key in made:
+        return made[key]
+    try:
+        env = gym.make(env_id, **kwargs)
+        env.close()
+    except EquilibriumError:
+        # the plant cannot reach the task (a force its coupling cannot press with): a result of
+        # the trial, recorded as failed with this error (docs/sweeps.md), not a bad file
+        env = None
+    except (TypeError, ValueError, KeyError) as err:
+        text = " ".join(str(err).split())
+        # gymnasium's suffix repeats the kwargs, which the message below gives already
+        text = text.split(" was raised from the environment creator")[0]
+        raise UsageError(
+            f"{field}={json.dumps(kwargs, sort_keys=True, default=str)}: {env_id} refuses "
+            f"them: {text}"
+        ) from None
+    made[key] = env
+    return env
+
+
+def _check_configuration(job: Mapping[str, Any], made: dict[str, Any]) -> None:
+    """An evaluation trial's env and policies made as the trial makes them (the model-based
+    controllers read their gains and ``controller`` model then); ``sb3:`` agents are not loaded
+    (``check_evaluation`` found the file)."""
+    from ..evaluate import make_policy
+
+    env = _make_env(job["env_id"], job["env_kwargs"], "env_kwargs", made)
+    if env is None:
+        return
+    for spec in job["policies"]:
+        if spec.startswith("sb3:"):
+            continue
+        key = json.dumps(
+            ["policy", job["env_id"], job["env_kwargs"], spec, job["gains"], job["controller"]],
+            sort_keys=True,
+            default=str,
+        )
+        if key in made:
+            continue
+        try:
+            make_policy(
+                spec, env, job["gains"] or None, seed=job["seed"], controller=job["controller"]
+            )
+        except (TypeError, ValueError, KeyError) as err:
+            raise UsageError(
+                f"policy {spec!r} with gains={job['gains']} and controller={job['controller']}: "
+                + " ".join(str(err).split())
+            ) from None
+        made[key] = True
 
 
 def expand_trials(sweep: Mapping[str, Any]) -> list[dict[str, Any]]:

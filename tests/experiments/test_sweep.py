@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pytest
 import yaml
+from softrigid.experiments.checks import UsageError
 from softrigid.experiments.evaluate import evaluate
 from softrigid.experiments.sweep import (
     SweepError,
@@ -102,6 +103,53 @@ def test_vectorized_evaluate_equals_sequential(env_id, specs, kw):
             lambda s: s["axes"].append({"field": "seed", "random": {"low": 0, "high": 1}}),
             ["axes[2].random", "n are required"],
         ),
+        # a trial value its env refuses: found by making the env and the policy, not on Ray
+        (
+            lambda s: s["axes"].append({"field": "env_kwargs.coupling_stifness", "values": [1]}),
+            ["trial t0000", "coupling_stifness", "Finger-v0 refuses"],
+        ),
+        (
+            lambda s: s["axes"].append(
+                {"field": "env_kwargs.model.coupling_stiffness", "values": [2.0, -1.0]}
+            ),
+            ["trial t0001", "coupling_stiffness=-1.0", "env_kwargs="],
+        ),
+        (
+            lambda s: s["job"]["evaluate"]["env_kwargs"].update(coupling="linaer"),
+            ["trial t0000", "linaer"],
+        ),
+        (
+            lambda s: s["axes"].append(
+                {"field": "controller.model.coupling_stiffness", "values": [-2.0]}
+            ),
+            ["trial t0000", "policy 'pd:feedforward'", "coupling_stiffness=-2.0"],
+        ),
+        (
+            lambda s: s["axes"].append({"field": "controller.model.stifness", "values": [1.0]}),
+            ["trial t0000", "controller=", "stifness"],
+        ),
+        # an axis with a value twice: the same trial twice
+        (lambda s: s["axes"][1].update(values=[0.5, 0.5]), ["axes[1].values", "twice"]),
+        (lambda s: s["axes"][1].update(values=[2, 0.5, 2.0]), ["axes[1].values", "2.0", "twice"]),
+        (lambda s: s["axes"][0].update(values=["pd:none", "pd:none"]), ["'pd:none'", "twice"]),
+        (
+            lambda s: s["axes"].append(
+                {"field": "seed", "random": {"low": 0, "high": 2, "n": 6, "integer": True}}
+            ),
+            ["axes[2].random (seed)", "repeat", "widen"],
+        ),
+        # two axes on one value: the second overwrites the first
+        (
+            lambda s: s["axes"].append({"field": "gains", "name": "g", "values": [{"K_D": 1}]}),
+            ["axes[2].field='gains' overlaps", "gains.K_P"],
+        ),
+        (
+            lambda s: s["axes"].append({"field": "policies", "values": [["zero"]]}),
+            ["overlaps", "'policy'"],
+        ),
+        # no axes: a grid of nothing
+        (lambda s: s.pop("axes"), ["axes: none given"]),
+        (lambda s: s.update(axes=[]), ["axes: none given"]),
     ],
 )
 def test_bad_sweep_file_names_the_key(tmp_path, change, words):
@@ -112,6 +160,77 @@ def test_bad_sweep_file_names_the_key(tmp_path, change, words):
     for w in words:
         assert w in str(err.value)
     assert not (tmp_path / "out").exists()  # refused before any work
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (
+            lambda j: j["env_kwargs"].update(model={"coupling_stiffness": -1.0}),
+            ["trial t0000", "env_kwargs=", "coupling_stiffness=-1.0"],
+        ),
+        (
+            lambda j: j.update(eval_env_kwargs={"random_targt": True}),
+            ["eval_env_kwargs=", "random_targt"],
+        ),
+    ],
+)
+def test_bad_train_trial_env_refused_before_any_folder(tmp_path, change, words):
+    sweep = json.loads(json.dumps(TRAIN_SWEEP))
+    change(sweep["job"]["train"])
+    with pytest.raises(SweepError) as err:
+        run_sweep(_write(tmp_path, sweep), out=tmp_path / "out")
+    for w in words:
+        assert w in str(err.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_bad_trial_is_one_line_exit_2(tmp_path, capsys):
+    from softrigid.experiments.cli import main
+
+    sweep = json.loads(json.dumps(SWEEP))
+    sweep["axes"].append({"field": "env_kwargs.model.coupling_stiffness", "values": [-1.0]})
+    rc = main(["sweep", str(_write(tmp_path, sweep)), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "trial t0000" in err and "coupling_stiffness=-1.0" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "address, words",
+    [
+        ("127.0.0.1:1", ["127.0.0.1:1", "no Ray head", "ray start --head --port=1"]),
+        ("nosuchhost.invalid:6379", ["'nosuchhost.invalid' is not known"]),
+        ("127.0.0.1", ["expected auto or HOST:PORT"]),
+        ("127.0.0.1:0", ["expected auto or HOST:PORT"]),
+        ("127.0.0.1:port", ["expected auto or HOST:PORT"]),
+    ],
+)
+def test_address_without_a_head_is_refused(tmp_path, address, words):
+    """Checked before Ray starts (no Ray needed) and before any folder is made."""
+    from softrigid.experiments.sweep.engine import check_address
+
+    with pytest.raises(UsageError) as err:
+        check_address(address)
+    for w in words:
+        assert w in str(err.value)
+    with pytest.raises(UsageError):
+        run_sweep(_write(tmp_path, SWEEP), out=tmp_path / "out", address=address, quiet=True)
+    assert not (tmp_path / "out").exists()
+
+
+def test_address_that_is_not_a_ray_head_is_refused():
+    """A port that accepts connections but is not Ray's (here: one that never answers) is
+    refused within the timeout instead of Ray retrying it for minutes."""
+    from softrigid.experiments.sweep.engine import check_address
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(4)
+        port = server.getsockname()[1]
+        with pytest.raises(UsageError, match=r"gives no gRPC answer within 0.5 s"):
+            check_address(f"127.0.0.1:{port}", timeout=0.5)
 
 
 def test_random_axis_is_seeded():
@@ -278,6 +397,8 @@ def head():
 def test_cluster_sweep_equals_local(head, local_run, tmp_path):
     folder = run_sweep(_write(tmp_path, SWEEP), out=tmp_path / "out", address=head, quiet=True)
     assert not ray.is_initialized()
+    rows = read_results(folder)
+    assert all(r["status"] == "ok" for r in rows.values()), {k: r["error"] for k, r in rows.items()}
     assert _metrics(folder).keys() == _metrics(local_run).keys()
     for tid, m in _metrics(local_run).items():
         for spec, values in m.items():
@@ -390,6 +511,77 @@ def test_interrupt_then_resume_skips_finished(head, tmp_path, monkeypatch):
     for tid in first:
         assert rows[tid]["finished"] == first[tid]["finished"]
     assert not math.isnan(rows["t0000"]["metrics"]["pd:feedforward"]["steady_state_error"])
+
+
+def _cut_last(lines):  # a crash in the middle of the last write
+    return b"".join(lines[:-1]) + lines[-1][:40]
+
+
+def _lost_newline(lines):  # the record whole, its newline not
+    return b"".join(lines)[:-1]
+
+
+def _zeros(lines):  # a file system that left the block's tail as zeros
+    return b"".join(lines) + b"\0" * 17 + b"\n"
+
+
+def _glued(lines):  # what an earlier --resume made of a cut line: the rerun appended to it
+    return b"".join(lines[:-1]) + lines[-1][:40] + lines[-1]
+
+
+@pytest.mark.parametrize(
+    "tear, rerun, words",
+    [
+        (_cut_last, {"{last}"}, ["line 4: 40 bytes cut short (trial {last}, which runs again)"]),
+        (_lost_newline, set(), ["line 4: a whole record without its newline, kept"]),
+        (_zeros, set(), ["line 5: 17 bytes of no record, dropped"]),
+        (_glued, set(), ["line 4: 40 bytes cut short", "record of trial {last} after them kept"]),
+    ],
+)
+def test_resume_repairs_a_torn_results_line(
+    head, local_run, tmp_path, monkeypatch, capsys, tear, rerun, words
+):
+    """--resume of a finished folder whose results.jsonl a crash left torn: the torn bytes go to
+    results.jsonl.torn, the trial they held runs again, every line parses, and it says so."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(local_run, out)
+    path = out / "results.jsonl"
+    lines = path.read_bytes().splitlines(keepends=True)
+    assert len(lines) == 4
+    path.write_bytes(tear(lines))
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    monkeypatch.setenv("SOFTRIGID_SWEEP_PID_DIR", str(pids))
+    run_sweep(None, resume=out, address=head, quiet=True)
+    err = capsys.readouterr().err
+    last = json.loads(lines[-1])["id"]  # the trial that finished last
+    for w in words:
+        assert w.format(last=last) in err
+    assert str(path) in err
+    text = path.read_text()
+    assert text.endswith("\n")
+    rows = [json.loads(line) for line in text.splitlines()]  # every line a record
+    assert sorted(r["id"] for r in rows) == ["t0000", "t0001", "t0002", "t0003"]
+    assert all(r["status"] == "ok" for r in rows)
+    assert {p.name.split(".")[0] for p in pids.iterdir()} == {r.format(last=last) for r in rerun}
+    assert yaml.safe_load((out / "sweep.yml").read_text())["status"] == "finished"
+    if tear is not _lost_newline:
+        assert (out / "results.jsonl.torn").stat().st_size > 0
+
+
+def test_address_where_nothing_listens_exits_2_at_once(tmp_path):
+    """The command line, as the issue ran it: a port where nothing listens answers with one
+    line and exit 2 (a hang fails this test by its timeout), and writes no folder."""
+    port = _free_port()  # closed again: nothing listens there
+    cmd = [sys.executable, "-m", "softrigid.experiments.sweep", str(_write(tmp_path, SWEEP))]
+    cmd += ["--address", f"127.0.0.1:{port}", "--out", str(tmp_path / "out")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    (line,) = proc.stderr.strip().splitlines()
+    assert f"no Ray head at 127.0.0.1:{port}" in line
+    assert not (tmp_path / "out").exists()
 
 
 # ------------------------------------------------------------------ training trials
