@@ -24,7 +24,14 @@ from numpy.typing import NDArray
 
 from .policy import ObservationLayout, Policy
 
-__all__ = ["SB3Agent", "ALGORITHMS", "algorithm_of", "algorithm_class"]
+__all__ = [
+    "SB3Agent",
+    "ALGORITHMS",
+    "algorithm_of",
+    "algorithm_class",
+    "agent_path",
+    "committed_agents",
+]
 
 #: Algorithm names accepted, and where their class lives.
 ALGORITHMS = {
@@ -99,8 +106,10 @@ class SB3Agent(Policy):
         base: Policy | None = None,
         path: str = "",
         torque_limit: Any = None,
+        observation: Any = None,
     ) -> None:
         self.model = model
+        self.observation = observation
         self.layout = layout
         self.obs_dim = layout.dim
         self.normalizer = normalizer
@@ -118,10 +127,11 @@ class SB3Agent(Policy):
         self._a_low, self._a_high, self._limit = low, high, limit
         self._trained = np.broadcast_to(trained, limit.shape)
         space = model.observation_space
-        if space.shape != (layout.dim,):
+        seen = layout.dim if observation is None else observation.dim
+        if space.shape != (seen,):
             raise ValueError(
                 f"the agent at {path or 'this model'} observes {space.shape}; this env gives "
-                f"({layout.dim},)"
+                f"({seen},)" + ("" if observation is None else f" with {observation.kinds}")
             )
 
     @classmethod
@@ -135,40 +145,44 @@ class SB3Agent(Policy):
         device: str = "cpu",
         torque_limit: Any = None,
     ) -> SB3Agent:
-        """Load the agent at ``path`` (a run folder of ``softrigid train``, or a ``.zip`` saved by
-        SB3 or rl-baselines3-zoo) for ``env``. A run folder gives its ``best_model.zip`` (the best
-        of the run's periodic evaluations) with ``best_vecnormalize.pkl``, else ``model.zip`` with
-        ``vecnormalize.pkl``; a ``.zip`` takes a ``vecnormalize.pkl`` beside it, as the zoo saves
-        it."""
-        p = pathlib.Path(path)
-        if p.is_dir():
-            # the best model of the run's periodic evaluation (fixed seeds 10000..), as the zoo's
-            # --load-best; name the file (PATH/model.zip) for the final one
-            for name, stats_name in (
-                ("best_model.zip", "best_vecnormalize.pkl"),
-                ("model.zip", "vecnormalize.pkl"),
-            ):
-                if (p / name).is_file():
-                    zip_path, stats = p / name, p / stats_name
-                    break
-            else:
-                raise ValueError(f"{p} holds no model.zip or best_model.zip; expected a run folder")
-        elif p.is_file():
-            zip_path = p
-            stats = p.with_name(
-                "best_vecnormalize.pkl" if p.name == "best_model.zip" else "vecnormalize.pkl"
+        """Load the agent at ``path`` for ``env``: a run folder of ``softrigid train`` (its
+        ``best_model.zip`` with ``best_vecnormalize.pkl``, else ``model.zip`` with
+        ``vecnormalize.pkl``), a folder in rl-baselines3-zoo's layout (``ENV.zip`` with
+        ``ENV/vecnormalize.pkl``), a ``.zip`` (with its own statistics: ``step-N.zip`` takes
+        ``step-N-vecnormalize.pkl``, the zoo's ``ENV.zip`` ``ENV/vecnormalize.pkl``), or the name
+        of a committed agent (:func:`agent_path`). The run's ``config.yml`` gives the residual
+        scale and the agent's observation (the integral of the error, ...).
+
+        Refused, rather than run silently wrong: a ``config.yml`` that cannot be read, a run
+        whose config normalizes observations but whose statistics are missing."""
+        p = agent_path(path)
+        zip_path = _model_file(p)
+        stats = _stats_file(zip_path)
+        run = _run_config(p if p.is_dir() else zip_path.parent)
+        if run is not None and run.get("normalize") and stats is None:
+            raise ValueError(
+                f"{zip_path}: its config says normalize: {run['normalize']!r} but no statistics "
+                f"file was found (looked for {', '.join(str(c) for c in _stats_candidates(zip_path))}); "
+                "the agent would see unnormalized observations"
             )
-            if not stats.exists():
-                stats = p.parent / p.stem / "vecnormalize.pkl"  # the zoo's <env>/vecnormalize.pkl
-        else:
-            raise ValueError(f"{p} does not exist; expected a run folder or a .zip model file")
         algo = algo or algorithm_of(zip_path)
         model = algorithm_class(algo).load(str(zip_path), device=device)
         normalizer = None
-        if stats.is_file():
+        if stats is not None:
             with stats.open("rb") as f:
                 normalizer = pickle.load(f)
         layout = ObservationLayout.from_env(env)
+        observation = None
+        if run is not None:
+            wrappers = dict((str(n), dict(k or {})) for n, k in run.get("env_wrapper", []))
+            kw = wrappers.get(_W + "AgentObservation")
+            if kw is not None:
+                from softrigid.experiments.rl_wrappers import ObservationTransform
+
+                observation = ObservationTransform(layout, **kw)
+            scale = wrappers.get(_W + "ResidualAction", {}).get("scale")
+            if scale is not None:
+                torque_limit = float(scale)
         return cls(
             model,
             layout,
@@ -176,12 +190,13 @@ class SB3Agent(Policy):
             base=base,
             path=str(zip_path),
             torque_limit=torque_limit,
+            observation=observation,
         )
 
     def _act(self, obs: NDArray[np.float64]) -> NDArray[np.float64]:
-        x = obs
+        x = obs if self.observation is None else self.observation(obs)
         if self.normalizer is not None:
-            x = self.normalizer.normalize_obs(obs.astype(np.float32)).astype(obs.dtype)
+            x = self.normalizer.normalize_obs(x.astype(np.float32)).astype(obs.dtype)
         x = x.astype(self.model.observation_space.dtype, copy=False)
         a, _ = self.model.predict(x, deterministic=True)
         a = np.clip(
@@ -197,3 +212,121 @@ class SB3Agent(Policy):
     def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
         if self.base is not None:
             self.base._reset_rows(rows, batch_size)
+        if self.observation is not None:
+            self.observation.reset(rows, batch_size if rows is not None else None)
+
+
+# ------------------------------------------------------------------------------- finding files
+_W = "softrigid.experiments.rl_wrappers."
+#: The committed agents, shipped as package data (``softrigid/experiments/agents``).
+AGENTS_PACKAGE = "softrigid.experiments"
+
+
+def committed_agents() -> dict[str, pathlib.Path]:
+    """The committed agents by name: ``finger-ppo`` style folders, and the rl-baselines3-zoo
+    layout ``ALGO/ENV_N`` (named ``ALGO/ENV_N``), found through ``importlib.resources`` so an
+    installed wheel finds them too."""
+    import importlib.resources
+
+    root = pathlib.Path(str(importlib.resources.files(AGENTS_PACKAGE) / "agents"))
+    found: dict[str, pathlib.Path] = {}
+    if not root.is_dir():
+        return found
+    for folder in sorted(root.iterdir()):
+        if not folder.is_dir():
+            continue
+        if any(folder.glob("*.zip")):
+            found[folder.name] = folder
+        for run in sorted(folder.iterdir()):
+            if run.is_dir() and any(run.glob("*.zip")):
+                found[f"{folder.name}/{run.name}"] = run
+    return found
+
+
+def agent_path(path: str | pathlib.Path) -> pathlib.Path:
+    """``path`` itself when it exists, else the committed agent of that name
+    (:func:`committed_agents`: ``finger-ppo``, ``ppo/softrigid-Finger-v0_1``); a clear error
+    naming both otherwise."""
+    p = pathlib.Path(path)
+    if p.exists():
+        return p
+    agents = committed_agents()
+    if str(path) in agents:
+        return agents[str(path)]
+    raise ValueError(
+        f"{p} does not exist and is not a committed agent; expected a run folder, a .zip model "
+        f"file or one of: {', '.join(agents) or '(none installed)'}"
+    )
+
+
+def _model_file(p: pathlib.Path) -> pathlib.Path:
+    if p.is_file():
+        return p
+    # the best model of the run's periodic evaluation (fixed seeds 10000..), as the zoo's
+    # --load-best; name the file (PATH/model.zip) for the final one
+    for name in ("best_model.zip", "model.zip"):
+        if (p / name).is_file():
+            return p / name
+    zoo = sorted(z for z in p.glob("*.zip") if (p / z.stem).is_dir())  # the zoo's ENV.zip
+    if zoo:
+        return zoo[0]
+    raise ValueError(
+        f"{p} holds no model.zip, best_model.zip or ENV.zip (rl-zoo3's layout); expected a run "
+        "folder"
+    )
+
+
+def _stats_candidates(zip_path: pathlib.Path) -> list[pathlib.Path]:
+    """Where a model's own ``VecNormalize`` statistics are, its own first: a checkpoint's
+    ``step-N-vecnormalize.pkl``, the best model's ``best_vecnormalize.pkl``, the zoo's
+    ``rl_model_vecnormalize_N_steps.pkl`` and ``ENV/vecnormalize.pkl``, then
+    ``vecnormalize.pkl`` beside a final ``model.zip``."""
+    folder, stem = zip_path.parent, zip_path.stem
+    out = [folder / f"{stem}-vecnormalize.pkl"]
+    if stem == "best_model":
+        out.append(folder / "best_vecnormalize.pkl")
+    if stem.startswith("rl_model_") and stem.endswith("_steps"):
+        out.append(folder / f"rl_model_vecnormalize_{stem[len('rl_model_') :]}.pkl")
+    out.append(folder / stem / "vecnormalize.pkl")
+    if stem == "model" or not (stem.startswith("step-") or stem == "best_model"):
+        out.append(folder / "vecnormalize.pkl")
+    return out
+
+
+def _stats_file(zip_path: pathlib.Path) -> pathlib.Path | None:
+    return next((c for c in _stats_candidates(zip_path) if c.is_file()), None)
+
+
+def _run_config(folder: pathlib.Path) -> dict[str, Any] | None:
+    """What loading needs from the config beside a model: ``{"normalize", "env_wrapper"}`` from
+    a ``softrigid train`` ``config.yml`` (the run folder, or the parent of ``checkpoints/``) or
+    from rl-baselines3-zoo's ``ENV/config.yml``; None when there is none. A ``config.yml`` that
+    is not readable YAML is an error: the agent's normalization and wrappers are in it."""
+    import yaml
+
+    places = [folder / "config.yml"]
+    if folder.name == "checkpoints":
+        places.insert(0, folder.parent / "config.yml")
+    places += sorted(folder.glob("*/config.yml"))
+    for config in places:
+        if not config.is_file():
+            continue
+        try:
+            data = yaml.safe_load(config.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, UnicodeDecodeError, OSError) as err:
+            raise ValueError(
+                f"{config} cannot be read ({type(err).__name__}: {' '.join(str(err).split())}); "
+                "it says how the agent was trained (normalization, wrappers): fix or remove it"
+            ) from None
+        if isinstance(data, dict) and isinstance(data.get("resolved"), dict):
+            r = data["resolved"]
+            return {"normalize": r.get("normalize", False), "env_wrapper": r.get("env_wrapper", [])}
+        if isinstance(data, dict) and "normalize" in data:  # the zoo's ENV/config.yml
+            wrappers = data.get("env_wrapper") or []
+            items = []
+            for w in wrappers if isinstance(wrappers, list) else [wrappers]:
+                items.append(next(iter(w.items())) if isinstance(w, dict) else (w, {}))
+            return {"normalize": data.get("normalize"), "env_wrapper": items}
+        if data is not None and not isinstance(data, dict):
+            raise ValueError(f"{config} is not a mapping; expected a run's config.yml")
+    return None

@@ -12,6 +12,10 @@ hyperparameter file's ``env_wrapper`` entry as it is::
 - :class:`ResidualAction` (and :class:`VectorResidualAction` for the native vector env): the agent's
   torque is added to a base controller's (any policy spec of ``softrigid evaluate``), so the agent
   can learn what the base controller lacks (the coupling compensation the paper derives by hand).
+- :class:`AgentObservation` (:class:`VectorAgentObservation`): the tracking error instead of the
+  raw target, and its integral (an integral-of-error observation); :class:`ErrorReward`
+  (:class:`VectorErrorReward`): an L1 error term added to the training reward. docs/rl.md,
+  "What a practitioner adds".
 - :class:`DomainRandomization`: per episode, the coupling stiffness, the link masses and the
   coupling model are drawn (seeded) from given ranges, and the env's plant is rebuilt with them; the
   observation and action spaces stay the same. It needs a single env (each copy of a native vector
@@ -29,7 +33,18 @@ import numpy as np
 from gymnasium.vector import VectorActionWrapper, VectorEnv
 from numpy.typing import NDArray
 
-__all__ = ["ResidualAction", "VectorResidualAction", "DomainRandomization", "parse_randomize"]
+__all__ = [
+    "ResidualAction",
+    "VectorResidualAction",
+    "DomainRandomization",
+    "parse_randomize",
+    "OBSERVATIONS",
+    "ObservationTransform",
+    "AgentObservation",
+    "VectorAgentObservation",
+    "ErrorReward",
+    "VectorErrorReward",
+]
 
 
 def _base_policy(spec: str, env: Any, gains: dict[str, Any] | None) -> Any:
@@ -42,14 +57,23 @@ def _base_policy(spec: str, env: Any, gains: dict[str, Any] | None) -> Any:
 
 class ResidualAction(gym.Wrapper):
     """``tau = action + base(obs)``: the agent's torque on top of the controller ``base`` (a policy
-    spec such as ``"pd:none"``, with optional ``gains``). Spaces are the env's; the env clips the
-    sum to its torque limit."""
+    spec such as ``"pd:none"``, with optional ``gains``). The action space is the env's, or
+    ``±scale`` N m with ``scale`` (a residual whose range is its own: the base does the large
+    moves, the agent corrects within ``scale``); the env clips the sum to its torque limit."""
 
-    def __init__(self, env: gym.Env, base: str = "pd:none", gains: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        env: gym.Env,
+        base: str = "pd:none",
+        gains: dict[str, Any] | None = None,
+        scale: float | None = None,
+    ):
         super().__init__(env)
         self.base_spec = base
         self.base = _base_policy(base, env, gains)
         self._obs: NDArray[np.float64] | None = None
+        if scale is not None:
+            self.action_space = _scaled_space(env.action_space, scale)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -72,11 +96,20 @@ class VectorResidualAction(VectorActionWrapper):
     After an autoreset step (NEXT_STEP) the env ignores the action, so the base's state of those
     copies starts afresh."""
 
-    def __init__(self, env: VectorEnv, base: str = "pd:none", gains: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        env: VectorEnv,
+        base: str = "pd:none",
+        gains: dict[str, Any] | None = None,
+        scale: float | None = None,
+    ):
         super().__init__(env)
         self.base_spec = base
         self.base = _base_policy(base, env, gains)
         self._obs: NDArray[np.float64] | None = None
+        if scale is not None:
+            self.single_action_space = _scaled_space(env.single_action_space, scale)
+            self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -96,6 +129,15 @@ class VectorResidualAction(VectorActionWrapper):
         if done.any():
             self.base.predict(self._obs, episode_start=done)  # fresh base state for new episodes
         return obs, reward, terminated, truncated, info
+
+
+def _scaled_space(space: gym.spaces.Box, scale: float) -> gym.spaces.Box:
+    """``±scale`` N m, at most the env's own limits."""
+    from softrigid.envs.validation import check_number
+
+    scale = check_number("scale", scale, low=0.0, low_open=True)
+    high = np.minimum(np.asarray(space.high, dtype=np.float64), scale)
+    return gym.spaces.Box(-high, high, dtype=space.dtype)
 
 
 class DomainRandomization(gym.Wrapper):
@@ -220,3 +262,186 @@ def parse_randomize(items: Sequence[str]) -> dict[str, Any]:
                 "link_mass=LOW:HIGH (factors), coupling=NAME[,NAME...], seed=N"
             )
     return out
+
+
+# --------------------------------------------------------------------------- the agent's view
+#: What :class:`AgentObservation` can give the agent beside (or instead of) the raw observation.
+OBSERVATIONS = ("error", "integral")
+
+
+class ObservationTransform:
+    """The agent's observation from a batch of raw ones, with per-copy state (the integral).
+
+    ``kinds``: ``"error"`` replaces the goal ``qbar_a`` by the tracking error ``e = qbar_a -
+    q_a`` (rad; the agent then need not learn the subtraction); ``"integral"`` appends ``∫ e dt``
+    (rad s, the classical answer to a steady-state error), clipped to ``±integral_limit`` (an
+    anti-windup) and restarted at each episode. Raw ``(B, 2n + m)`` -> ``(B, dim)``; the same
+    object serves the training wrappers and :class:`~softrigid.controllers.SB3Agent`, so an agent
+    sees at evaluation exactly what it saw in training."""
+
+    def __init__(self, layout: Any, kinds: Sequence[str], integral_limit: float = 2.0) -> None:
+        from softrigid.envs.validation import check_number
+
+        kinds = [str(k) for k in kinds]
+        for k in kinds:
+            if k not in OBSERVATIONS:
+                raise ValueError(
+                    f"observation {k!r} is not known; choose from: {', '.join(OBSERVATIONS)}"
+                )
+        if len(set(kinds)) != len(kinds):
+            raise ValueError(f"observation={kinds}: each kind once")
+        if kinds and (layout.task not in ("regulate", "track") or layout.goal_dim != layout.m):
+            raise ValueError(
+                f"observation={kinds} needs a joint-angle goal (a regulate or track task); this "
+                f"env's task is {layout.task!r}"
+            )
+        self.layout = layout
+        self.kinds = tuple(kinds)
+        self.integral_limit = check_number("integral_limit", integral_limit, low=0.0, low_open=True)
+        self.raw_dim = layout.dim
+        self.dim = layout.dim + (layout.m if "integral" in kinds else 0)
+        self._integral: NDArray[np.float64] | None = None
+
+    def reset(self, rows: NDArray | None = None, batch_size: int | None = None) -> None:
+        """Restart the integral of ``rows`` (a boolean or index array; all when None)."""
+        if self._integral is None or rows is None:
+            self._integral = None if batch_size is None else np.zeros((batch_size, self.layout.m))
+            return
+        self._integral[rows] = 0.0
+
+    def __call__(self, obs: NDArray) -> NDArray[np.float64]:
+        x = np.asarray(obs, dtype=np.float64)
+        single = x.ndim == 1
+        x = np.atleast_2d(x)
+        n = self.layout.n
+        error = x[:, 2 * n :] - x[:, list(self.layout.actuated)]
+        out = x.copy()
+        if "error" in self.kinds:
+            out[:, 2 * n :] = error
+        if "integral" in self.kinds:
+            if self._integral is None or self._integral.shape[0] != x.shape[0]:
+                self._integral = np.zeros((x.shape[0], self.layout.m))
+            self._integral = np.clip(
+                self._integral + error * self.layout.dt, -self.integral_limit, self.integral_limit
+            )
+            out = np.concatenate([out, self._integral], axis=1)
+        return out[0] if single else out
+
+    def space(self) -> gym.spaces.Box:
+        return gym.spaces.Box(-np.inf, np.inf, (self.dim,), np.float64)
+
+
+class AgentObservation(gym.ObservationWrapper):
+    """:class:`ObservationTransform` on a single env (``kinds``: names of
+    :data:`OBSERVATIONS`)."""
+
+    def __init__(self, env: gym.Env, kinds: Sequence[str] = (), integral_limit: float = 2.0):
+        super().__init__(env)
+        from softrigid.envs.observation_layout import ObservationLayout
+
+        self.transform = ObservationTransform(
+            ObservationLayout.from_env(env), kinds, integral_limit
+        )
+        self.observation_space = self.transform.space()
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.transform.reset(batch_size=1)
+        return super().reset(**kwargs)
+
+    def observation(self, observation: Any) -> Any:
+        return self.transform(observation)
+
+
+class VectorAgentObservation(gym.vector.VectorWrapper):
+    """:class:`AgentObservation` for a native vector env; a reset with ``options["reset_mask"]``
+    (how the SB3 adapter restarts finished copies) restarts only those copies' integrals."""
+
+    def __init__(self, env: VectorEnv, kinds: Sequence[str] = (), integral_limit: float = 2.0):
+        super().__init__(env)
+        from softrigid.envs.observation_layout import ObservationLayout
+
+        self.transform = ObservationTransform(
+            ObservationLayout.from_env(env), kinds, integral_limit
+        )
+        self.single_observation_space = self.transform.space()
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, env.num_envs
+        )
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        mask = (kwargs.get("options") or {}).get("reset_mask")
+        if mask is None:
+            self.transform.reset(batch_size=self.num_envs)
+        else:
+            self.transform.reset(np.asarray(mask, dtype=bool))
+        return self._through(obs, None if mask is None else np.asarray(mask, dtype=bool)), info
+
+    def _through(self, obs: Any, rows: NDArray | None) -> NDArray:
+        # On a masked reset only the reset rows are new observations: the others were already
+        # seen this step, so their integral must not advance twice.
+        if rows is None:
+            return self.transform(obs)
+        saved = None if self.transform._integral is None else self.transform._integral.copy()
+        out = self.transform(obs)
+        if saved is not None and "integral" in self.transform.kinds:
+            self.transform._integral[~rows] = saved[~rows]
+            out[~rows, -self.transform.layout.m :] = saved[~rows]
+        return out
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        return self.transform(obs), reward, terminated, truncated, info
+
+
+class ErrorReward(gym.Wrapper):
+    """Training reward shaping: ``r - weight * sum_j |e_j|`` with ``e = qbar_a - q_a`` (rad) of
+    the step's new observation. The env's reward (docs/models.md) penalizes ``|e|^2``, whose
+    gradient vanishes near the target, so a small steady-state error costs almost nothing; the
+    L1 term keeps pulling. ``info["reward_env"]`` is the env's own reward; evaluations (and
+    ``softrigid evaluate``) use the env's reward, never this one."""
+
+    def __init__(self, env: gym.Env, weight: float = 1.0) -> None:
+        super().__init__(env)
+        from softrigid.envs.observation_layout import ObservationLayout
+        from softrigid.envs.validation import check_number
+
+        self.weight = check_number("weight", weight, low=0.0)
+        self.layout = ObservationLayout.from_env(env)
+        if self.layout.task not in ("regulate", "track") or self.layout.goal_dim != self.layout.m:
+            raise ValueError("ErrorReward needs a joint-angle goal (a regulate or track task)")
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["reward_env"] = reward
+        return (
+            obs,
+            float(reward - self.weight * _abs_error(self.layout, obs).sum()),
+            terminated,
+            truncated,
+            info,
+        )
+
+
+class VectorErrorReward(gym.vector.VectorWrapper):
+    """:class:`ErrorReward` for a native vector env."""
+
+    def __init__(self, env: VectorEnv, weight: float = 1.0) -> None:
+        super().__init__(env)
+        from softrigid.envs.observation_layout import ObservationLayout
+        from softrigid.envs.validation import check_number
+
+        self.weight = check_number("weight", weight, low=0.0)
+        self.layout = ObservationLayout.from_env(env)
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        shaped = np.asarray(reward) - self.weight * _abs_error(self.layout, obs).sum(axis=-1)
+        return obs, shaped, terminated, truncated, info
+
+
+def _abs_error(layout: Any, obs: Any) -> NDArray[np.float64]:
+    x = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    n = layout.n
+    e = np.abs(x[:, 2 * n :] - x[:, list(layout.actuated)])
+    return e[0] if np.ndim(obs) == 1 else e

@@ -62,10 +62,15 @@ __all__ = [
 CONFIG_DIR = pathlib.Path(__file__).parent / "config"
 #: The first seed of the fixed evaluation episodes (episode i: EVAL_SEED + i).
 EVAL_SEED = 10_000
+_W = "softrigid.experiments.rl_wrappers."
 _VECTOR_WRAPPERS = {
     "gymnasium.wrappers.RescaleAction",
-    "softrigid.experiments.rl_wrappers.ResidualAction",
+    _W + "ResidualAction",
+    _W + "AgentObservation",
+    _W + "ErrorReward",
 }
+#: Wrappers that shape training only: evaluations run without them (the env's plant and reward).
+_TRAINING_ONLY = (_W + "DomainRandomization", _W + "ErrorReward")
 _ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "env_kwargs", "env_wrapper", "frame_stack")
 
 
@@ -188,6 +193,9 @@ def resolve_hyperparams(
     env_kwargs: Mapping[str, Any] | None = None,
     residual: str | None = None,
     randomize: Mapping[str, Any] | None = None,
+    residual_scale: float | None = None,
+    observation: Sequence[str] | None = None,
+    error_reward: float | None = None,
 ) -> dict[str, Any]:
     """One resolved configuration from a zoo entry and the command's options: ``{"n_envs",
     "n_timesteps", "normalize", "env_kwargs", "env_wrapper", "algo_kwargs"}`` (``algo_kwargs``: what
@@ -215,9 +223,30 @@ def resolve_hyperparams(
     wrappers = out["env_wrapper"]
     names = [n for n, _ in wrappers]
     if residual is not None:
-        entry_ = ("softrigid.experiments.rl_wrappers.ResidualAction", {"base": residual})
+        entry_ = (_W + "ResidualAction", {"base": residual})
         wrappers = [w for w in wrappers if w[0] != entry_[0]]
         wrappers.insert(0, entry_)  # under the rescaling: the agent's [-1, 1] is a residual torque
+    if residual_scale is not None:
+        residuals = [w for w in wrappers if w[0] == _W + "ResidualAction"]
+        if not residuals:
+            raise TrainError("--residual-scale needs a residual base (--residual SPEC)")
+        check_number("residual_scale", residual_scale, low=0.0, low_open=True, error=TrainError)
+        residuals[0][1]["scale"] = float(residual_scale)
+    at = 1 + max([i for i, (n, _) in enumerate(wrappers) if n == _W + "ResidualAction"], default=-1)
+    if error_reward is not None:
+        check_number("error_reward", error_reward, low=0.0, error=TrainError)
+        wrappers.insert(at, (_W + "ErrorReward", {"weight": float(error_reward)}))
+        at += 1
+    if observation:
+        from .rl_wrappers import OBSERVATIONS
+
+        kinds = list(observation)
+        for k in kinds:
+            if k not in OBSERVATIONS:
+                raise TrainError(
+                    f"--observation {k!r} is not known; choose from: {', '.join(OBSERVATIONS)}"
+                )
+        wrappers.insert(at, (_W + "AgentObservation", {"kinds": kinds}))
     if randomize:
         wrappers.insert(
             0, ("softrigid.experiments.rl_wrappers.DomainRandomization", dict(randomize))
@@ -360,13 +389,19 @@ def make_train_env(
     wrappers = list(config["env_wrapper"])
     kwargs = dict(config["env_kwargs"])
     if all(name in _VECTOR_WRAPPERS for name, _ in wrappers):
-        from .rl_wrappers import VectorResidualAction
+        from .rl_wrappers import VectorAgentObservation, VectorErrorReward, VectorResidualAction
         from .sb3_vec_env import make_native_vec_env
 
-        vector = []
-        for name, wkw in wrappers:
-            if name.endswith("ResidualAction"):
-                vector.append(lambda venv, wkw=wkw: VectorResidualAction(venv, **wkw))
+        batched = {
+            _W + "ResidualAction": VectorResidualAction,
+            _W + "AgentObservation": VectorAgentObservation,
+            _W + "ErrorReward": VectorErrorReward,
+        }
+        vector = [
+            (lambda venv, cls=batched[name], wkw=wkw: cls(venv, **wkw))
+            for name, wkw in wrappers
+            if name in batched
+        ]
         venv = make_native_vec_env(
             env_id, n, seed=seed, env_kwargs=kwargs, rescale_action=True, wrappers=vector
         )
@@ -669,6 +704,9 @@ def train(
     env_kwargs: Mapping[str, Any] | None = None,
     residual: str | None = None,
     randomize: Mapping[str, Any] | None = None,
+    residual_scale: float | None = None,
+    observation: Sequence[str] | None = None,
+    error_reward: float | None = None,
     device: str = "cpu",
     resume: bool = False,
     eval_freq: int | None = None,
@@ -683,7 +721,8 @@ def train(
     memory) before the first file is written. With ``resume=True`` the run in ``out`` continues
     from its newest model that loads with its own ``config.yml`` (the other options must then be
     left at their defaults). ``eval_freq`` and ``checkpoint_freq`` count env steps of the whole
-    vector env."""
+    vector env. ``residual_scale`` (N m), ``observation`` (``"error"``, ``"integral"``) and
+    ``error_reward`` (a weight) are the practitioner's options (docs/rl.md)."""
     import gymnasium as gym
     import softrigid.envs  # noqa: F401  (registers the ids)
     from softrigid.controllers.sb3_agent import algorithm_class
@@ -729,6 +768,9 @@ def train(
             env_kwargs=env_kwargs,
             residual=residual,
             randomize=randomize,
+            residual_scale=residual_scale,
+            observation=observation,
+            error_reward=error_reward,
         )
     check_algo_kwargs(cls, resolved["algo_kwargs"])
     n_timesteps = int(resolved["n_timesteps"])
@@ -754,12 +796,10 @@ def train(
             train_env = vecnorm = VecNormalize(train_env, **norm_kwargs)
         except TypeError as err:
             raise TrainError(f"normalize={normalize!r}: {err}") from None
-    # evaluation on the nominal plant: the same wrappers but the randomization
+    # evaluation on the nominal plant and the env's reward: without the training-only wrappers
     nominal = {
         **resolved,
-        "env_wrapper": [
-            w for w in resolved["env_wrapper"] if not w[0].endswith("DomainRandomization")
-        ],
+        "env_wrapper": [w for w in resolved["env_wrapper"] if w[0] not in _TRAINING_ONLY],
     }
     eval_env = make_train_env(env_id, nominal, EVAL_SEED, n_envs=eval_episodes)
     if normalize:
@@ -868,6 +908,9 @@ def train(
             "n_envs": resolved["n_envs"],
             "device": ran_on,
             "residual": residual,
+            "residual_scale": residual_scale,
+            "observation": list(observation or []),
+            "error_reward": error_reward,
             "randomize": dict(randomize or {}),
             "resume": resume,
             "interrupted": bool(interrupted),

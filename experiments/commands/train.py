@@ -56,6 +56,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="learn a residual on top of this controller's torque, e.g. pd:none (default: none)",
     )
     parser.add_argument(
+        "--residual-scale",
+        type=number_type(0, low_open=True),
+        metavar="NM",
+        help="the residual's own range, +-NM N m (default: the env's whole torque limit)",
+    )
+    parser.add_argument(
+        "--observation",
+        nargs="+",
+        choices=("error", "integral"),
+        help="what the agent sees beside the raw observation: error (qbar_a - q_a instead of "
+        "the target), integral (its integral, clipped to +-2 rad s) (default: the raw one)",
+    )
+    parser.add_argument(
+        "--error-reward",
+        type=number_type(0),
+        metavar="W",
+        help="add -W * sum|qbar_a - q_a| to the training reward (evaluations keep the env's) "
+        "(default: none)",
+    )
+    parser.add_argument(
+        "--seeds",
+        metavar="A-B|A,B,...",
+        help="train one run per seed, one after the other, into OUT/seed-N (default: --seed)",
+    )
+    parser.add_argument(
         "--randomize",
         nargs="*",
         metavar="NAME=RANGE",
@@ -94,6 +119,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_force(parser, "write into an --out folder that holds files")
 
 
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: ``0-4`` (inclusive) or ``0,3,7``; each seed >= 0, none twice."""
+    try:
+        if "-" in text and "," not in text:
+            lo, hi = (int(v) for v in text.split("-"))
+            seeds = list(range(lo, hi + 1))
+        else:
+            seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise UsageError(
+            f"--seeds {text!r}: expected A-B (A <= B) or A,B,... of distinct integers >= 0"
+        )
+    return seeds
+
+
 def run(args: argparse.Namespace) -> int:
     import importlib.util
 
@@ -104,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
     from ..rl_wrappers import parse_randomize
     from ..train import parse_set, train
 
+    seeds = parse_seeds(args.seeds) if args.seeds else None
+    if seeds and args.resume:
+        raise UsageError("--seeds and --resume: resume each seed's folder on its own")
     if args.resume:
         folder = pathlib.Path(args.resume)
         if not (folder / "config.yml").is_file():
@@ -124,25 +169,35 @@ def run(args: argparse.Namespace) -> int:
                 "pd:feedforward, pd:feedback, force-pid)"
             )
         out = out_dir(args, default_out("train", f"{env_id.split('/')[-1]}-{args.algo}"))
-    train(
-        env_id,
-        args.algo,
-        out=out,
-        seed=args.seed,
-        timesteps=args.timesteps,
-        n_envs=args.n_envs,
-        hyperparams=args.hyperparams,
-        overrides=None if args.resume else overrides,
-        env_kwargs=None if args.resume else parse_env_kwargs(args.env_kwargs),
-        residual=None if args.resume else args.residual,
-        randomize=None if args.resume else randomize,
-        device=args.device,
-        resume=bool(args.resume),
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        progress=not args.no_progress,
-        argv=argv_of(args),
-    )
-    print(f"wrote the run to {out}/ (model.zip, config.yml, evaluations.csv, training.png)")
-    print(f"evaluate it: softrigid evaluate {env_id} --policy sb3:{out} --policy pd:feedforward")
+    runs = [(args.seed, out)] if seeds is None else [(s, out / f"seed-{s}") for s in seeds]
+    for seed, folder in runs:
+        train(
+            env_id,
+            args.algo,
+            out=folder,
+            seed=seed,
+            timesteps=args.timesteps,
+            n_envs=args.n_envs,
+            hyperparams=args.hyperparams,
+            overrides=None if args.resume else overrides,
+            env_kwargs=None if args.resume else parse_env_kwargs(args.env_kwargs),
+            residual=None if args.resume else args.residual,
+            randomize=None if args.resume else randomize,
+            residual_scale=None if args.resume else args.residual_scale,
+            observation=None if args.resume else args.observation,
+            error_reward=None if args.resume else args.error_reward,
+            device=args.device,
+            resume=bool(args.resume),
+            eval_freq=args.eval_freq,
+            eval_episodes=args.eval_episodes,
+            progress=not args.no_progress,
+            argv=argv_of(args),
+        )
+        print(f"wrote the run to {folder}/ (model.zip, config.yml, evaluations.csv, training.png)")
+    if seeds is None:
+        print(
+            f"evaluate it: softrigid evaluate {env_id} --policy sb3:{out} --policy pd:feedforward"
+        )
+    else:
+        print(f"compare the seeds: python -m softrigid.experiments.rl_eval {out}/seed-*")
     return 0

@@ -32,9 +32,7 @@ def _mean_metric(env, policy, metric, episodes):
     values = []
     for seed in range(episodes):
         traj = rollout(env, policy, seed)
-        values.append(
-            episode_metrics(traj, layout.actuated, layout.task, layout.dt)[metric]
-        )
+        values.append(episode_metrics(traj, layout.actuated, layout.task, layout.dt)[metric])
     return float(np.mean(values))
 
 
@@ -62,3 +60,74 @@ def test_committed_agent_beats_zero_and_random(name):
 @pytest.mark.parametrize("name", list(CASES))
 def test_committed_agent_beats_zero_and_random_on_ten_episodes(name):
     _check(name, episodes=10)
+
+
+# ----------------------------------------------------------------------------- sb3: refusals
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from softrigid.experiments.cli import main
+
+    out = tmp_path_factory.mktemp("agents") / "run"
+    args = ["--timesteps", "256", "--n-envs", "2", "--set", "n_steps=64", "--set", "batch_size=64"]
+    args += ["--set", "n_epochs=1", "--env-kwargs", "max_episode_steps=40", "--eval-episodes", "1"]
+    assert main(["train", "--out", str(out), *args, "--no-progress"]) == 0
+    return out
+
+
+def _copy(run, tmp_path):
+    import shutil
+
+    return pathlib.Path(shutil.copytree(run, tmp_path / "copy"))
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (
+            lambda r: (r / "best_vecnormalize.pkl").unlink(),
+            "says normalize: True but no statistics",
+        ),
+        (lambda r: (r / "config.yml").write_text("resolved: [unclosed\n"), "cannot be read"),
+        (lambda r: (r / "config.yml").write_bytes(b"\xff\xfe\x00bin"), "cannot be read"),
+        (lambda r: (r / "config.yml").write_text("- a list\n"), "is not a mapping"),
+    ],
+    ids=["normalize without statistics", "bad YAML", "binary config", "not a mapping"],
+)
+def test_sb3_refuses_what_would_run_silently_wrong(tiny_run, tmp_path, damage, message):
+    run = _copy(tiny_run, tmp_path)
+    damage(run)
+    env = gym.make("softrigid/Finger-v0")
+    with pytest.raises(ValueError, match=message):
+        load_agent(f"sb3:{run}", env)
+
+
+def test_a_checkpoint_takes_its_own_statistics(tiny_run):
+    import pickle
+
+    env = gym.make("softrigid/Finger-v0")
+    first = sorted((tiny_run / "checkpoints").glob("step-*.zip"), key=lambda p: len(p.name))[0]
+    agent = load_agent(f"sb3:{first}", env)
+    own = pickle.loads(first.with_name(f"{first.stem}-vecnormalize.pkl").read_bytes())
+    final = pickle.loads((tiny_run / "vecnormalize.pkl").read_bytes())
+    np.testing.assert_array_equal(agent.normalizer.obs_rms.mean, own.obs_rms.mean)
+    assert not np.array_equal(own.obs_rms.mean, final.obs_rms.mean)  # the two differ
+    (first.with_name(f"{first.stem}-vecnormalize.pkl")).rename(tiny_run / "moved.pkl")
+    try:
+        with pytest.raises(ValueError, match="no statistics file"):
+            load_agent(f"sb3:{first}", env)  # not the final model's statistics instead
+    finally:
+        (tiny_run / "moved.pkl").rename(first.with_name(f"{first.stem}-vecnormalize.pkl"))
+
+
+def test_a_committed_agent_by_its_name():
+    from softrigid.controllers.sb3_agent import agent_path, committed_agents
+
+    agents = committed_agents()
+    assert agents["finger-ppo"] == AGENTS / "finger-ppo"
+    assert agent_path("finger-ppo") == AGENTS / "finger-ppo"
+    env = gym.make("softrigid/Finger-v0")
+    from softrigid.controllers import SB3Agent
+
+    assert SB3Agent.load("finger-ppo", env).path.endswith("best_model.zip")
+    with pytest.raises(ValueError, match="is not a committed agent; .*finger-ppo"):
+        agent_path("finger-nope")

@@ -332,3 +332,77 @@ def test_train_refuses_bad_options(tmp_path):
         r = _softrigid("train", *args, "--out", str(tmp_path / "x"))
         assert r.returncode != 0 and message in r.stderr, (args, r.stderr)
         assert "Traceback" not in r.stderr
+
+
+# ----------------------------------------------------------------------------- practitioner options
+def test_observation_transform_error_integral_and_reset():
+    from softrigid.controllers import ObservationLayout
+    from softrigid.experiments.rl_wrappers import ObservationTransform
+
+    layout = ObservationLayout.from_env(gym.make("softrigid/Finger-v0"))  # n=3, actuated 0, 1
+    t = ObservationTransform(layout, ["error", "integral"], integral_limit=0.05)
+    obs = np.zeros((2, 8))
+    obs[:, 6:] = [[1.0, -2.0], [0.5, 0.0]]  # goals
+    obs[:, :2] = [[0.25, 0.0], [0.5, 1.0]]  # q_a
+    out = t(obs)
+    np.testing.assert_allclose(out[:, 6:8], [[0.75, -2.0], [0.0, -1.0]])  # goal -> error
+    np.testing.assert_allclose(out[:, 8:], [[0.0075, -0.02], [0.0, -0.01]])  # e dt, dt 10 ms
+    for _ in range(10):
+        out = t(obs)
+    np.testing.assert_allclose(out[:, 8:], [[0.05, -0.05], [0.0, -0.05]])  # anti-windup
+    t.reset(np.array([False, True]))
+    np.testing.assert_allclose(t(obs)[:, 8:], [[0.05, -0.05], [0.0, -0.01]])  # row 1 restarted
+    only_integral = ObservationTransform(layout, ["integral"])
+    np.testing.assert_allclose(only_integral(obs)[:, 6:8], obs[:, 6:])  # the raw goal kept
+    with pytest.raises(ValueError, match="'speed' is not known"):
+        ObservationTransform(layout, ["speed"])
+    force = ObservationLayout.from_env(gym.make("softrigid/TestbedForce-v0"))
+    with pytest.raises(ValueError, match="needs a joint-angle goal"):
+        ObservationTransform(force, ["error"])
+
+
+def test_error_reward_adds_an_l1_term_and_keeps_the_env_reward():
+    from softrigid.experiments.rl_wrappers import ErrorReward
+
+    env = ErrorReward(gym.make("softrigid/Finger-v0"), weight=2.0)
+    plain = gym.make("softrigid/Finger-v0")
+    obs, _ = env.reset(seed=4)
+    plain.reset(seed=4)
+    obs, r, *_, info = env.step(np.zeros(2))
+    _, r0, *_ = plain.step(np.zeros(2))
+    assert info["reward_env"] == r0
+    np.testing.assert_allclose(r, r0 - 2.0 * np.abs(obs[6:] - obs[:2]).sum())
+
+
+def test_residual_scale_bounds_the_agent_action():
+    env = ResidualAction(gym.make("softrigid/Finger-v0"), base="pd:none", scale=1.5)
+    assert env.action_space.high.tolist() == [1.5, 1.5]
+    with pytest.raises(TrainError, match="--residual-scale needs a residual base"):
+        resolve_hyperparams({}, residual_scale=1.0)
+    with pytest.raises(TrainError, match="residual_scale=0.0 is out of range"):
+        resolve_hyperparams({}, residual="pd:none", residual_scale=0.0)
+
+
+def test_training_evaluation_equals_the_loaded_agent_with_every_option(tmp_path):
+    """The native vector wrappers (error and integral observation, a 1 N m residual on pd:none,
+    the L1 reward for training only) and the agent loaded by sb3: give the same returns on the
+    same seeds: an agent sees at evaluation what it saw in training."""
+    import csv
+
+    from softrigid.experiments.cli import main
+    from softrigid.experiments.evaluate import load_agent, rollout
+    from softrigid.experiments.train import EVAL_SEED
+
+    out = tmp_path / "opts"
+    args = [*TINY[:-1], "--observation", "error", "integral", "--residual", "pd:none"]
+    args += ["--residual-scale", "1", "--error-reward", "1", "--no-progress"]
+    assert main(["train", "--out", str(out), *args]) == 0
+    last = list(csv.DictReader((out / "evaluations.csv").open()))[-1]
+    env = gym.make(
+        "softrigid/Finger-v0", random_target=True, random_start=True, max_episode_steps=40
+    )
+    agent = load_agent(f"sb3:{out / 'model.zip'}", env)
+    assert agent.observation.kinds == ("error", "integral")
+    np.testing.assert_allclose(agent._trained, [1.0, 1.0])
+    returns = [rollout(env, agent, EVAL_SEED + i).reward.sum() for i in range(2)]
+    np.testing.assert_allclose(np.mean(returns), float(last["mean_return"]), rtol=1e-5)
