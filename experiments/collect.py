@@ -143,7 +143,7 @@ def collect(
     settle_time = check_number("settle_time", settle_time, low=0, low_open=True)
     max_time = check_number("max_time", max_time, low=0, low_open=True)
     K_P = check_number("K_P", K_P, low=0, low_open=True)
-    K_D = check_number("K_D", K_D, low=0)
+    K_D = check_number("K_D", K_D, low=0, low_open=True)  # the PD needs damping > 0
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise UsageError(f"env_kwargs={env_kwargs!r}: expected a dict of gymnasium.make arguments")
     env_kwargs = dict(env_kwargs or {})

@@ -608,6 +608,8 @@ def test_collect_on_the_hardware_env_with_stdin_closed_keeps_the_old_log(tmp_pat
         ),
         ({"max_time": math.inf}, "max_time=inf is not finite"),
         ({"K_P": 0.0}, "K_P=0.0 is out of range"),
+        ({"K_D": 0.0}, "K_D=0.0 is out of range; expected a finite number > 0"),  # was refused late
+        ({"angle_range": (-3.0, 1.0)}, "set points outside what link 1 can reach"),
         ({"env_kwargs": "coupling=linear"}, "expected a dict"),
         ({"out": "k.txt"}, "expected a file name ending in .csv"),
     ],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import pathlib
 import re
 import subprocess
 import warnings
@@ -610,6 +611,25 @@ def test_collect_never_overwrites_and_replaces_atomically_with_force(tmp_path):
     assert record["outputs"] == ["k.csv"] and record["duration_s"] > 0
     assert record["args"]["force"] is True
     assert sorted(p.name for p in tmp_path.iterdir()) == ["k.csv", "k.run.yml"]  # no partial left
+
+
+def test_collect_summary_names_the_trials_the_env_ended_apart_from_the_unsettled():
+    from softrigid.experiments.collect import CollectReport
+
+    report = CollectReport(
+        path=pathlib.Path("k.csv"),
+        trials=5,
+        samples=400,
+        settled=3,
+        settle_times=(0.5, 0.6, 0.7, 6.0, 0.2),
+        ended_early=((4, "coupling outside its valid range"),),
+    )
+    text = report.summary()
+    assert "1 did not settle within the time limit" in text  # 5 - 3 settled - 1 ended
+    assert (
+        "1 ended early, the env terminated them (coupling outside its valid range): trial(s) 5"
+        in text
+    )
 
 
 @pytest.mark.parametrize(
