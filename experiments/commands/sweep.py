@@ -5,20 +5,30 @@ from __future__ import annotations
 import argparse
 
 from ..checks import UsageError, number_type
-from ..sweep import read_results, run_sweep
+from ..sweep import read_results, run_sweep, shipped_sweeps
 from .common import argv_of
 
 HELP = "a grid of evaluation or training trials on Ray (results.csv, plots)"
 DESCRIPTION = (
     "Run every point of a sweep file's axes as one trial (an evaluate or train "
     "job) on Ray: a local instance on this machine's cores, or a cluster with --address. "
+    "SWEEP is a file or a shipped sweep's name (--list). "
     "Writes results.csv, sweep.yml, plots and one run folder a trial; see docs/sweeps.md."
 )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``softrigid sweep``."""
-    parser.add_argument("sweep_file", nargs="?", default=None, help="the sweep file (YAML)")
+    parser.add_argument(
+        "sweep_file",
+        nargs="?",
+        default=None,
+        metavar="SWEEP",
+        help="a sweep file (YAML), or the name of a shipped sweep (--list)",
+    )
+    parser.add_argument(
+        "--list", action="store_true", help="list the shipped sweeps (names and what they answer)"
+    )
     parser.add_argument(
         "--address",
         default=None,
@@ -49,8 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """The ``sweep`` command (:func:`add_parser`)."""
     argv = argv_of(args)
+    if args.list:
+        if args.sweep_file is not None or args.resume is not None:
+            raise UsageError("--list takes no sweep file and no --resume")
+        _list_shipped()
+        return 0
     if args.sweep_file is None and args.resume is None:
-        raise UsageError("give a sweep file, or --resume DIR")
+        raise UsageError("give a sweep file or a shipped sweep's name (--list), or --resume DIR")
     folder = run_sweep(
         args.sweep_file,
         out=args.out,
@@ -66,3 +81,19 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"sweep: {len(done)} trials, {failed} failed: {folder / 'results.csv'}")
     return 1 if failed else 0
+
+
+def _list_shipped() -> None:
+    """Print each shipped sweep: its name, its description and its file."""
+    import yaml
+
+    shipped = shipped_sweeps()
+    if not shipped:
+        print("no shipped sweeps installed")
+        return
+    width = max(len(name) for name in shipped)
+    for name, file in shipped.items():
+        raw = yaml.safe_load(file.read_text(encoding="utf-8")) or {}
+        about = raw.get("description", "") if isinstance(raw, dict) else ""
+        print(f"{name:<{width}}  {about}")
+    print(f"run one with: softrigid sweep NAME (files: {next(iter(shipped.values())).parent})")

@@ -13,12 +13,21 @@ from __future__ import annotations
 from .engine import run_sweep, trial_resources
 from .plots import plot_sweep
 from .results import read_results
-from .spec import SweepError, expand_trials, load_sweep, validate_sweep
+from .spec import (
+    SweepError,
+    expand_trials,
+    find_sweep,
+    load_sweep,
+    shipped_sweeps,
+    validate_sweep,
+)
 from .trial import run_trial
 
 __all__ = [
     "SweepError",
     "load_sweep",
+    "find_sweep",
+    "shipped_sweeps",
     "validate_sweep",
     "expand_trials",
     "run_trial",

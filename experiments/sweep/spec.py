@@ -5,6 +5,7 @@ trial's job checked as ``evaluate`` / ``train`` check theirs) and expanding its 
 from __future__ import annotations
 
 import copy
+import importlib.resources
 import itertools
 import json
 import math
@@ -105,18 +106,53 @@ class SweepError(UsageError):
     """A sweep file that cannot be run: the message names the key."""
 
 
-def load_sweep(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read and validate the sweep file ``path`` (:func:`validate_sweep`); the resolved mapping."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise SweepError(f"sweep file {path}: no such file")
+SHIPPED_PACKAGE = "softrigid.experiments"  # its sweeps/*.yml: package data, in the wheel too
+SWEEP_SUFFIXES = (".yml", ".yaml")
+
+
+def shipped_sweeps() -> dict[str, importlib.resources.abc.Traversable]:
+    """The sweeps shipped with softrigid, ``{name: its file}`` (``sweeps/<name>.yml`` of the
+    installed package, found through ``importlib.resources``: a source tree and a wheel alike)."""
+    folder = importlib.resources.files(SHIPPED_PACKAGE) / "sweeps"
+    if not folder.is_dir():
+        return {}
+    files = [f for f in folder.iterdir() if f.is_file() and f.name.endswith(SWEEP_SUFFIXES)]
+    return {f.name.rsplit(".", 1)[0]: f for f in sorted(files, key=lambda f: f.name)}
+
+
+def find_sweep(sweep: str | os.PathLike[str]) -> tuple[str, str]:
+    """The text of the sweep ``sweep`` and where it was found: a file, or else the name of a
+    shipped sweep (``finger-mismatch``, with or without ``.yml``; :func:`shipped_sweeps`). A
+    :class:`SweepError` naming the shipped sweeps when it is neither."""
+    path = pathlib.Path(sweep)
+    if path.is_file():
+        return path.read_text(encoding="utf-8"), str(path)
+    shipped = shipped_sweeps()
+    name = str(sweep)
+    for suffix in SWEEP_SUFFIXES:
+        name = name.removesuffix(suffix)
+    if name in shipped:
+        return shipped[name].read_text(encoding="utf-8"), f"{name} (shipped sweep)"
+    what = (
+        "no such file" if path.suffix or os.sep in str(sweep) else "no such file or shipped sweep"
+    )
+    raise SweepError(
+        f"sweep file {sweep}: {what}; expected a sweep file (YAML) or the name of a shipped "
+        f"sweep: {', '.join(shipped) or 'none installed'} (softrigid sweep --list)"
+    )
+
+
+def load_sweep(sweep: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate the sweep ``sweep``, a file or a shipped sweep's name
+    (:func:`find_sweep`, :func:`validate_sweep`); the resolved mapping."""
+    text, where = find_sweep(sweep)
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        raw = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise SweepError(
-            f"sweep file {path}: not valid YAML: {' '.join(str(err).split())}"
+            f"sweep file {where}: not valid YAML: {' '.join(str(err).split())}"
         ) from err
-    return validate_sweep(raw, where=str(path), default_name=path.stem)
+    return validate_sweep(raw, where=where, default_name=pathlib.Path(str(sweep)).stem)
 
 
 def _type_name(t: type) -> str:

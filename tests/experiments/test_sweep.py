@@ -233,6 +233,49 @@ def test_address_that_is_not_a_ray_head_is_refused():
             check_address(f"127.0.0.1:{port}", timeout=0.5)
 
 
+SHIPPED = ["finger-mismatch", "gains-vs-certificate", "rl-seeds", "testbed-force-mismatch"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_sweep_by_name_from_anywhere(tmp_path, monkeypatch, name):
+    """A shipped sweep found by its name through the package's resources (not the working
+    directory: run from an empty folder), the same sweep as its file; every trial checked."""
+    import softrigid.experiments
+    from softrigid.experiments.sweep import load_sweep, shipped_sweeps
+
+    file = pathlib.Path(softrigid.experiments.__file__).parent / "sweeps" / f"{name}.yml"
+    monkeypatch.chdir(tmp_path)
+    assert list(shipped_sweeps()) == SHIPPED
+    by_name = load_sweep(name)
+    assert by_name == load_sweep(file) == load_sweep(f"{name}.yml")
+    assert by_name["name"] == name
+
+
+@pytest.mark.parametrize(
+    "argv, rc, words",
+    [
+        (["--list"], 0, SHIPPED + ["plant coupling law x plant stiffness", "softrigid sweep NAME"]),
+        (["finger-mismatc"], 2, ["finger-mismatc: no such file or shipped sweep", *SHIPPED]),
+        (["sweeps/finger-mismatch"], 2, ["no such file;", "--list", *SHIPPED]),
+        (["nothing.yml"], 2, ["nothing.yml: no such file;", *SHIPPED]),
+        (["--list", "finger-mismatch"], 2, ["--list takes no sweep file"]),
+        ([], 2, ["shipped sweep's name (--list)", "--resume DIR"]),
+    ],
+)
+def test_sweep_names_and_list_on_the_command_line(tmp_path, monkeypatch, capsys, argv, rc, words):
+    from softrigid.experiments.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", *argv]) == rc
+    out = capsys.readouterr()
+    text = out.out if rc == 0 else out.err
+    if rc:
+        assert len(text.strip().splitlines()) == 1
+    for w in words:
+        assert w in text
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
 def test_random_axis_is_seeded():
     sweep = json.loads(json.dumps(SWEEP))
     sweep["axes"][1] = {
