@@ -298,8 +298,9 @@ def rollout_vector(
     recorded. ``action_time`` is the wall time of one batched call divided by the batch size.
 
     Each step is written into arrays of the batch (copies, then steps) sized for the env's
-    ``max_episode_steps`` (doubled if an episode outlasts them), and each trajectory's arrays are
-    views of them: a step costs a few array writes, whatever the batch size."""
+    ``max_episode_steps`` (at most 4096 steps at first, doubled whenever an episode outlasts
+    them), and each trajectory's arrays are views of them: a step costs a few array writes,
+    whatever the batch size."""
     from softrigid.controllers import ObservationLayout
 
     layout = ObservationLayout.from_env(venv)
@@ -310,7 +311,9 @@ def rollout_vector(
     limit = getattr(venv, "max_episode_steps", None) or getattr(
         venv.unwrapped, "max_episode_steps", None
     )
-    record = _BatchRecord(B, (limit or 1023) + 1, obs, info, m)
+    # sized for the episode, but not allocated up front beyond 4096 steps: a large limit
+    # (max_episode_steps=10**9) grows the arrays as the episodes run instead of failing at once
+    record = _BatchRecord(B, min(limit or 1023, 4095) + 1, obs, info, m)
     length = np.full(B, -1, dtype=np.int64)
     reasons = [""] * B
     open_episodes = B

@@ -204,3 +204,31 @@ def test_evaluate_runs_a_job_and_the_keyword_form_builds_the_same_one(tmp_path):
     assert record["args"]["specs"] == ["pd:feedback"] and record["outputs"][0] == "metrics.json"
     with pytest.raises(TypeError, match="not both"):
         evaluate(job, episodes=3)
+
+
+def test_rollout_vector_does_not_allocate_a_large_step_limit_up_front():
+    """max_episode_steps=10**9 (allowed: it ends) used to allocate arrays for 10**9 steps at
+    once (238 GiB for 4 copies of the finger); they start at 4096 steps now, and grow."""
+    import tracemalloc
+
+    from softrigid.controllers import ZeroPolicy
+
+    venv = gym.make_vec(
+        "softrigid/Finger-v0", 4, vectorization_mode="vector_entry_point", max_episode_steps=10**9
+    )
+    step, steps = venv.step, []
+
+    def ending_after_50(action):  # the episodes end early, as a terminated one would
+        obs, reward, terminated, truncated, info = step(action)
+        steps.append(1)
+        return obs, reward, terminated, truncated | (len(steps) >= 50), info
+
+    venv.step = ending_after_50
+    tracemalloc.start()
+    try:
+        trajs = rollout_vector(venv, ZeroPolicy.for_env(venv), 0)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert [len(t.t) for t in trajs] == [51] * 4
+    assert peak < 50e6  # bytes
