@@ -28,15 +28,20 @@ Every address, size and signedness comes from the items of ``control_table.py``.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
+import functools
 import glob
 import os
 import pathlib
+import stat
 import sys
 import tempfile
+import termios
 import time
 import warnings
-from typing import Any, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple, TypeVar
 
 from .control_table import (
     BUS_WATCHDOG_TRIPPED,
@@ -61,7 +66,9 @@ __all__ = [
     "HardwareError",
     "HardwareConnectionError",
     "PortInUseError",
+    "PortLostError",
     "TorqueNotConfirmedWarning",
+    "WatchdogOffWarning",
     "READ_START",
     "READ_LENGTH",
     "result_text",
@@ -89,7 +96,28 @@ _WATCHDOG = XM430["bus_watchdog"]
 #: The configuration read back after it is written: Return Delay Time (9) .. Bus Watchdog (98).
 _CONFIG_START, _CONFIG_LENGTH = span(XM430["return_delay_time"], XM430["bus_watchdog"])
 _STATUS_INSTRUCTION = 0x55
-_COMM_SUCCESS, _COMM_RX_TIMEOUT = 0, -3001
+_PING_INSTRUCTION = 0x01
+_COMM_SUCCESS, _COMM_RX_TIMEOUT, _COMM_RX_CORRUPT = 0, -3001, -3002
+#: Tries of each device's PING at connect (a reply dropped or late once is not a missing device).
+PING_TRIES = 3
+#: What a dead port raises: pyserial's SerialException is an OSError, termios its own error.
+_PORT_ERRORS = (OSError, termios.error)
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def reply_timeout_ms(baudrate: int, rx_length: int) -> float:
+    """ms the SDK waits for a reply of ``rx_length`` bytes at ``baudrate``: its formula
+    (``PortHandler.setPacketTimeout``: the bytes' time plus twice its ``LATENCY_TIMER`` plus 2 ms)
+    with the SDK's own ``LATENCY_TIMER``, read now."""
+    import dynamixel_sdk.port_handler as sdk_port
+
+    return 10_000.0 / baudrate * rx_length + 2.0 * sdk_port.LATENCY_TIMER + 2.0
+
+
+def step_read_timeout_ms(baudrate: int) -> float:
+    """ms one try of the per-step sync read waits for both devices' replies (the SDK's timeout
+    for ``GroupSyncRead``: ``(11 + length) * 2`` bytes)."""
+    return reply_timeout_ms(baudrate, (11 + READ_LENGTH) * 2)
 
 
 class HardwareError(RuntimeError):
@@ -107,6 +135,35 @@ class PortInUseError(HardwareConnectionError):
     def __init__(self, message: str, pid: int | None = None) -> None:
         super().__init__(message)
         self.pid = pid
+
+
+class PortLostError(HardwareConnectionError):
+    """The serial port stopped working while open (the adapter unplugged, the emulator ended):
+    every read and write fails. Torque off is attempted once and reported, not retried."""
+
+
+class WatchdogOffWarning(RuntimeWarning):
+    """The bus watchdog is off (``watchdog_ms=0``): nothing on the servo stops the motor while
+    the program pauses between steps."""
+
+
+def _port_guard(method: _F) -> _F:
+    """The port's own errors (EIO, a SerialException, a termios error: the port is gone) raised
+    as :class:`PortLostError`, and the bus marked lost so torque off does not wait for it."""
+
+    @functools.wraps(method)
+    def guarded(self: TestbedBus, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except _PORT_ERRORS as err:
+            self.port_lost = True
+            raise PortLostError(
+                f"the serial port {self.port_name} stopped working ({type(err).__name__}: "
+                f"{err}): the USB adapter was unplugged, or the emulator serving it ended. "
+                "Check the cable and the adapter, then make a new env"
+            ) from err
+
+    return guarded  # type: ignore[return-value]
 
 
 class TorqueNotConfirmedWarning(RuntimeWarning):
@@ -130,6 +187,24 @@ def result_text(ph: Any, result: int, error: int = 0) -> str:
     if error:
         text += f" ({ph.getRxPacketError(error).strip()})"
     return text
+
+
+def _open_hint(err: OSError) -> str:
+    """What to check after a failed open: the dialout group only when access was denied."""
+    if err.errno in (errno.EACCES, errno.EPERM):
+        return "; your user needs the permission to open it (the dialout group: sudo usermod -aG dialout $USER, then log in again)"
+    return ""
+
+
+def _file_kind(fd: int) -> str:
+    mode = os.fstat(fd).st_mode
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISREG(mode):
+        return "a regular file"
+    if stat.S_ISCHR(mode):
+        return "a character device that is not a terminal"
+    return "not a terminal"
 
 
 def _alive(pid: int) -> bool:
@@ -190,8 +265,16 @@ class PortLock:
             fd = os.open(self.device, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError as err:
             raise HardwareConnectionError(
-                f"cannot open {self.port}: {err.strerror or err}; check permissions (the dialout group)"
+                f"cannot open {self.port}: {err.strerror or err}{_open_hint(err)}"
             ) from err
+        if not os.isatty(fd):
+            kind = _file_kind(fd)
+            os.close(fd)
+            raise HardwareConnectionError(
+                f"{self.port} is not a serial port ({kind}, not a terminal device); give the "
+                "USB adapter's port (/dev/ttyUSB0, /dev/ttyACM0) or the path `softrigid emulate` "
+                "prints"
+            )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -260,6 +343,8 @@ class TestbedBus:
         #: True when the last :meth:`disable_torque` was confirmed by a fresh read, False when it
         #: could not be, None before the first.
         self.torque_off_confirmed: bool | None = None
+        #: True once the port itself failed (:class:`PortLostError`).
+        self.port_lost = False
         self._port: Any = None
         self._marker = 0
         self._verify = 0
@@ -278,9 +363,8 @@ class TestbedBus:
             try:
                 opened = port_handler.openPort()
             except Exception as err:  # pyserial's SerialException, permissions
-                raise HardwareConnectionError(
-                    f"cannot open {self.port_name}: {err}; check permissions (the dialout group)"
-                ) from err
+                hint = _open_hint(err) if isinstance(err, OSError) else ""
+                raise HardwareConnectionError(f"cannot open {self.port_name}: {err}{hint}") from err
             if not opened or not port_handler.setBaudRate(self.baudrate):
                 raise HardwareConnectionError(
                     f"cannot set {self.port_name} to {self.baudrate} baud"
@@ -322,20 +406,64 @@ class TestbedBus:
                 stacklevel=5,  # the env's constructor
             )
 
+    @_port_guard
     def _ping(self) -> None:
+        """PING both devices, each up to :data:`PING_TRIES` times (a reply dropped or late once is
+        not a missing device), and check the servo's model number. When no try gets a reply in
+        time, the error says what was seen: no reply at all, replies that came late (after the
+        timeout), or garbled ones."""
         for dxl_id, what in ((self.motor_id, "servo"), (self.encoder_id, "encoder board")):
-            model_number, result, _ = self._ph.ping(self._port, dxl_id)
-            if result != 0:
-                raise HardwareConnectionError(
-                    f"no answer from the {what} (ID {dxl_id}) at {self.baudrate} baud on "
-                    f"{self.port_name} ({result_text(self._ph, result)}): check its power, its ID, "
-                    "and the baud rate (an XM430 leaves the factory at 57600; this env expects "
-                    f"{self.baudrate}: set it with the DYNAMIXEL Wizard)"
-                )
+            model_number = self._ping_device(dxl_id, what)
             if dxl_id == self.motor_id and model_number != XM430_MODEL_NUMBER:
                 raise HardwareConnectionError(
                     f"ID {dxl_id} is model number {model_number}, not an XM430-W350 ({XM430_MODEL_NUMBER})"
                 )
+
+    def _ping_device(self, dxl_id: int, what: str) -> int:
+        """The model number from a PING of ``dxl_id``; :class:`HardwareConnectionError` naming
+        the observed cause when no try gets a fresh reply in time."""
+        port, ph = self._port, self._ph
+        timeout = reply_timeout_ms(self.baudrate, 14) / 1000  # a PING status is 14 bytes
+        late: list[float] = []
+        corrupt = 0
+        for _ in range(PING_TRIES):
+            port.is_using = False
+            packet = [0] * 10
+            packet[4], packet[5], packet[6], packet[7] = dxl_id, 3, 0, _PING_INSTRUCTION
+            sent = time.monotonic()
+            if ph.txPacket(port, packet) != _COMM_SUCCESS:
+                continue
+            seen: list[int] = []
+            got = self._receive(dxl_id, {3}, sent + timeout, seen=seen)
+            corrupt += seen.count(_COMM_RX_CORRUPT)
+            if got is not None:
+                data = got[0]
+                return data[0] | (data[1] << 8)
+            # Listen on for a late reply (its device is there, but slower than the timeout).
+            if self._receive(dxl_id, {3}, time.monotonic() + 2 * timeout) is not None:
+                late.append(time.monotonic() - sent)
+        where = f"at {self.baudrate} baud on {self.port_name}"
+        if late:
+            return_delay = "Return Delay Time (9; this env sets it to 0 once it is reached)"
+            raise HardwareConnectionError(
+                f"the {what} (ID {dxl_id}) answers {where}, but late: {len(late)} of "
+                f"{PING_TRIES} PING replies came {1000 * min(late):.0f}-{1000 * max(late):.0f} ms "
+                f"after the PING, beyond the reply timeout of {1000 * timeout:.0f} ms. Check its "
+                f"{return_delay}, the USB latency timer (1 ms) and that the computer is not "
+                "overloaded"
+            )
+        if corrupt:
+            raise HardwareConnectionError(
+                f"garbled replies from the {what} (ID {dxl_id}) {where}: {corrupt} packets with a "
+                f"wrong checksum in {PING_TRIES} PINGs. Check the baud rate (this env expects "
+                f"{self.baudrate}; an XM430 leaves the factory at 57600), the cable and the "
+                "ground between the devices"
+            )
+        raise HardwareConnectionError(
+            f"no answer from the {what} (ID {dxl_id}) {where}: no reply to {PING_TRIES} PINGs. "
+            "Check its power, its ID, and the baud rate (an XM430 leaves the factory at 57600; "
+            f"this env expects {self.baudrate}: set it with the DYNAMIXEL Wizard)"
+        )
 
     def _write(
         self, item: Item, value: int, what: str, *, check: bool = True, dxl_id: int | None = None
@@ -355,6 +483,7 @@ class TestbedBus:
                 f"could not set {what}: {result_text(self._ph, result, error)}"
             )
 
+    @_port_guard
     def configure(self) -> None:
         """The servo's settings, written with torque off (EEPROM is locked while torque is on) and
         read back from a fresh status."""
@@ -394,6 +523,7 @@ class TestbedBus:
                 f"{ {name: expected[name] for name in wrong} }"
             )
 
+    @_port_guard
     def enable_torque(self) -> None:
         """Clear the bus watchdog, Goal Current 0, torque on, then arm the watchdog
         (``watchdog_ms``, 0: off)."""
@@ -413,12 +543,14 @@ class TestbedBus:
         *,
         extend: float = 0.0,
         cap: float | None = None,
+        seen: list[int] | None = None,
     ) -> tuple[bytes, int, int] | None:
         """The next status packet from ``dxl_id`` with ``len(data)`` in ``lengths``, before
         ``deadline`` (``time.monotonic``): ``(data, error byte, data length)``, or None. Other
         packets (stale, foreign, corrupt, short) are skipped; with ``extend``, each of them moves
         the deadline to at least ``extend`` s after it (a slow device's backlog still coming in),
-        never past ``cap``."""
+        never past ``cap``. ``seen`` collects the SDK's result of each packet skipped or not
+        received."""
         port, ph = self._port, self._ph
         while True:
             remaining = deadline - time.monotonic()
@@ -430,6 +562,8 @@ class TestbedBus:
                 length = (rx[5] | (rx[6] << 8)) - 4
                 if length in lengths:
                     return bytes(rx[9 : 9 + length]), rx[8], length
+            if seen is not None:
+                seen.append(result)
             if result == _COMM_RX_TIMEOUT:
                 return None
             if extend:
@@ -514,13 +648,18 @@ class TestbedBus:
                     confirmed = got[0][0] == 0
             except KeyboardInterrupt:  # a second Ctrl-C: finish turning torque off first
                 interrupted = True
-            except Exception:  # the port itself may be gone; keep trying, then give up
+            except _PORT_ERRORS:
+                self.port_lost = True  # the port is gone: nothing more can be sent
+            except Exception:  # a transaction cut short; keep trying, then give up
                 time.sleep(0.01)
+            if self.port_lost and not confirmed:
+                break  # attempted; a dead port will not answer within the timeout either
         self.torque_off_confirmed = confirmed
         if interrupted:
             raise KeyboardInterrupt
         return confirmed
 
+    @_port_guard
     def reboot_motor(self) -> None:
         """REBOOT the servo (clears a hardware error), then configure it again."""
         self._port.is_using = False
@@ -548,6 +687,7 @@ class TestbedBus:
         return confirmed
 
     # ------------------------------------------------------------------ each step
+    @_port_guard
     def write_goal_current(self, units: int) -> int:
         """Sync-write the Goal Current (2.69 mA units), clamped to the Current Limit; returns the
         value written. A sync write gets no reply: only a failure to send is seen."""
@@ -561,6 +701,7 @@ class TestbedBus:
             )
         return units
 
+    @_port_guard
     def read(self) -> Status:
         """One fresh status of both devices: a sync read retried ``retries`` times when it fails,
         a reply is missing or short, or a device reports an error in its status packet (the line

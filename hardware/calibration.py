@@ -118,11 +118,19 @@ class Calibration:
         """Read a calibration file; a clear :class:`CalibrationError` names the file and the fault."""
         path = pathlib.Path(path)
         try:
-            text = path.read_text()
+            raw = path.read_bytes()
         except OSError as err:
             raise CalibrationError(
                 f"cannot read calibration file {path}: {err.strerror or err}"
             ) from err
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise CalibrationError(
+                f"calibration file {path} is not a text file (byte 0x{raw[err.start]:02x} at "
+                f"offset {err.start} is not UTF-8): give the TOML file `softrigid calibrate` "
+                "writes"
+            ) from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:

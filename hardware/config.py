@@ -21,8 +21,9 @@ from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.testbed import TESTBED_TASKS, Task
 from softrigid.envs.validation import check_bool, check_number
 
+from .bus import WatchdogOffWarning, step_read_timeout_ms
 from .calibration import Calibration
-from .control_table import BAUD_RATES, WATCHDOG_UNIT_MS, XM430
+from .control_table import BAUD_RATES, CURRENT_UNIT_A, WATCHDOG_UNIT_MS, XM430
 
 __all__ = ["HardwareConfig"]
 
@@ -175,9 +176,46 @@ class HardwareConfig:
         else:
             put("calibration", Calibration.load(self.calibration))
         put("model", params_from(TestbedParams, self.model))
+        capacity = self.torque_capacity
         given = self.torque_limit
-        limit = float(self.model.torque_limit[0]) if given is None else given
-        put("torque_limit", _number("torque_limit", limit, low=0.0, open_low=True, what="N m > 0"))
+        if given is None:
+            if capacity <= 0:
+                raise ValueError(
+                    f"current_limit={self.current_limit} ({self.current_limit * CURRENT_UNIT_A:.3f} "
+                    f"A) gives no torque with this calibration (torque_offset="
+                    f"{self.calibration.torque_offset} N m); raise current_limit"
+                )
+            limit = min(float(self.model.torque_limit[0]), capacity)
+        else:
+            limit = _number("torque_limit", given, low=0.0, open_low=True, what="N m > 0")
+            if limit > capacity:
+                raise ValueError(
+                    f"torque_limit={given!r} N m is more than the servo can give: its Current Limit "
+                    f"current_limit={self.current_limit} ({self.current_limit * CURRENT_UNIT_A:.3f} "
+                    f"A) gives at most {capacity:.3f} N m through the calibration (torque constant "
+                    f"{self.calibration.torque_constant} N m/A, offset "
+                    f"{self.calibration.torque_offset} N m); give torque_limit <= {capacity:.3f} "
+                    f"or raise current_limit (at most {XM430['current_limit'].high})"
+                )
+        put("torque_limit", limit)
+        if self.watchdog_ms == 0:
+            warnings.warn(
+                "TestbedHardware-v0 with watchdog_ms=0: the bus watchdog is off, so the motor keeps "
+                "its last torque whenever the program pauses between steps (a debugger, a slow "
+                "policy, a crash that skips close()); give watchdog_ms > 0 (default 100)",
+                WatchdogOffWarning,
+                stacklevel=4,
+            )
+        elif self.retries:
+            wait = step_read_timeout_ms(self.baudrate)
+            if wait >= self.watchdog_ms:
+                longest = LONGEST_WATCHDOG_MS
+                raise ValueError(
+                    f"retries={self.retries} with watchdog_ms={self.watchdog_ms}: a retry comes only "
+                    f"after the read has waited {wait:.0f} ms for its replies, and by then the bus "
+                    "watchdog has stopped the motor, so no retry could recover the step. Give "
+                    f"watchdog_ms > {wait:.0f} (at most {longest}) or retries=0"
+                )
         put(
             "target",
             self.checked_target(
@@ -187,6 +225,13 @@ class HardwareConfig:
         put("log", checked_log_target(self.log))
 
     # ------------------------------------------------------------------ derived
+    @property
+    def torque_capacity(self) -> float:
+        """N m the servo can put on link 1 in both directions at its Current Limit, through the
+        calibration: ``torque_constant * current_limit * 2.69 mA - |torque_offset|``."""
+        c = self.calibration
+        return c.torque_constant * self.current_limit * CURRENT_UNIT_A - abs(c.torque_offset)
+
     @property
     def task_spec(self) -> Task:
         """The task (``TESTBED_TASKS`` of the simulated testbed) named by ``task``."""

@@ -60,6 +60,7 @@ from .bus import (
     Status,
     TestbedBus,
     TorqueNotConfirmedWarning,
+    WatchdogOffWarning,
 )
 from .config import HardwareConfig
 from .control_table import REALTIME_TICK_WRAP
@@ -67,6 +68,8 @@ from .trial_log import TrialLog
 
 __all__ = ["TestbedHardwareEnv", "HardwareError", "HardwareConnectionError"]
 
+#: s between two writes after which a step with the bus watchdog off warns (the default watchdog).
+PAUSE_WARNING_S = 0.1
 _LOG_COLUMNS = ("step", "goal_current", "present_current", "overrun", "retries", "target")
 
 
@@ -220,6 +223,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._deadline: float | None = None
         self._state = np.zeros(4)
         self._last_pos2: tuple[float, int] | None = None
+        self._last_write: float | None = None  # perf_counter of the last Goal Current written
         self.steps = 0
         self.overruns = 0
         self._eq: tuple[float, NDArray] | None = None
@@ -310,8 +314,12 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             raise HardwareError("the env is closed (its port too); make a new one")
         return self._bus
 
-    def _send_torque(self, tau: float) -> tuple[float, int]:
-        """Limit the torque, add the friction compensation, write it; ``(tau, goal current)``."""
+    def _send_torque(self, tau: float) -> tuple[float, float, int]:
+        """Limit the torque, add the friction compensation, write it: ``(commanded, applied,
+        goal current)``. ``commanded`` is the torque after the env's limits; ``applied`` is what
+        the Goal Current actually written gives through the calibration (after the bus's clamp to
+        the Current Limit and the 2.69 mA resolution): the motor's torque on link 1, the friction
+        compensation included when it is on."""
         q1, qd1 = self._state[0], self._state[2]
         tau = min(max(tau, -self.torque_limit), self.torque_limit)
         lo, hi = self.angle_limits
@@ -322,8 +330,24 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             c = self.calibration
             command += c.friction_viscous * qd1 + c.friction_coulomb * np.sign(qd1)
             command = min(max(command, -self.torque_limit), self.torque_limit)
+        self._last_write = time.perf_counter()
         units = self._bus.write_goal_current(self.calibration.current_units(command))
-        return tau, units
+        return tau, self.calibration.torque(units), units
+
+    def _warn_if_paused(self) -> None:
+        """With the bus watchdog off nothing stops the motor between steps: say so when a step
+        comes :data:`PAUSE_WARNING_S` or more after the last write."""
+        if self.watchdog_ms or self._last_write is None or self.period > PAUSE_WARNING_S:
+            return
+        gap = time.perf_counter() - self._last_write
+        if gap >= PAUSE_WARNING_S:
+            warnings.warn(
+                f"the motor kept its last torque for {gap:.2f} s between two steps with the bus "
+                "watchdog off (watchdog_ms=0): nothing on the servo stops it while the program "
+                "pauses; give watchdog_ms > 0",
+                WatchdogOffWarning,
+                stacklevel=3,
+            )
 
     def _observe(self) -> Status:
         """Read both devices (the bus raises on a fault); the state in rad, rad/s from them."""
@@ -553,7 +577,8 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             self._fail(err)
             raise err
         try:
-            tau, units = self._send_torque(float(a[0]))  # a Python float from here on
+            self._warn_if_paused()
+            tau, applied_tau, units = self._send_torque(float(a[0]))  # Python floats from here on
             overrun = self._wait()
             status = self._observe()
             self.steps += 1
@@ -567,7 +592,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                     q2=s[1],
                     dq1=s[2],
                     dq2=s[3],
-                    tau=tau,
+                    tau=applied_tau,
                     held=int(self.held),
                     trial=self.trial,
                     step=self.steps,
@@ -583,7 +608,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 err = self._estimated_force() - self.target
             else:
                 err = float(s[0]) - self.target
-            applied = np.array([[tau]])  # the step contract's batch of one
+            applied = np.array([[applied_tau]])  # the step contract's batch of one
             terms = reward_terms(
                 np.array([[err]]), s[None, 2:], applied, self._torque_limits, self.reward_weights
             )
@@ -591,6 +616,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             info = {
                 "t": t,
                 "tau": applied[0],
+                "tau_commanded": tau,
                 "q_u_eq": self._q_u_eq(),
                 "overrun": overrun,
                 "overruns": self.overruns,

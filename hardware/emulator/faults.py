@@ -22,6 +22,8 @@ class Faults:
     corrupt: int = 0  # status packets with a wrong CRC
     short: int = 0  # status packets cut short, with a valid CRC (missing data)
     delay: float = 0.0  # s before every status packet
+    late: int = 0  # status packets sent late (after late_delay), then on time again
+    late_delay: float = 0.0  # s before each of those
     silent: set[int] = field(default_factory=set)  # ids that do not answer
 
 
@@ -43,6 +45,13 @@ class FaultInjection:
     def set_delay(self, seconds: float) -> None:
         with self._lock:
             self.faults.delay = float(seconds)
+
+    def delay_next(self, seconds: float, n: int = 1) -> None:
+        """The next ``n`` status packets go out ``seconds`` late (on top of :meth:`set_delay`);
+        the ones after them on time."""
+        with self._lock:
+            self.faults.late += n
+            self.faults.late_delay = float(seconds)
 
     def silence(self, dxl_id: int, silent: bool = True) -> None:
         """The device ``dxl_id`` stops answering (or answers again)."""
@@ -89,6 +98,10 @@ class FaultInjection:
         elif f.corrupt > 0:
             f.corrupt -= 1
             packet = packet[:-1] + bytes([packet[-1] ^ 0x5A])
-        if f.delay > 0 and self._stop.wait(f.delay):
+        delay = f.delay
+        if f.late > 0:
+            f.late -= 1
+            delay += f.late_delay
+        if delay > 0 and self._stop.wait(delay):
             return  # stopped meanwhile
         self._send(packet)

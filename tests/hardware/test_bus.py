@@ -815,3 +815,38 @@ def test_the_emulator_command_serves_any_bus():
         text=True,
     )
     assert bad.returncode == 2 and "an id appears twice" in bad.stderr
+
+
+def test_present_current_is_the_simulated_current_not_goal_current():
+    """Present Current (126) is the current that flows: 0 with torque off whatever Goal Current
+    holds, and in PWM mode the winding's (V - Ke w) / R, far from the Goal Current left in RAM."""
+    from softrigid.hardware.control_table import CURRENT_UNIT_A, VELOCITY_UNIT_RAD_S, XM430_MOTOR
+
+    def signed(value: int, size: int) -> int:
+        return int.from_bytes(value.to_bytes(size, "little"), "little", signed=True)
+
+    with Emulator() as emu:
+        port, ph = _connect(emu)
+        try:
+            assert ph.write2ByteTxRx(port, 1, 102, 300) == (COMM_SUCCESS, 0)  # torque off
+            for _ in range(3):
+                assert signed(ph.read2ByteTxRx(port, 1, 126)[0], 2) == 0
+            _position_servo(emu, ph, port, mode=16)
+            assert signed(ph.read2ByteTxRx(port, 1, 102)[0], 2) == 300  # still in RAM
+            m = XM430_MOTOR
+            seen = []
+            for k in range(40):
+                ph.write2ByteTxRx(port, 1, 100, 400 if k < 30 else (-250) & 0xFFFF)
+                block, result, _ = ph.readTxRx(port, 1, 124, 8)  # PWM, Current, Velocity
+                assert result == COMM_SUCCESS
+                pwm = signed(block[0] | block[1] << 8, 2)
+                current = signed(block[2] | block[3] << 8, 2)
+                omega = signed(int.from_bytes(bytes(block[4:8]), "little"), 4) * VELOCITY_UNIT_RAD_S
+                volts = 12.0 * pwm / 885
+                expected = (volts - m["back_emf_v_s_per_rad"] * omega) / m["resistance_ohm"]
+                # Present Velocity is rounded to 0.229 rpm: 0.012 rad/s of back-EMF, ~2 units
+                assert current == pytest.approx(expected / CURRENT_UNIT_A, abs=3)
+                seen.append(current)
+            assert 300 not in seen and len(set(seen)) > 5  # the motor's, not a register
+        finally:
+            port.closePort()

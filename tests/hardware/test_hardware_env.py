@@ -329,7 +329,12 @@ def test_close_exception_and_ctrl_c_leave_torque_disabled(emulator, tmp_path):
 
 def test_bad_configuration_is_a_clear_error(emulator, tmp_path):
     with pytest.raises(HardwareConnectionError, match="/dev/ttyNOPE does not exist"):
-        gym.make("softrigid/TestbedHardware-v0", port="/dev/ttyNOPE", calibration=Calibration())
+        gym.make(
+            "softrigid/TestbedHardware-v0",
+            port="/dev/ttyNOPE",
+            calibration=Calibration(),
+            watchdog_ms=1000,  # longer than this suite's patient reply timeout (retries allowed)
+        )
     with pytest.raises(HardwareConnectionError, match=r"no answer from the servo \(ID 5\)"):
         _env(emulator, tmp_path, motor_id=5)
     with pytest.raises(HardwareConnectionError, match="at 57600 baud .* baud rate"):
@@ -437,7 +442,9 @@ def test_sync_read_of_both_devices_through_the_sdk(emulator):
 def test_no_calibration_warns():
     with Emulator() as emu, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        env = gym.make("softrigid/TestbedHardware-v0", port=emu.port, log=None, control_hz=0)
+        env = gym.make(
+            "softrigid/TestbedHardware-v0", port=emu.port, log=None, control_hz=0, watchdog_ms=1000
+        )
         env.close()
     assert any("without a calibration" in str(w.message) for w in caught)
 
