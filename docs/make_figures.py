@@ -24,6 +24,7 @@ def _run(name: str, env_id: str, specs: list[str], files: list[str], **kwargs) -
 REPRODUCE_FIGURES = [
     ("finger", "finger.png"),
     ("flipper", "flipper-snapshots.png"),
+    ("flipper", "flipper-grid.png"),
     ("identification", "identify/identify.png"),
     ("force", "force.png"),
     ("disturbance", "disturbance.png"),

@@ -195,9 +195,6 @@ def _r2(model: str) -> Callable[[Mapping[str, Any]], Judgement]:
         fit = r["fits"][model]
         ours = {"r2": fit["r2"], "r2_coupling_torque": fit["r2_coupling"]}
         note = f"R^2 of tau with k_d1 fitted; N = {r['trials']} trials"
-        if r.get("seed_r2"):
-            values = r["seed_r2"][model]
-            note += f"; over {len(values)} noise seeds {min(values):.3f} to {max(values):.3f}"
         return ours, abs(fit["r2"] - PAPER_R2[model]) <= R2_TOLERANCE, note
 
     return judge
@@ -404,7 +401,12 @@ def _hil(r: Mapping[str, Any]) -> Judgement:
         {"max_abs_diff_rad": whole, "max_abs_diff_last_20pct_rad": tail},
         whole <= HIL_TRANSIENT and tail <= HIL_STEADY,
         f"{r['spec']} on TestbedHardware-v0 over dynamixel-sdk to the emulator, {r['steps']} steps "
-        f"of {r['dt']:g} s; one encoder tick is {r['quantization_rad']:.2g} rad",
+        f"of {r['dt']:g} s; one encoder tick is {r['quantization_rad']:.2g} rad"
+        + (
+            f"; connected after {len(r['connect_failures'])} failed attempt(s) (a late PING reply)"
+            if r.get("connect_failures")
+            else ""
+        ),
     )
 
 
@@ -698,7 +700,7 @@ def neo_hookean_force_ratio(delta: float) -> dict[str, float]:
 
     The paper prints ``F = k (lambda - lambda^-3)``; the code's generalized force is the
     energy-consistent ``dU/d delta = k phi'(delta) = 2 k tan(delta) sec^2(delta)`` (shear ``gamma =
-    tan(delta)``, SPEC section 3). Both have the slope ``2 k`` at ``delta = 0``, so the ratio is a
+    tan(delta)``, docs/models.md). Both have the slope ``2 k`` at ``delta = 0``, so the ratio is a
     fair comparison at equal small-angle stiffness; the linear law of that stiffness is ``2 k
     delta``."""
     from softrigid.envs.coupling import NeoHookean

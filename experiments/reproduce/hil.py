@@ -43,6 +43,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
                 "control_hz": 0,
                 "log": str(log),
                 "watchdog_ms": 1000,
+                "retries": kw["retries"],
                 "max_episode_steps": steps,
             },
             progress=False,

@@ -109,30 +109,8 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
             for m, f in fits.items()
         },
         "small_angle": {"delta_max": kw["delta_max"], "r2": {m: f.r2 for m, f in small.items()}},
-        "seed_r2": {},
     }
-    if kw["extra_seeds"]:
-        r2s: dict[str, list[float]] = {m: [fits[m].r2] for m in fits}
-        with tempfile.TemporaryDirectory() as tmp:
-            for seed in kw["extra_seeds"]:
-                path = pathlib.Path(tmp) / f"trials-{seed}.csv"
-                collect(
-                    c["env_id"],
-                    trials=c["trials"],
-                    out=path,
-                    env_kwargs=c["env_kwargs"],
-                    angle_range=c["angle_range"],
-                    noise_q=c["noise_q"],
-                    noise_tau=c["noise_tau"],
-                    seed=seed,
-                    progress=False,
-                    argv=list(s.argv),
-                )
-                extra, _ = identify(path, **fit_kw)
-                for m, f in extra.items():
-                    r2s[m].append(f.r2)
-        result["seed_r2"] = r2s
-    bar.update("seeds")
+    bar.update("ideal plant")
 
     from ..claims import PAPER_R2
 
@@ -144,17 +122,10 @@ def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[s
         x - 0.27, [PAPER_R2[m] for m in models], 0.26, label="paper (hardware, N = 90)", color="0.6"
     )
     ours = np.array([result["fits"][m]["r2"] for m in models])
-    spread = None
-    if result["seed_r2"]:  # whiskers: min to max over the noise seeds
-        lo = np.array([min(result["seed_r2"][m]) for m in models])
-        hi = np.array([max(result["seed_r2"][m]) for m in models])
-        spread = np.vstack([ours - lo, hi - ours])
     ax.bar(
         x,
         ours,
         0.26,
-        yerr=spread,
-        capsize=3,
         label=r"ours: $R^2$ of $\tau$ ($k_{d1}$ fitted)",
     )
     ax.bar(

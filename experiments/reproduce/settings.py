@@ -117,8 +117,8 @@ def identification_settings(s: Settings) -> dict[str, Any]:
     silicone with the testbed's effects; its sensing is the twin's, no added noise) over
     :func:`identification_range`; ``ideal``: the same protocol on the ideal neo-Hookean plant with
     noise 2 mrad on the angles and 5 mN m on the torque (identify must recover its law);
-    ``extra_seeds`` more twin data sets in the full run; the small-angle fit at ``|delta| <= 0.3``
-    rad."""
+    the small-angle fit at ``|delta| <= 0.3`` rad. One data set, quick or full: the twin's
+    preset has no random noise (its encoder quantizes), so another seed gives the same data."""
     reach = identification_range()
     angle_range = (-round(reach["angle_max"], 3), round(reach["angle_max"], 3))
     return {
@@ -146,7 +146,6 @@ def identification_settings(s: Settings) -> dict[str, Any]:
         "reach": reach,
         "identify": {"static_velocity": 0.01, "link_lengths": (0.08, 0.08)},
         "delta_max": 0.3,
-        "extra_seeds": [] if s.quick else [s.seed + k for k in range(1, 5)],
     }
 
 
@@ -206,5 +205,15 @@ def stability_settings(s: Settings) -> dict[str, Any]:
 
 def hil_settings(s: Settings) -> dict[str, Any]:
     """The hardware-in-the-loop part: ``pd:feedback`` for ``steps`` control steps of 5 ms (the
-    emulator's lock step) on both envs."""
-    return {"spec": "pd:feedback", "steps": 400 if s.quick else 2000, "dt": 0.005, "seed": s.seed}
+    emulator's lock step) on both envs. ``retries``: reads the bus tries again (the env's default
+    is 3): the emulator is a thread of this process, and on a loaded machine its reply can miss
+    dynamixel-sdk's deadline (about 34 ms) several times in a row; in lock step only a goal write
+    advances the physics of a servo under current control, so a retried read changes no number. 10 tries of ~34 ms stay inside the
+    1 s bus watchdog."""
+    return {
+        "spec": "pd:feedback",
+        "steps": 400 if s.quick else 2000,
+        "dt": 0.005,
+        "retries": 10,
+        "seed": s.seed,
+    }

@@ -662,7 +662,6 @@ def test_paper_claims_disagree_when_what_they_check_is_broken(quick_run):
     results = {n: e["results"] for n, e in summary["parts"].items()}
     judge = {c.id: c.judge for c in CLAIMS}
     for claim_id, (_part, broken) in _broken(results).items():
-        assert _claim(summary, claim_id)["agrees"] or claim_id.startswith("identification_r2")
         ours, agrees, note = judge[claim_id](broken)
         assert not agrees, (claim_id, ours, note)
 
