@@ -401,6 +401,23 @@ def _describe(trial: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in trial["point"].items()) or "the base job"
 
 
+def evaluation_job(job: Mapping[str, Any]) -> Any:
+    """The :class:`~..evaluate.EvaluationJob` of an evaluation trial's ``job`` (its env id,
+    policies, episodes, seed, env kwargs, gains (none: the env's defaults) and controller); a
+    :class:`~..checks.UsageError` when it cannot run."""
+    from ..evaluate import EvaluationJob
+
+    return EvaluationJob(
+        job["env_id"],
+        job["policies"],
+        episodes=job["episodes"],
+        seed=job["seed"],
+        env_kwargs=job["env_kwargs"],
+        gains=job["gains"] or None,
+        controller=job["controller"],
+    )
+
+
 def _check_job(
     kind: str, job: Mapping[str, Any], where: str, made: dict[str, Any] | None = None
 ) -> None:
@@ -413,17 +430,7 @@ def _check_job(
     made = {} if made is None else made
     try:
         if kind == "evaluate":
-            from ..evaluate import check_controller, check_evaluation
-
-            check_evaluation(
-                job["env_id"],
-                job["policies"],
-                episodes=job["episodes"],
-                seed=job["seed"],
-                env_kwargs=job["env_kwargs"],
-                gains=job["gains"],
-            )
-            check_controller(job["controller"])
+            evaluation_job(job)  # the checks of EvaluationJob, as evaluate makes them
             check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
             _check_configuration(job, made)
         else:

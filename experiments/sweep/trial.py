@@ -19,6 +19,7 @@ import yaml
 
 from ..checks import atomic_write_text
 from ..run_record import json_safe, write_run_record
+from .spec import evaluation_job
 
 # test hooks (docs/sweeps.md): a trial writes its worker's pid into this folder, and waits
 _PID_DIR_ENV = "SOFTRIGID_SWEEP_PID_DIR"
@@ -69,18 +70,12 @@ def _evaluate_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) 
     from ..evaluate import evaluate
 
     results, trajectories = evaluate(
-        job["env_id"],
-        job["policies"],
-        episodes=job["episodes"],
-        seed=job["seed"],
-        env_kwargs=job["env_kwargs"],
-        gains=job["gains"] or None,
+        evaluation_job(job),
         out=out if job["trial_plots"] else None,
         force=True,
         progress=False,
         argv=argv,
         vectorized=job["vectorized"],
-        controller=job["controller"],
     )
     if not job["trial_plots"]:  # the metrics and the record only
         out.mkdir(parents=True, exist_ok=True)
@@ -111,7 +106,7 @@ def _evaluate_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) 
 
 
 def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> dict:
-    from ..evaluate import evaluate
+    from ..evaluate import EvaluationJob, evaluate
     from ..train import EVAL_SEED, train
 
     t0 = time.perf_counter()
@@ -136,15 +131,10 @@ def _train_trial(job: Mapping[str, Any], out: pathlib.Path, argv: list[str]) -> 
     eval_kwargs = job["eval_env_kwargs"]
     if eval_kwargs is None:
         eval_kwargs = {"random_target": True} | dict(job["env_kwargs"] or {})
-    results, _ = evaluate(
-        job["env_id"],
-        [spec],
-        episodes=job["eval_episodes"],
-        seed=EVAL_SEED,
-        env_kwargs=eval_kwargs,
-        progress=False,
-        vectorized=True,
+    evaluation = EvaluationJob(
+        job["env_id"], [spec], episodes=job["eval_episodes"], seed=EVAL_SEED, env_kwargs=eval_kwargs
     )
+    results, _ = evaluate(evaluation, progress=False, vectorized=True)
     m = dict(results[spec])
     m.setdefault("terminated_episodes", 0)
     m["train_time_s"] = train_time
