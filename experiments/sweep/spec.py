@@ -434,10 +434,10 @@ def _check_job(
             check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
             _check_configuration(job, made)
         else:
-            from softrigid.controllers.sb3_agent import ALGORITHMS
+            from softrigid.controllers.sb3_agent import ALGORITHMS, algorithm_class
 
             from ..checks import check_env_id
-            from ..train import TrainError, load_hyperparams, resolve_hyperparams
+            from ..train import TrainError, check_algo_kwargs, load_hyperparams, resolve_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
             algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
@@ -455,6 +455,8 @@ def _check_job(
                     n_envs=job["n_envs"],
                     env_kwargs=job["env_kwargs"] or None,
                 )
+                # what the algorithm would refuse, or take silently (a NaN gamma), as train checks it
+                check_algo_kwargs(algorithm_class(algo), resolved["algo_kwargs"])
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
             _make_env(job["env_id"], resolved["env_kwargs"], "env_kwargs", made)

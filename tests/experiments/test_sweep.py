@@ -173,6 +173,12 @@ def test_bad_sweep_file_names_the_key(tmp_path, change, words):
             lambda j: j.update(eval_env_kwargs={"random_targt": True}),
             ["eval_env_kwargs=", "random_targt"],
         ),
+        (
+            lambda j: j["overrides"].update(n_stepz=64),
+            ["trial t0000", "'n_stepz' is not a hyperparameter of PPO"],
+        ),
+        (lambda j: j["overrides"].update(gamma=1.5), ["trial t0000", "gamma=1.5"]),
+        (lambda j: j["overrides"].update(gamma=math.nan), ["trial t0000", "gamma", "not finite"]),
     ],
 )
 def test_bad_train_trial_env_refused_before_any_folder(tmp_path, change, words):
