@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from ..checks import number_type
+
+if TYPE_CHECKING:
+    from softrigid.hardware.emulator import Emulator
 
 
 def _bus_ids(text: str) -> list[int]:
@@ -24,6 +28,24 @@ def _encoder_id(text: str) -> int | None:
         return id_or_none(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _effects(text: str) -> str | dict[str, None] | None:
+    """``none`` (the ideal plant), a preset of the twin's effects (``testbed``), or effect names
+    separated by commas (``motor,friction``: those effects with the data file's values)."""
+    from softrigid.envs.effects import EFFECT_NAMES, load_effects
+
+    if text.strip().lower() in ("none", ""):
+        return None
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    spec: str | dict[str, None] = (
+        {name: None for name in names} if len(names) > 1 or names[0] in EFFECT_NAMES else text
+    )
+    try:
+        load_effects(spec)
+    except (TypeError, ValueError) as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return spec
 
 
 HELP = "serve an emulated XM430-W350 and encoder board on a pty (prints the device path)"
@@ -78,6 +100,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-encoder-velocity", action="store_true", help="the encoder board reports velocity 0"
     )
     parser.add_argument(
+        "--effects",
+        type=_effects,
+        default=None,
+        help="the testbed twin's unmodeled effects, as Testbed-v0 takes them: none (default, the "
+        "ideal plant), testbed (motor curve, friction, backlash, viscoelastic silicone, encoder, "
+        "latency), or effect names separated by commas, e.g. motor,friction",
+    )
+    parser.add_argument(
         "--delay", type=number_type(0), default=0.0, help="s before every reply (a fault)"
     )
     parser.add_argument(
@@ -88,12 +118,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> int:
-    """Serve an emulator made from parsed :func:`add_arguments` options until Ctrl-C."""
-    from softrigid.envs import warm_up
+def make_emulator(args: argparse.Namespace) -> Emulator:
+    """The emulator of parsed :func:`add_arguments` options, its faults set, not yet open."""
     from softrigid.hardware.emulator import Emulator
 
-    say = out or (lambda line: print(line, flush=True))
     motor_ids = args.motor_ids
     emu = Emulator(
         coupling=args.coupling,
@@ -105,9 +133,19 @@ def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> i
         lockstep_dt=args.lockstep_dt,
         calibration=args.calibration,
         encoder_velocity=not args.no_encoder_velocity,
+        effects=args.effects,
     )
     emu.set_delay(args.delay)
     emu.drop_next(args.drop)
+    return emu
+
+
+def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> int:
+    """Serve an emulator made from parsed :func:`add_arguments` options until Ctrl-C."""
+    from softrigid.envs import warm_up
+
+    say = out or (lambda line: print(line, flush=True))
+    emu = make_emulator(args)
 
     warm_up()  # compile the physics now (a cold cache takes seconds), not on the first packet
     port = emu.open()
@@ -115,6 +153,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None] | None = None) -> i
     motors = ",".join(str(m.id) for m in emu.motors)
     board = "no encoder board" if emu.encoder is None else f"encoder board ID {emu.encoder.id}"
     say(f"  XM430-W350 ID {motors}, {board}, {args.baudrate} baud, {args.mode}; Ctrl-C stops")
+    twin = "the ideal plant" if emu.effects is None else ", ".join(emu.effects.names)
+    say(f"  effects: {twin}")
     try:
         emu.serve_forever()
     except KeyboardInterrupt:

@@ -12,10 +12,12 @@ import os
 import termios
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from softrigid.envs.effects import load_effects
 from softrigid.envs.robot_params import TestbedParams, params_from
 
 from ..calibration import Calibration
@@ -49,6 +51,15 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
             reads the emulator's true angles.
         encoder_velocity: whether the encoder board estimates velocity (else it reads 0).
         q0: (2,) start angles in rad.
+        effects: the testbed twin's unmodeled effects, as ``Testbed-v0`` takes them (None: the
+            ideal plant; ``"testbed"``; a mapping of effect name to parameters; a
+            ``TestbedEffects``; see ``softrigid.envs.effects`` and ``docs/models.md``): friction,
+            backlash and the viscoelastic coupling in the model's step, the XM430's
+            torque-current curve for the current the servo drives, and the sensing effects
+            (latency of ``latency.steps * lockstep_dt``, noise, an encoder grid) in the Present
+            values the encoders report. The registers' own 4096 ticks and 0.229 rpm units are
+            the device's, with or without effects.
+        seed: the generator of the sensor noise (with the noise effect).
     """
 
     def __init__(
@@ -66,6 +77,8 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
         calibration: Calibration | str | os.PathLike | None = None,
         encoder_velocity: bool = True,
         q0: tuple[float, float] = (0.0, 0.0),
+        effects: Any = None,
+        seed: int | None = 0,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode={mode!r}: expected 'lockstep' or 'realtime'")
@@ -89,8 +102,11 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
         if len(set(all_ids)) != len(all_ids):
             raise ValueError(f"bus ids {all_ids}: every device needs its own id")
         self.params = params_from(TestbedParams, params)
-        self.model = self.params.build(coupling)
-        self.held_model = self.params.build(coupling, locked=(False, True))
+        self.effects = load_effects(effects)
+        self.model = self.params.build(coupling, effects=self.effects)
+        self.held_model = self.params.build(coupling, locked=(False, True), effects=self.effects)
+        self._rng = np.random.default_rng(seed)
+        self._history: deque[tuple[float, np.ndarray]] = deque()  # (t, state) seen, for latency
         self.mode = mode
         self.lockstep_dt = float(lockstep_dt)
         self.physics_dt = float(physics_dt)
@@ -111,7 +127,7 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
             dev.set("baud_rate", code)
         self.baudrate = baudrate
         self.faults = Faults()
-        self.X = np.array([[q0[0], q0[1], 0.0, 0.0]])
+        self.X = self.model.initial_state(np.array([[q0[0], q0[1]]]))
         self.rotors = np.zeros((max(0, len(ids) - 1), 2))  # unloaded servos: angle, rate
         self.t = 0.0  # emulated time, s
         self.external_torque = 0.0  # on link 2, N m (a hand pushing it)
@@ -159,7 +175,9 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
     def set_state(self, q: tuple[float, float], qd: tuple[float, float] = (0.0, 0.0)) -> None:
         """Put the links at ``q`` (rad) with rates ``qd`` (rad/s), as a hand would."""
         with self._lock:
-            self.X[0] = [q[0], q[1], qd[0], qd[1]]
+            self.X[0, :4] = [q[0], q[1], qd[0], qd[1]]
+            self.model.relax_effects(self.X)  # the effects' own states at rest there
+            self._history.clear()  # the sensors see the new pose at once
             self._refresh()
 
     def device(self, dxl_id: int) -> Device:

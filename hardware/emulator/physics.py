@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+from softrigid.envs.effects import motor_torque as twin_motor_torque
+from softrigid.envs.effects import quantize
 
 from ..control_table import (
     CURRENT_UNIT_A,
@@ -34,11 +36,48 @@ class TestbedPhysics:
     :meth:`_before_read` before a read)."""
 
     def motor_torque(self) -> float:
-        """N m on link 1 from the first servo's present current through the calibration (0 when
-        not driving)."""
+        """N m on link 1 from the first servo's present current (0 when not driving): through the
+        calibration, or with the twin's motor effect through the XM430's torque-current curve."""
         if not self.motor.driving():
             return 0.0
-        return self.calibration.torque(self.motor.current)
+        return self._link_torque(self.motor.current)
+
+    def _link_torque(self, units: float) -> float:
+        """N m on link 1 of a current in Goal Current units. The ideal servo: the calibration's
+        linear law (so an env with the same calibration reads the truth). With the twin's motor
+        effect: the e-Manual's torque-current curve of the XM430 (:func:`motor_torque` of
+        ``softrigid.envs.effects``), in the calibration's direction; the calibration is then only
+        the host's linear reading of it."""
+        fx = self.effects
+        if fx is None or fx.motor is None:
+            return self.calibration.torque(units)
+        amps = units * fx.motor.current_unit
+        return self.calibration.motor_direction * float(twin_motor_torque(amps, fx.motor))
+
+    def _shown_state(self) -> np.ndarray:
+        """(4,) ``[q1, q2, q1', q2']`` as the two encoders report them: the true state, or with
+        the twin's sensing effects the state ``latency.steps`` control periods (``lockstep_dt``)
+        old, with the sensor noise (drawn from the emulator's generator) and on the encoders'
+        grid when it differs from the registers' 4096 ticks per turn."""
+        fx = self.effects
+        if fx is None or (fx.latency is None and fx.noise is None and fx.encoder is None):
+            return self.X[0, :4]
+        shown = self.X[0, :4].copy()
+        if fx.latency is not None:
+            history = self._history
+            history.append((self.t, shown))
+            due = self.t - fx.latency.steps * self.lockstep_dt + 1e-9
+            while len(history) > 1 and history[1][0] <= due:
+                history.popleft()
+            shown = history[0][1].copy()  # the newest state at least that old (or the oldest)
+        if fx.noise is not None:
+            std = np.array([fx.noise.angle_std] * 2 + [fx.noise.velocity_std] * 2)
+            shown = shown + self._rng.normal(size=4) * std
+        if fx.encoder is not None:
+            per_rev = np.array([fx.encoder.motor_ticks_per_rev, fx.encoder.link_ticks_per_rev])
+            if (per_rev != TICKS_PER_REV).any():
+                shown[:2] = quantize(shown[:2], 2 * np.pi / per_rev)
+        return shown
 
     def _raw_ticks(self, servo: Servo) -> int:
         if servo.load == 0:
@@ -78,7 +117,7 @@ class TestbedPhysics:
                 continue
             units = self._motor_current(servo)
             if servo.load == 0:
-                link = c.torque(units)
+                link = self._link_torque(units)
             else:
                 rotors[servo.load - 1] = c.torque_constant * units * CURRENT_UNIT_A
         return link, rotors
@@ -127,12 +166,15 @@ class TestbedPhysics:
         """Present values from the physical state."""
         tick = int(self.t * 1000) % REALTIME_TICK_WRAP
         c = self.calibration
+        shown = self._shown_state()
         for servo in self.motors:
             position = self._present_position(servo)
             omega = self._omega(servo)
             velocity = int(round(omega / VELOCITY_UNIT_RAD_S))
             if servo.load == 0:
-                velocity = c.motor_velocity_units(float(self.X[0, 2]))
+                offset = servo.get("homing_offset") - servo.turn_offset
+                position = c.motor_ticks(float(shown[0])) + offset
+                velocity = c.motor_velocity_units(float(shown[2]))
             units = self._motor_current(servo)
             m = XM430_MOTOR
             if servo.driving() and servo.uses_pwm():
@@ -173,7 +215,7 @@ class TestbedPhysics:
         if e is not None:
             e.set("realtime_tick", tick)
             if not e.get("magnet_status"):
-                q2, qd2 = float(self.X[0, 1]), float(self.X[0, 3])
+                q2, qd2 = float(shown[1]), float(shown[3])
                 e.set("present_position", c.encoder_ticks(q2) - e.turn_offset)
                 e.set(
                     "present_velocity",
