@@ -313,7 +313,9 @@ class TestbedBus:
     Construction locks the port (:class:`PortLock`), opens it, pings both devices, checks the servo
     is an XM430-W350 and configures it (torque off, Status Return Level 2, Bus Watchdog 0, Return
     Delay Time 0, current control, Current Limit ``current_limit``, read back); anything that fails
-    is a :class:`HardwareConnectionError` and leaves the port closed and unlocked. ``watchdog_ms``
+    is a :class:`HardwareConnectionError` and leaves the port closed and unlocked
+    (``configure=False``: the pings only, the devices' settings untouched, for a program that only
+    reads them, as ``softrigid calibrate`` does). ``watchdog_ms``
     (0: off) is armed by :meth:`enable_torque`; :meth:`read` tries ``retries + 1`` times;
     :meth:`disable_torque` keeps trying for ``torque_off_timeout`` s.
     """
@@ -331,6 +333,7 @@ class TestbedBus:
         watchdog_ms: int = 100,
         retries: int = 3,
         torque_off_timeout: float = 2.0,
+        configure: bool = True,
     ) -> None:
         from dynamixel_sdk import GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
@@ -372,7 +375,8 @@ class TestbedBus:
             self._port, self._ph = port_handler, PacketHandler(2.0)
             try:
                 self._ping()
-                self.configure()
+                if configure:
+                    self.configure()
             except BaseException:
                 port_handler.closePort()
                 self._port = None
@@ -533,6 +537,21 @@ class TestbedBus:
         if self.watchdog_ms:
             units = max(1, round(self.watchdog_ms / WATCHDOG_UNIT_MS))
             self._write(_WATCHDOG, units, "Bus Watchdog on the servo")
+
+    @_port_guard
+    def read_item(self, dxl_id: int, item: Item) -> int:
+        """One item of ``dxl_id`` (an item of ``control_table.py``), by a READ whose reply is
+        checked (ID, instruction, length); :class:`HardwareConnectionError` when none comes."""
+        got = None
+        for _ in range(self.retries + 1):
+            got = self._read_fresh(dxl_id, item.address, item.size)
+            if got is not None and not got[1] & 0x7F:
+                return decode(got[0], item.address, item)
+            self._resync()
+        why = "no reply" if got is None else result_text(self._ph, 0, got[1])
+        raise HardwareConnectionError(
+            f"cannot read {item.name} of ID {dxl_id} ({why} in {self.retries + 1} tries)"
+        )
 
     # ------------------------------------------------------------------ fresh replies
     def _receive(

@@ -9,28 +9,23 @@ from __future__ import annotations
 
 import pathlib
 from collections.abc import Callable
-from typing import Any
 
-from .bus import HardwareConnectionError, PortLock, result_text
-from .calibration import Calibration
-from .control_table import ENCODER, XM430, decode
+from .bus import HardwareConnectionError, TestbedBus
+from .calibration import Calibration, CalibrationError
+from .control_table import ENCODER, XM430
 
 __all__ = ["calibrate"]
 
 MIN_TICKS = 100  # about 9 degrees: a turn smaller than this is not a turn
 
 
-def _positions(port: Any, ph: Any, ids: tuple[int, int]) -> tuple[int, int]:
-    """Present Position (ticks) of the servo and the encoder board, one READ each."""
-    out = []
-    for dxl_id, table in zip(ids, (XM430, ENCODER)):
-        item = table["present_position"]
-        data, result, error = ph.readTxRx(port, dxl_id, item.address, item.size)
-        if result != 0 or len(data) != item.size:
-            why = result_text(ph, result, error) if result else f"{len(data)} of {item.size} bytes"
-            raise HardwareConnectionError(f"cannot read the position of ID {dxl_id}: {why}")
-        out.append(decode(data, item.address, item))
-    return out[0], out[1]
+def _positions(bus: TestbedBus, ids: tuple[int, int]) -> tuple[int, int]:
+    """Present Position (ticks) of the servo and the encoder board, one checked READ each."""
+    motor, encoder = ids
+    return (
+        bus.read_item(motor, XM430["present_position"]),
+        bus.read_item(encoder, ENCODER["present_position"]),
+    )
 
 
 def calibrate(
@@ -45,42 +40,30 @@ def calibrate(
 ) -> Calibration:
     """Interactive calibration; ``ask`` and ``say`` are the prompt and the output (a terminal by
     default). Returns the calibration and writes it to ``out``."""
-    from dynamixel_sdk import PacketHandler, PortHandler
-
-    lock = PortLock(port)  # not while an env drives the same servo
-    lock.acquire()
-    handler = PortHandler(port)
+    # The bus locks the port (not while an env drives the same servo), PINGs both devices with
+    # retries and leaves their settings as they are; torque off is confirmed by a fresh read.
+    bus = TestbedBus(
+        port, baudrate=baudrate, motor_id=motor_id, encoder_id=encoder_id, configure=False
+    )
     try:
-        if not handler.openPort() or not handler.setBaudRate(baudrate):
-            raise HardwareConnectionError(f"cannot open {port} at {baudrate} baud")
-    except HardwareConnectionError:
-        lock.release()
-        raise
-    except Exception as err:
-        lock.release()
-        raise HardwareConnectionError(f"cannot open {port}: {err}") from err
-    ph = PacketHandler(2.0)
-    try:
-        for dxl_id, what in ((motor_id, "servo"), (encoder_id, "encoder board")):
-            _, result, _ = ph.ping(handler, dxl_id)
-            if result != 0:
-                raise HardwareConnectionError(
-                    f"no answer from the {what} (ID {dxl_id}) at {baudrate} baud: {result_text(ph, result)}"
-                )
-        ph.write1ByteTxRx(handler, motor_id, XM430["torque_enable"].address, 0)
+        if not bus.disable_torque():
+            raise HardwareConnectionError(
+                f"the servo (ID {motor_id}) did not confirm torque off; check the cable and its "
+                "power before turning the links by hand"
+            )
         ids = (motor_id, encoder_id)
         say(
             "Torque is off. 1/3: put both links at their zero pose (the silicone at rest) and press Enter."
         )
         ask("> ")
-        zero1, zero2 = _positions(handler, ph, ids)
+        zero1, zero2 = _positions(bus, ids)
         directions = []
         for k, name in ((0, "link 1 (the servo)"), (1, "link 2 (the encoder)")):
             say(
                 f"{k + 2}/3: turn {name} by hand counter-clockwise (seen from above) by about 30 degrees, hold it there, and press Enter."
             )
             ask("> ")
-            now = _positions(handler, ph, ids)[k]
+            now = _positions(bus, ids)[k]
             delta = now - (zero1, zero2)[k]
             if abs(delta) < MIN_TICKS:
                 raise HardwareConnectionError(
@@ -89,7 +72,12 @@ def calibrate(
             directions.append(1 if delta > 0 else -1)
             say(f"   {name}: {delta:+d} ticks, direction {directions[-1]:+d}")
         answer = ask("Torque constant in N m/A (Enter for the datasheet's 1.78): ").strip()
-        torque_constant = float(answer) if answer else 1.78
+        try:
+            torque_constant = float(answer) if answer else 1.78
+        except ValueError:
+            raise CalibrationError(
+                f"torque constant {answer!r} is not a number; give N m/A (e.g. 1.78), or Enter"
+            ) from None
         calibration = Calibration(
             motor_zero=zero1,
             encoder_zero=zero2,
@@ -103,5 +91,4 @@ def calibrate(
         )
         return calibration
     finally:
-        handler.closePort()
-        lock.release()
+        bus.close()

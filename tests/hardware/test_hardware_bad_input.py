@@ -278,3 +278,28 @@ def test_the_dialout_hint_is_for_a_denied_open_only():
     assert "dialout" in _open_hint(OSError(errno.EPERM, "Operation not permitted"))
     for code in (errno.ENOENT, errno.ENXIO, errno.EIO, errno.EBUSY):
         assert _open_hint(OSError(code, "x")) == ""
+
+
+# ---------------------------------------------------------------------------- softrigid calibrate
+def test_calibrate_connects_like_the_env_and_checks_its_answers(tmp_path):
+    """The walk-through shares the bus's connection: a PING dropped once is retried, a port that
+    is not a tty is named as such, and a torque constant that is not a number is refused."""
+    from softrigid.hardware.calibration_procedure import calibrate
+
+    with pytest.raises(HardwareConnectionError, match="is not a serial port") as caught:
+        calibrate("/dev/null", out=tmp_path / "c.toml", ask=lambda _: "", say=lambda _: None)
+    assert "dialout" not in str(caught.value)
+    with Emulator() as emu:
+        emu.drop_next(1)
+        poses = iter([(0.0, 0.0), (0.5, 0.0), (0.5, 0.5)])
+
+        def ask(prompt: str) -> str:
+            if prompt == "> ":
+                emu.set_state(next(poses))
+                return ""
+            return "fast"
+
+        with pytest.raises(CalibrationError, match="torque constant 'fast' is not a number"):
+            calibrate(emu.port, out=tmp_path / "c.toml", ask=ask, say=lambda _: None)
+        assert not emu.torque_enabled
+    assert not (tmp_path / "c.toml").exists()
