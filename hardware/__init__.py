@@ -1,7 +1,8 @@
 """softrigid.hardware: the real testbed over dynamixel-sdk, its device emulator, calibration, logs.
 
 - :class:`TestbedHardwareEnv` (``softrigid/TestbedHardware-v0``, ``env.py``): the robot as a
-  Gymnasium env with the spaces of ``Testbed-v0`` / ``TestbedForce-v0``;
+  Gymnasium env with the spaces of ``Testbed-v0`` / ``TestbedForce-v0``, its arguments checked by
+  :class:`HardwareConfig` (``config.py``);
 - :class:`TestbedBus` (``bus.py``): the connection, the per-step sync write and read of both devices,
   and the fault policy (:class:`HardwareError`), over the items of ``control_table.py``;
 - :class:`Emulator` (``emulator/``): XM430-W350 servos and the encoder board on a pty, a complete
@@ -19,10 +20,13 @@ from .bus import (
     HardwareError,
     PortInUseError,
     PortLock,
+    PortLostError,
     TestbedBus,
     TorqueNotConfirmedWarning,
+    WatchdogOffWarning,
 )
 from .calibration import Calibration, CalibrationError
+from .config import HardwareConfig
 from .env import TestbedHardwareEnv
 from .trial_log import COLUMNS, TrialLog
 
@@ -42,12 +46,15 @@ __all__ = [
     "CalibrationError",
     "Emulator",
     "TestbedHardwareEnv",
+    "HardwareConfig",
     "TestbedBus",
     "HardwareError",
     "HardwareConnectionError",
     "PortInUseError",
     "PortLock",
+    "PortLostError",
     "TorqueNotConfirmedWarning",
+    "WatchdogOffWarning",
     "TrialLog",
     "COLUMNS",
 ]
