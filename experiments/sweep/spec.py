@@ -437,6 +437,7 @@ def _check_job(
             from softrigid.controllers.sb3_agent import ALGORITHMS, algorithm_class
 
             from ..checks import check_env_id
+            from ..evaluate import EvaluationJob
             from ..train import TrainError, check_algo_kwargs, load_hyperparams, resolve_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
@@ -459,11 +460,23 @@ def _check_job(
                 check_algo_kwargs(algorithm_class(algo), resolved["algo_kwargs"])
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
-            _make_env(job["env_id"], resolved["env_kwargs"], "env_kwargs", made)
             eval_kwargs = job["eval_env_kwargs"]
             if eval_kwargs is None:  # as the trial evaluates its model (trial._train_trial)
                 eval_kwargs = {"random_target": True} | dict(job["env_kwargs"] or {})
-            _make_env(job["env_id"], eval_kwargs, "eval_env_kwargs", made)
+            # both envs are evaluated (train's periodic evaluation, the trial's final one): an
+            # evaluation's checks (an episode must end: max_episode_steps >= 1), with "zero"
+            # standing in for the model the trial will train
+            for field_, kwargs in (
+                ("env_kwargs", resolved["env_kwargs"]),
+                ("eval_env_kwargs", eval_kwargs),
+            ):
+                try:
+                    EvaluationJob(
+                        job["env_id"], ["zero"], episodes=job["eval_episodes"], env_kwargs=kwargs
+                    )
+                except UsageError as err:
+                    raise UsageError(f"{field_}: {err}") from None
+                _make_env(job["env_id"], kwargs, field_, made)
             check_number("seed", job["seed"], low=0, integer=True)
             for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
                 if job.get(key) is not None:

@@ -178,6 +178,14 @@ def test_bad_sweep_file_names_the_key(tmp_path, change, words):
             ["trial t0000", "'n_stepz' is not a hyperparameter of PPO"],
         ),
         (lambda j: j["overrides"].update(gamma=1.5), ["trial t0000", "gamma=1.5"]),
+        (
+            lambda j: j["env_kwargs"].update(max_episode_steps=-1),
+            ["trial t0000", "env_kwargs: ", "max_episode_steps=-1"],
+        ),
+        (
+            lambda j: j.update(eval_env_kwargs={"max_episode_steps": 0}),
+            ["eval_env_kwargs: ", "max_episode_steps=0"],
+        ),
         (lambda j: j["overrides"].update(gamma=math.nan), ["trial t0000", "gamma", "not finite"]),
     ],
 )
@@ -368,7 +376,9 @@ def test_trial_resources_cpus_and_gpus():
 
 def test_plots_are_of_the_metrics_only(tmp_path):
     axes = [{"field": "algo", "values": ["ppo", "a2c"]}, {"field": "seed", "values": [0, 1]}]
-    sweep = validate_sweep(TRAIN_SWEEP | {"axes": axes, "metrics": ["return", "train_time_s"]})
+    job = TRAIN_JOB | {"overrides": {"n_steps": 128}}  # batch_size: PPO's, A2C has none
+    sweep = {"job": {"train": job}, "axes": axes, "metrics": ["return", "train_time_s"]}
+    sweep = validate_sweep(TRAIN_SWEEP | sweep)
     lines = ["trial,algo,seed,return,train_time_s,status,attempts,wall_time_s,error"]
     for i, (algo, seed) in enumerate([("ppo", 0), ("ppo", 1), ("a2c", 0), ("a2c", 1)]):
         lines.append(f"t{i:04d},{algo},{seed},{-100 - i},{1 + i},ok,{1 + (i == 2)},2.5,")
