@@ -3,8 +3,9 @@ looks finished: each file appears whole or not at all, the run record ``run.yml`
 error names what is complete and what is not.
 
 :class:`OutputFolder` is used by ``evaluate`` and ``identify`` (``DIR/run.yml`` is the mark of a
-finished run, docs/evaluation.md): every file goes through a temporary name in the folder and a
-rename, so a write that fails leaves no half file; when one fails, the temporary files and any
+finished run, docs/evaluation.md): an earlier run's ``run.yml`` in the folder is removed first,
+every file goes through a temporary name in the folder and a rename, so a write that fails
+leaves no half file; when one fails, the temporary files and any
 empty file are removed, the folder too when this run created it and nothing is left, and an
 :class:`OutputWriteError` says which files are complete (kept) and which were not written.
 """
@@ -54,9 +55,16 @@ class OutputFolder:
         self._created = not self.folder.exists()
         self._step = ""
         self._temporary: list[pathlib.Path] = []
+        self._replaced_record = False
 
     def __enter__(self) -> OutputFolder:
         self.folder.mkdir(parents=True, exist_ok=True)
+        # writing into a folder of an earlier run (--force): its record stops describing the
+        # folder with the first file replaced, so it goes first; this run's comes last
+        old_record = self.folder / "run.yml"
+        self._replaced_record = old_record.is_file()
+        if self._replaced_record:
+            old_record.unlink()
         return self
 
     def __exit__(
@@ -178,6 +186,11 @@ class OutputFolder:
             f"{self.command} could not finish writing {self.folder}: {why} while writing "
             f"{self._step or 'the outputs'}; {kept}; not written: {', '.join(missing) or '-'}"
         )
-        if "run.yml" in missing and complete:
-            message += " (without run.yml the folder is not a finished run)"
+        notes = []
+        if "run.yml" in missing and (complete or self._replaced_record):
+            notes.append("without run.yml the folder is not a finished run")
+        if self._replaced_record:
+            notes.append("the earlier run's run.yml was removed, its files being replaced")
+        if notes:
+            message += f" ({'; '.join(notes)})"
         return OutputWriteError(message, err.errno, complete, missing)

@@ -884,3 +884,15 @@ def test_a_full_disk_says_what_is_complete_and_leaves_nothing_empty(
     for p in left:
         if p.suffix == ".json":
             json.loads(p.read_text())  # whole
+
+
+def test_a_full_disk_in_a_folder_of_an_earlier_run_leaves_no_record_of_that_run(small_disk, capsys):
+    """--force into the folder of a finished run, and the disk fills: the new metrics.json is
+    there, so the old run.yml (which would describe it as the earlier run's) is gone too."""
+    argv = [a.format(disk=small_disk) for a in EVALUATE]
+    assert _run(argv, capsys)[0] == 0
+    assert (small_disk / "run" / "run.yml").is_file()
+    _fill(small_disk, 4096)
+    rc, err = _run([*argv, "--episodes", "2", "--force"], capsys)
+    assert rc == 2 and "the earlier run's run.yml was removed" in err, err
+    assert not (small_disk / "run" / "run.yml").exists()
