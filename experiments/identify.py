@@ -610,6 +610,9 @@ def _write_outputs(
     }
     expected = ["identify.json", "identify-summary.json", *files.values(), "identify.png"]
     with OutputFolder(out, "identify", [*expected, "run.yml"]) as folder:
+        for m in fits:
+            if m not in files:  # an earlier run's (--force) would contradict identify.json
+                (out / f"fitted-{m}.toml").unlink(missing_ok=True)
         folder.text("identify.json", json.dumps(doc, indent=2) + "\n")
         folder.text("identify-summary.json", json.dumps(json_safe(summary), indent=2) + "\n")
         for m, name in files.items():

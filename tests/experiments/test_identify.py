@@ -555,6 +555,10 @@ def test_held_trials_at_varying_angles_report_every_model_and_rank_the_physical_
     assert list(data) == [*summary["ranking"], *summary["not_physical"]]  # ranked, then the rest
     assert not (tmp_path / "id" / "fitted-rejection.toml").exists()
     assert (tmp_path / "id" / "fitted-neo_hookean.toml").is_file()
+    # again into the same folder, over an earlier run that had a rejection parameter file
+    (tmp_path / "id" / "fitted-rejection.toml").write_text("coupling_stiffness = 0.3\n")
+    identify(path, out=tmp_path / "id", force=True)
+    assert not (tmp_path / "id" / "fitted-rejection.toml").exists()  # it would contradict
     cli = subprocess.run(
         ["softrigid", "identify", str(path), "--out", str(tmp_path / "cli")],
         capture_output=True,
