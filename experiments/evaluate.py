@@ -507,7 +507,7 @@ class EvaluationJob:
         set_("gains", _check_gains(self.gains))
         check_controller(self.controller)
         if self.controller is not None:
-            set_("controller", copy.deepcopy(dict(self.controller)))
+            set_("controller", _copied(self.controller))
 
     @property
     def seeds(self) -> list[int]:
@@ -566,7 +566,7 @@ def _check_env_kwargs(env_kwargs: Any) -> dict[str, Any]:
                 ">= 1 (steps per episode), or None for the env's own limit: an evaluation keeps "
                 "every step, so an episode must end"
             )
-    return copy.deepcopy(env_kwargs)
+    return _copied(env_kwargs)
 
 
 def _check_gains(gains: Any) -> dict[str, Any] | None:
@@ -584,7 +584,16 @@ def _check_gains(gains: Any) -> dict[str, Any] | None:
             continue
         for v in value if isinstance(value, (list, tuple)) else [value]:
             check_number(name, v, low=0)
-    return copy.deepcopy(gains)
+    return _copied(gains)
+
+
+def _copied(mapping: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``mapping`` the caller cannot change: deep, or of the top level where a value
+    cannot be copied (an open device, a lock: such a value is the caller's, shared)."""
+    try:
+        return copy.deepcopy(dict(mapping))
+    except (TypeError, copy.Error):
+        return dict(mapping)
 
 
 def check_evaluation(
