@@ -1,27 +1,12 @@
 """``softrigid collect``: the paper's model-validation protocol on the testbed, simulated or real.
 
-The motor is commanded to a series of set points spanning ``angle_range`` while link 2 is either free
-or held (half the trials each, alternating): in simulation the held trials use the env's ``clamp``
-option; on hardware a person holds link 2 and the command waits for a key press before each trial.
-Each trial starts from ``reset()``, runs the collocated PD (feedback compensation) towards its set
-point until both links are static (``|q'| < settle_velocity`` for ``settle_time`` s, or
-``max_time``; the default 0.03 rad/s is about one unit of the XM430's velocity, 0.229 rpm, below
-which a servo's quantization dithers), and logs every sample in the trial-log format (docs/identification.md). Simulated
-measurements can carry Gaussian noise (``noise_q`` rad, ``noise_tau`` N m).
-
-It serves ``Testbed-v0`` and ``TestbedHardware-v0`` (regulation task): the protocol holds link 2
-with the simulated env's ``clamp`` or a person's hand. Everything is checked before any work
-(``experiments.checks``): the env id, every number, and the output, which is never overwritten
-unless ``force`` (neither the log nor its run record ``k.run.yml``). The envs are made before any
-file is created, so a bad ``env_kwargs`` changes nothing.
-
-The log is written to a temporary file beside ``out``, ``k.partial-<hex>.csv`` with its own run
-record ``k.partial-<hex>.run.yml`` (flushed every sample, so a crashed session loses at most one
-sample), and renamed to ``out`` (and ``k.run.yml``) only when every trial has run. A run that fails
-(an error, stdin closed at the hardware prompt, Ctrl-C) leaves ``out`` and ``k.run.yml`` as they
-were: the samples logged so far stay in the partial file (whole rows only, a full disk included),
-whose record then says ``error:``, and the message names it; when there are none, the partial files
-are removed again. See docs/identification.md.
+Set points over ``angle_range``, half the trials with link 2 free and half held (the simulator's
+``clamp``, or a person's hand after a prompt), each run with the collocated PD (feedback
+compensation) until both links are static, every sample logged to a trial log
+(``softrigid.hardware.trial_log``) written to a partial file beside ``out`` and renamed when every
+trial has run; everything is checked before any work, set points included (what the testbed
+can reach, the coupling model's valid range), and a run that fails names the file that keeps
+its samples. See docs/identification.md.
 """
 
 from __future__ import annotations
@@ -106,14 +91,22 @@ def collect(
     progress: bool = True,
     argv: Sequence[str] | None = None,
 ) -> CollectReport:
-    """Run the protocol (module docstring) and write the trial log ``out`` (a ``.csv`` name).
+    """Run the protocol and write the trial log ``out`` (a ``.csv`` name).
+
+    Each trial starts from ``reset()`` and runs the PD (``K_P``, ``K_D``) towards its set point
+    until ``|q'| < settle_velocity`` (rad/s; the default 0.03 is about one unit of the XM430's
+    velocity reading, below which a servo's quantization dithers) for ``settle_time`` s, or
+    ``max_time`` s; simulated measurements get Gaussian noise ``noise_q`` (rad) and
+    ``noise_tau`` (N m).
 
     ``prompt(message)`` is called before each trial on a hardware env (default: ``input``); it is
     where a person holds or releases link 2. Beside the log goes its run record (``k.csv`` ->
     ``k.run.yml``, ``experiments.run_record``; ``argv`` is the command line it records, default
     ``sys.argv``). An existing ``out`` or ``k.run.yml`` is a :class:`~.checks.UsageError` unless
     ``force``; bad input is one before any work; a run that fails once started is a
-    :class:`CollectError` (module docstring: what is kept).
+    :class:`CollectError` whose message says which file keeps the samples (the partial log
+    ``k.partial-<hex>.csv``, whole rows, and its record ``k.partial-<hex>.run.yml``; none when
+    no sample was logged).
     """
     started = datetime.now(timezone.utc)
     check_env_id(
@@ -366,7 +359,7 @@ def _failed(
     record: Callable[..., pathlib.Path],
     ran: bool = False,
 ) -> BaseException:
-    """Clean up after a failed run (module docstring) and return the exception to raise: its
+    """Clean up after a failed run and return the exception to raise: its
     message says which file holds the samples (whole rows only: ``TrialLog`` cuts a torn one) and
     which is not written; a file that holds no sample is removed."""
     if isinstance(err, EOFError):
