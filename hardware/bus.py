@@ -96,7 +96,7 @@ _WATCHDOG = XM430["bus_watchdog"]
 #: The configuration read back after it is written: Return Delay Time (9) .. Bus Watchdog (98).
 _CONFIG_START, _CONFIG_LENGTH = span(XM430["return_delay_time"], XM430["bus_watchdog"])
 _STATUS_INSTRUCTION = 0x55
-_PING_INSTRUCTION = 0x01
+_PING_INSTRUCTION, _WRITE_INSTRUCTION = 0x01, 0x03
 _COMM_SUCCESS, _COMM_RX_TIMEOUT, _COMM_RX_CORRUPT = 0, -3001, -3002
 #: Tries of each device's PING at connect (a reply dropped or late once is not a missing device).
 PING_TRIES = 3
@@ -147,6 +147,13 @@ class WatchdogOffWarning(RuntimeWarning):
     the program pauses between steps."""
 
 
+def _port_error_text(err: BaseException) -> str:
+    """``[Errno 5] Input/output error`` for a termios error as for an OSError."""
+    if isinstance(err, termios.error) and len(err.args) == 2:
+        return f"[Errno {err.args[0]}] {err.args[1]}"
+    return str(err) or type(err).__name__
+
+
 def _port_guard(method: _F) -> _F:
     """The port's own errors (EIO, a SerialException, a termios error: the port is gone) raised
     as :class:`PortLostError`, and the bus marked lost so torque off does not wait for it."""
@@ -158,8 +165,8 @@ def _port_guard(method: _F) -> _F:
         except _PORT_ERRORS as err:
             self.port_lost = True
             raise PortLostError(
-                f"the serial port {self.port_name} stopped working ({type(err).__name__}: "
-                f"{err}): the USB adapter was unplugged, or the emulator serving it ended. "
+                f"the serial port {self.port_name} stopped working ({_port_error_text(err)}): "
+                "the USB adapter was unplugged, or the emulator serving it ended. "
                 "Check the cable and the adapter, then make a new env"
             ) from err
 
@@ -472,19 +479,39 @@ class TestbedBus:
     def _write(
         self, item: Item, value: int, what: str, *, check: bool = True, dxl_id: int | None = None
     ) -> None:
-        """WRITE one item of the servo (or of ``dxl_id``), with its reply checked."""
-        raw = int.from_bytes(encode(item, value), "little")
-        write = {
-            1: self._ph.write1ByteTxRx,
-            2: self._ph.write2ByteTxRx,
-            4: self._ph.write4ByteTxRx,
-        }[item.size]
-        self._port.is_using = False
+        """WRITE one item of the servo (or of ``dxl_id``). With ``check``, its status packet is
+        awaited (one of that ID with no data: a late reply to a read is skipped) and the write
+        is sent again, the line resynchronized, when none comes in time (``retries`` times: a
+        write sets a value, so repeating it is safe); an error the device reports is raised at
+        once. Without ``check`` (a device that may not answer writes yet) one try."""
         target = self.motor_id if dxl_id is None else dxl_id
-        result, error = write(self._port, target, item.address, raw)
-        if check and (result != 0 or error & 0x7F):
+        data = encode(item, value)
+        length = 5 + item.size  # instruction, address (2), data, CRC (2)
+        packet = [0] * (7 + length)
+        packet[4:8] = [target, length & 0xFF, length >> 8, _WRITE_INSTRUCTION]
+        packet[8:10] = [item.address & 0xFF, item.address >> 8]
+        packet[10 : 10 + item.size] = list(data)
+        timeout = reply_timeout_ms(self.baudrate, 11) / 1000  # a status without data: 11 bytes
+        last = "no status packet"
+        for attempt in range(self.retries + 1 if check else 1):
+            if attempt:
+                self._resync()
+            self._port.is_using = False
+            result = self._ph.txPacket(self._port, list(packet))
+            if result != _COMM_SUCCESS:
+                last = result_text(self._ph, result)
+                continue
+            got = self._receive(target, {0}, time.monotonic() + timeout)
+            if got is None:
+                continue
+            if check and got[1] & 0x7F:
+                raise HardwareConnectionError(
+                    f"could not set {what}: {result_text(self._ph, 0, got[1])}"
+                )
+            return
+        if check:
             raise HardwareConnectionError(
-                f"could not set {what}: {result_text(self._ph, result, error)}"
+                f"could not set {what}: {last} in {self.retries + 1} tries"
             )
 
     @_port_guard

@@ -214,6 +214,33 @@ def test_ping_at_connect_is_retried_and_a_failure_names_what_was_seen(fault, mes
         emu.set_delay(0.0)
 
 
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        (lambda e: e.drop_next(1), None),
+        (lambda e: e.corrupt_next(2), None),
+        (lambda e: e.delay_next(1.5 * _ping_timeout_s()), None),
+        (lambda e: e.silence(1), r"could not set Bus Watchdog .*no status packet in 4 tries"),
+    ],
+    ids=["dropped", "corrupt", "late", "silent"],
+)
+def test_a_write_whose_status_is_lost_is_sent_again(fault, message):
+    """The writes of the configuration and of torque on wait for their own status packet and are
+    repeated when it is lost (a write sets a value: repeating it is safe), as the reads are."""
+    with Emulator() as emu:
+        bus = TestbedBus(emu.port, watchdog_ms=1000)
+        fault(emu)
+        if message is None:
+            bus.enable_torque()
+            assert emu.torque_enabled and emu.motor.get("bus_watchdog") == 50
+        else:
+            with pytest.raises(HardwareConnectionError, match=message):
+                bus.enable_torque()
+            emu.silence(1, False)
+        bus.close()
+        emu.set_delay(0.0)
+
+
 # ---------------------------------------------------------------------------- the bus watchdog
 def test_watchdog_off_warns_at_construction_and_after_a_pause(emulator, tmp_path):
     import time
