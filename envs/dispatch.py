@@ -272,4 +272,3 @@ def make_env_step(
         )
         return CompiledEnvStep(model, layout, sp, batch, parallel, motor)
     return NumpyEnvStep(model, layout, dt, substeps, force_task, weights, torque_limit, motor)
-
