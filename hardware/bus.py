@@ -199,7 +199,10 @@ def result_text(ph: Any, result: int, error: int = 0) -> str:
 def _open_hint(err: OSError) -> str:
     """What to check after a failed open: the dialout group only when access was denied."""
     if err.errno in (errno.EACCES, errno.EPERM):
-        return "; your user needs the permission to open it (the dialout group: sudo usermod -aG dialout $USER, then log in again)"
+        return (
+            "; your user needs the permission to open it (the dialout group: sudo usermod -aG "
+            "dialout $USER, then log in again)"
+        )
     return ""
 
 

@@ -24,10 +24,12 @@ log folder's writability, is checked before the first byte goes on the bus. Ever
 to a trial-log CSV and flushed, so a crash loses at most the last step; a log file
 is never overwritten.
 
-This module is the env's side (its arguments are checked by :class:`~softrigid.hardware.config.HardwareConfig`): the calibration from device units to rad and N m,
-the torque and angle limits, pacing, homing (``reset``), the task (``TESTBED_TASKS`` of the simulated
-testbed), the reward (the step contract's ``reward_terms``) and the trial log. Everything said to the
-devices, and the fault policy, is :class:`~softrigid.hardware.bus.TestbedBus` (``bus.py``).
+This module is the env's side (its arguments are checked by
+:class:`~softrigid.hardware.config.HardwareConfig`): the calibration from device units to rad and N
+m, the torque and angle limits, pacing, homing (``reset``), the task (``TESTBED_TASKS`` of the
+simulated testbed), the reward (the step contract's ``reward_terms``) and the trial log. Everything
+said to the devices, and the fault policy, is :class:`~softrigid.hardware.bus.TestbedBus`
+(``bus.py``).
 """
 
 from __future__ import annotations

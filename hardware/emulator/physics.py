@@ -1,6 +1,7 @@
-"""The emulator's physics: the testbed's multibody model (``softrigid.envs``) turned by the first
-servo's current, unloaded rotors for any further servo, the lock-step or real-time clock that
-advances it, and the Present values the devices report from it through the :class:`Calibration`.
+"""The emulator's physics: the testbed's multibody model (``softrigid.envs``, with the twin's
+effects when given) turned by the first servo's current, unloaded rotors for any further servo, the
+lock-step or real-time clock that advances it, and the Present values the devices report from it
+through the :class:`Calibration` (and the twin's sensing effects).
 A mixin of :class:`~softrigid.hardware.emulator.Emulator`; see ``docs/hardware.md`` (the emulator).
 """
 
