@@ -129,3 +129,20 @@ def test_the_emulate_command_refuses_unknown_effects(value, message, capsys):
     with pytest.raises(SystemExit) as caught:
         _parse("--effects", value)
     assert caught.value.code == 2 and message in capsys.readouterr().err
+
+
+def _creep(effects) -> tuple[float, float]:
+    """Link 1's angle (rad, as the bus reads it) 0.75 s and 3 s after a step of the Goal Current
+    to 30 units (0.14 N m), link 2 held: by 0.75 s the elastic plant has settled; a viscoelastic
+    coupling keeps giving way over its relaxation time (0.5 s)."""
+    with Emulator(effects=effects) as emu:
+        emu.hold(True)
+        seen, _ = _drive(emu, 30, 600)  # 5 ms a cycle
+    return seen[149], seen[-1]
+
+
+def test_the_viscoelastic_silicone_creeps_under_a_held_torque_through_the_bus():
+    early, late = _creep({"viscoelastic": None})
+    assert late - early > 10 * TICK  # the Maxwell branch relaxes: the link gives way
+    early, late = _creep(None)
+    assert abs(late - early) <= 2 * TICK  # the elastic law alone holds its deflection
