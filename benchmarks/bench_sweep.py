@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from softrigid.controllers import ObservationLayout
 from softrigid.experiments.evaluate import (
+    EvaluationJob,
     _mean_metrics,
     episode_metrics,
     evaluate,
@@ -38,6 +39,7 @@ from softrigid.experiments.evaluate import (
     rollout_vector,
 )
 from softrigid.experiments.sweep import expand_trials, load_sweep, read_results, run_sweep
+from softrigid.experiments.sweep.spec import evaluation_job
 
 ENV_ID, SPEC, ENV_KW = "softrigid/Finger-v0", "pd:feedforward", {"random_target": True}
 
@@ -191,15 +193,17 @@ def sequential_split(episodes: int) -> None:
 
 def bench_evaluate(n: int) -> bool:
     load = os.getloadavg()[0]
-    evaluate(ENV_ID, [SPEC], episodes=2, env_kwargs=ENV_KW, progress=False, vectorized=True)
-    evaluate(ENV_ID, [SPEC], episodes=1, env_kwargs=ENV_KW, progress=False)
+
+    def job(episodes: int) -> EvaluationJob:
+        return EvaluationJob(ENV_ID, [SPEC], episodes=episodes, env_kwargs=ENV_KW)
+
+    evaluate(job(2), progress=False, vectorized=True)  # compiled and warm before the clocks
+    evaluate(job(1), progress=False)
     t0 = time.perf_counter()
-    vec, _ = evaluate(
-        ENV_ID, [SPEC], episodes=n, env_kwargs=ENV_KW, progress=False, vectorized=True
-    )
+    vec, _ = evaluate(job(n), progress=False, vectorized=True)
     t_vec = time.perf_counter() - t0
     t0 = time.perf_counter()
-    seq, _ = evaluate(ENV_ID, [SPEC], episodes=n, env_kwargs=ENV_KW, progress=False)
+    seq, _ = evaluate(job(n), progress=False)
     t_seq = time.perf_counter() - t0
     diff = equal(seq, vec)
     print(
@@ -229,18 +233,8 @@ def _in_process(trials: list[dict], threads: int) -> float:
     numba.set_num_threads(threads)
     try:
         t0 = time.perf_counter()
-        for t in trials:
-            j = t["job"]
-            evaluate(
-                j["env_id"],
-                j["policies"],
-                episodes=j["episodes"],
-                seed=j["seed"],
-                env_kwargs=j["env_kwargs"],
-                gains=j["gains"],
-                progress=False,
-                vectorized=True,
-            )
+        for t in trials:  # as a trial runs them (the sweep's EvaluationJob of the trial)
+            evaluate(evaluation_job(t["job"]), progress=False, vectorized=True)
         return time.perf_counter() - t0
     finally:
         numba.set_num_threads(before)
