@@ -1,6 +1,7 @@
-"""The sweep on Ray: the resources each trial asks for (:func:`trial_resources`), checked
-against the cluster, and :func:`run_sweep` (a local instance or a cluster by address, the trials
-as Ray tasks, results written as each finishes, Ctrl-C and ``--resume``). Ray is imported here
+"""The sweep on Ray: a cluster's address tried before Ray is (:func:`check_address`), the
+resources each trial asks for (:func:`trial_resources`), checked against the cluster, and
+:func:`run_sweep` (a local instance or a cluster by address, the trials as Ray tasks, results
+written as each finishes, Ctrl-C and ``--resume``). Ray is imported here
 only, and only when a sweep runs. Why tasks and not Ray Tune, resources, attempts:
 ``docs/sweeps.md``."""
 

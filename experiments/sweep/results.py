@@ -1,6 +1,7 @@
 """The sweep folder's records: ``results.jsonl`` (one line a finished trial), ``results.csv``,
-``sweep.yml`` and ``run.yml``, the trials' run folders under ``trials/``, and
-:func:`read_results`. The folder's layout: ``docs/sweeps.md``."""
+``sweep.yml`` and ``run.yml``, the trials' run folders under ``trials/``, :func:`read_results`,
+and :func:`repair_results` (a line a crash cut short, before more are appended). The folder's
+layout: ``docs/sweeps.md``."""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
-"""The sweep file: reading and checking it (:func:`load_sweep`, :func:`validate_sweep`, every
-trial's job checked as ``evaluate`` / ``train`` check theirs) and expanding its axes into trials
-(:func:`expand_trials`). The file's keys, fields and metrics: ``docs/sweeps.md``."""
+"""The sweep file: finding it (a path, or a shipped sweep's name: :func:`find_sweep`), reading
+and checking it (:func:`load_sweep`, :func:`validate_sweep`: every trial's job checked as
+``evaluate`` / ``train`` check theirs and its env made with its values, before anything runs) and
+expanding its axes into trials (:func:`expand_trials`). The file's keys, fields and metrics:
+``docs/sweeps.md``."""
 
 from __future__ import annotations
 
