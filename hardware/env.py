@@ -127,6 +127,12 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
       existing file is never overwritten (``-1``, ``-2``, ... before ``.csv``). Its folder must be
       writable: checked at construction.
     - ``target``: one finite number, inside ``angle_limits`` (rad) or >= 0 (N, ``task="force"``).
+    - ``torque_limit``: N m, at most what ``current_limit`` gives through the calibration (a
+      larger one is refused); None: the model's limit or that, whichever is smaller. The log,
+      ``info["tau"]`` and the reward hold the applied torque (the Goal Current written, through
+      the calibration); ``info["tau_commanded"]`` the action after the limits.
+    - ``watchdog_ms``: the servo's bus watchdog (0: off, with a ``WatchdogOffWarning``); with
+      ``retries > 0`` it must outlast one try's wait for the replies (refused otherwise).
     - ``reward_weights``: a dict overriding any of the reward's weights ``error`` (1.0),
       ``velocity`` (0.01) and ``torque`` (0.001), each a number >= 0, as in the simulated envs; a
       bad one is a ``ValueError``/``TypeError`` at construction, before the bus is opened.
