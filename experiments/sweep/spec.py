@@ -449,6 +449,12 @@ def _check_job(
                     f"algo={job['algo']!r} is not an algorithm; choose one of: "
                     + ", ".join(ALGORITHMS)
                 )
+            check_number("seed", job["seed"], low=0, integer=True)
+            for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
+                if job.get(key) is not None:
+                    check_number(key, job[key], low=1, integer=True)
+            if job["device"] not in ("cpu", "cuda", "auto"):
+                raise UsageError(f"device={job['device']!r}: expected cpu, cuda or auto")
             try:
                 entry = load_hyperparams(algo, job["env_id"], job["hyperparams"])
                 resolved = resolve_hyperparams(
@@ -479,12 +485,6 @@ def _check_job(
                 except UsageError as err:
                     raise UsageError(f"{field_}: {err}") from None
                 _make_env(job["env_id"], kwargs, field_, made)
-            check_number("seed", job["seed"], low=0, integer=True)
-            for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
-                if job.get(key) is not None:
-                    check_number(key, job[key], low=1, integer=True)
-            if job["device"] not in ("cpu", "cuda", "auto"):
-                raise UsageError(f"device={job['device']!r}: expected cpu, cuda or auto")
     except UsageError as err:
         raise SweepError(f"{where}: {err}") from None
 
@@ -522,7 +522,7 @@ def _make_env(env_id: str, kwargs: Mapping[str, Any], field: str, made: dict[str
 def _check_configuration(job: Mapping[str, Any], made: dict[str, Any]) -> None:
     """An evaluation trial's env and policies made as the trial makes them (the model-based
     controllers read their gains and ``controller`` model then); ``sb3:`` agents are not loaded
-    (``check_evaluation`` found the file)."""
+    (the job's checks found the file)."""
     from ..evaluate import make_policy
 
     env = _make_env(job["env_id"], job["env_kwargs"], "env_kwargs", made)
