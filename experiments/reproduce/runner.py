@@ -56,14 +56,14 @@ PART_STEPS = {
 }
 #: the order parts are started in with --jobs > 1: the longest first
 _COST_ORDER = (
+    "force",
     "hil",
     "stability",
-    "identification",
-    "force",
-    "finger",
     "flipper",
-    "disturbance",
     "rl",
+    "identification",
+    "finger",
+    "disturbance",
 )
 
 
