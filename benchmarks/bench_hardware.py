@@ -89,6 +89,7 @@ def env_rate(port_path: str, steps: int, control_hz: float = 0.0) -> tuple[float
             control_hz=control_hz,
             log=None,
             max_episode_steps=None,
+            watchdog_ms=1000,  # longer than a try's wait with the patient SDK of main()
         )
     env.reset(seed=0)
     action = np.array([0.01])
@@ -107,6 +108,12 @@ def main() -> None:
     )
     parser.add_argument("--steps", type=int, default=3000)
     args = parser.parse_args()
+    import dynamixel_sdk.port_handler as sdk_port
+
+    # A reply timeout of 102 ms instead of 34: on a loaded machine the emulator's process can be
+    # kept off the CPU longer than 34 ms, and one missed reply would end the raw loop. The timeout
+    # costs nothing while replies come, so the rates and their ratio are unchanged by it.
+    sdk_port.LATENCY_TIMER = 50
     proc, port = start_emulator()
     try:
         raw = raw_rate(port, args.steps)
