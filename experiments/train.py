@@ -994,3 +994,76 @@ def _plain(value: Any) -> Any:
     if isinstance(value, pathlib.Path):
         return str(value)
     return value
+
+
+# --------------------------------------------------------------------------- committed agents
+def export_agent(
+    run: str | pathlib.Path,
+    root: str | pathlib.Path,
+    *,
+    model: str = "model.zip",
+) -> pathlib.Path:
+    """Copy the run ``run`` into rl-baselines3-zoo's layout under ``root``:
+    ``root/ALGO/ENV_N/ENV.zip`` (the run's ``model``, by default its final model: the one kept
+    without a selection on few episodes), ``ENV/vecnormalize.pkl`` (that model's statistics),
+    ``ENV/config.yml`` and ``ENV/args.yml`` as the zoo writes them (so ``python -m
+    rl_zoo3.enjoy --gym-packages softrigid.envs -f ROOT`` plays it), and the run's own
+    ``config.yml``, ``run.yml``, ``evaluations.csv``, ``training.png`` (``sb3:`` reads them).
+    ``N`` is the next free number. Absolute paths of this machine are not copied."""
+    import shutil
+
+    run = pathlib.Path(run)
+    config = yaml.safe_load((run / "config.yml").read_text(encoding="utf-8"))
+    env_name = str(config["env_id"]).replace("/", "-")
+    algo_dir = pathlib.Path(root) / config["algo"]
+    algo_dir.mkdir(parents=True, exist_ok=True)
+    taken = [int(p.name.rsplit("_", 1)[1]) for p in algo_dir.glob(f"{env_name}_*")]
+    dest = algo_dir / f"{env_name}_{max(taken, default=0) + 1}"
+    (dest / env_name).mkdir(parents=True)
+    source = run / model
+    if saved_steps(source) is None:
+        raise TrainError(f"{source} is not a readable model")
+    shutil.copyfile(source, dest / f"{env_name}.zip")
+    stats = {
+        "model.zip": run / "vecnormalize.pkl",
+        "best_model.zip": run / "best_vecnormalize.pkl",
+    }.get(model, source.with_name(f"{source.stem}-vecnormalize.pkl"))
+    resolved = config["resolved"]
+    if resolved.get("normalize"):
+        shutil.copyfile(stats, dest / env_name / "vecnormalize.pkl")
+    zoo = dict(resolved["algo_kwargs"])
+    zoo.update(
+        n_envs=resolved["n_envs"],
+        n_timesteps=resolved["n_timesteps"],
+        normalize=resolved["normalize"],
+        env_kwargs=resolved["env_kwargs"],
+        env_wrapper=[{name: kwargs} for name, kwargs in resolved["env_wrapper"]],
+    )
+    (dest / env_name / "config.yml").write_text(yaml.safe_dump(_plain(zoo), sort_keys=True))
+    args = {"algo": config["algo"], "env": config["env_id"], "seed": config["seed"]}
+    args["env_kwargs"] = resolved["env_kwargs"]
+    (dest / env_name / "args.yml").write_text(yaml.safe_dump(_plain(args), sort_keys=True))
+    for name in ("config.yml", "evaluations.csv", "training.png"):
+        if (run / name).is_file():
+            shutil.copyfile(run / name, dest / name)
+    record = run / "run.yml"
+    if record.is_file():
+        import re
+
+        repo = str(CONFIG_DIR.parent.parent.resolve())
+        swaps = {
+            str(run.resolve()): _portable(dest),
+            str(run.resolve().parent): _portable(dest.parent),
+            f"cwd: {repo}\n": "cwd: .\n",
+            repo + "/": "",
+        }
+        pattern = re.compile("|".join(re.escape(k) for k in sorted(swaps, key=len, reverse=True)))
+        text = pattern.sub(lambda m: swaps[m.group(0)], record.read_text(encoding="utf-8"))
+        (dest / "run.yml").write_text(text)
+    (dest / "selected.txt").write_text(
+        f"{env_name}.zip is {model} of the run ({saved_steps(source)} steps): "
+        "the final model, no selection on evaluation episodes\n"
+        if model == "model.zip"
+        else f"{env_name}.zip is {model} of the run ({saved_steps(source)} steps)\n"
+    )
+    return dest

@@ -14,10 +14,12 @@ default: &default
   gamma: 0.99
   n_epochs: 5
   ent_coef: 0.0
-  # The torque limits are many times the torques these robots need (the finger: 10 N m against
-  # about 0.5 N m of gravity), so the exploration noise starts small (std e^-2 = 0.14 of the
-  # limit) and the steps are cautious; with log_std_init=-1 and lin_3e-4, PPO on Finger-v0
-  # reached a return of -320 at 60k steps and then fell apart (-7900 at 180k).
+  # The torque limits are a few times the torques these robots hold (the finger: 10 N m against
+  # 2.6-2.9 N m per joint on average, at most 4.8 N m: pd:feedforward's steady-state torque on 20
+  # random targets, mean |tau| of each episode's last 2 s; docs/rl.md), so the exploration noise
+  # starts small (std e^-2 = 0.14 of the limit) and the steps are cautious; with log_std_init=-1
+  # and lin_3e-4, PPO on Finger-v0 reached a return of -320 at 60k steps and then fell apart
+  # (-7900 at 180k).
   learning_rate: lin_1e-4
   clip_range: 0.1
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"

@@ -131,3 +131,44 @@ def test_a_committed_agent_by_its_name():
     assert SB3Agent.load("finger-ppo", env).path.endswith("best_model.zip")
     with pytest.raises(ValueError, match="is not a committed agent; .*finger-ppo"):
         agent_path("finger-nope")
+
+
+def test_an_exported_agent_plays_in_rl_zoo3_and_loads_with_sb3(tiny_run, tmp_path):
+    """rl-baselines3-zoo's layout (ALGO/ENV_N/ENV.zip, ENV/config.yml, ENV/vecnormalize.pkl):
+    the zoo's own enjoy plays it, sb3: loads it, and no committed file names this machine."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("rl_zoo3", reason="rl-zoo3 is not installed")
+    from softrigid.experiments.train import export_agent
+
+    dest = export_agent(tiny_run, tmp_path / "agents")
+    assert dest == tmp_path / "agents" / "ppo" / "softrigid-Finger-v0_1"
+    assert (dest / "softrigid-Finger-v0.zip").is_file()
+    assert (dest / "softrigid-Finger-v0" / "vecnormalize.pkl").is_file()
+    r = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "ppo", "--env", "softrigid/Finger-v0",
+         "--gym-packages", "softrigid.envs", "-f", str(tmp_path / "agents"), "--no-render",
+         "-n", "60"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "Mean reward" in r.stdout or "Episode Reward" in r.stdout, r.stdout
+    env = gym.make("softrigid/Finger-v0")
+    agent = load_agent(f"sb3:{dest}", env)
+    assert agent.path.endswith("softrigid-Finger-v0.zip") and agent.normalizer is not None
+    repo = str(AGENTS.parents[1])
+    for f in dest.rglob("*.y*ml"):
+        assert repo not in f.read_text(), f
+
+
+OLD = ("finger-ppo", "finger-residual-ppo", "testbedforce-ppo")
+
+
+def test_no_committed_config_names_a_machine_path():
+    repo = str(AGENTS.parents[1])
+    for f in AGENTS.rglob("*.yml"):
+        if f.name == "run.yml" and f.parent.name in OLD:
+            continue  # the earlier run records keep the command lines they were made with
+        text = f.read_text()
+        assert repo not in text and "/tmp/" not in text, f

@@ -3,7 +3,7 @@ env_id: softrigid/Finger-v0
 algo: ppo
 seed: 0
 device: cpu
-hyperparams_file: /work/main/experiments/config/ppo.yml
+hyperparams_file: experiments/config/ppo.yml
 hyperparams:
   n_envs: 16
   n_timesteps: 2000000.0
