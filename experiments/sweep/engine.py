@@ -131,9 +131,9 @@ def check_address(address: str, timeout: float = CONNECT_TIMEOUT_S) -> str:
         ) from None
     if not answer:
         raise UsageError(
-            f"{option}: {host}:{port} accepts a connection but gives no gRPC answer within "
-            f"{timeout:g} s, so it is not a Ray head's port; give the port the head was started "
-            "with (`ray start --head --port=PORT`, 6379 by default)"
+            f"{option}: {host}:{port} accepts a connection but does not answer as a Ray head (a "
+            f"gRPC server) within {timeout:g} s; give the port the head was started with "
+            "(`ray start --head --port=PORT`, 6379 by default)"
         )
     return f"{host}:{port}"
 

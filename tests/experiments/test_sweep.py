@@ -234,17 +234,30 @@ def test_address_without_a_head_is_refused(tmp_path, address, words):
     assert not (tmp_path / "out").exists()
 
 
-def test_address_that_is_not_a_ray_head_is_refused():
-    """A port that accepts connections but is not Ray's (here: one that never answers) is
-    refused within the timeout instead of Ray retrying it for minutes."""
+@pytest.mark.parametrize("answer", [None, b"HTTP/1.1 400 Bad Request\r\n\r\n"])
+def test_address_that_is_not_a_ray_head_is_refused(answer):
+    """A port that accepts connections but is not Ray's (one that never answers, an HTTP/1
+    server) is refused within the timeout instead of Ray retrying it for minutes."""
     from softrigid.experiments.sweep.engine import check_address
 
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
         server.listen(4)
         port = server.getsockname()[1]
-        with pytest.raises(UsageError, match=r"gives no gRPC answer within 0.5 s"):
+
+        def serve():
+            conn, _ = server.accept()
+            with conn:
+                conn.recv(64)
+                if answer is not None:
+                    conn.sendall(answer)
+                time.sleep(1.0)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        with pytest.raises(UsageError, match=r"does not answer as a Ray head \(a gRPC server\)"):
             check_address(f"127.0.0.1:{port}", timeout=0.5)
+        thread.join(5)
 
 
 SHIPPED = ["finger-mismatch", "gains-vs-certificate", "rl-seeds", "testbed-force-mismatch"]
