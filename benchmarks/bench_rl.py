@@ -36,6 +36,7 @@ each kept.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -53,6 +54,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 FINGER = "softrigid/Finger-v0"
 N_ENVS = 64
+
+
+def _has(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
 
 
 def _verdict(ok: bool, target: str) -> str:
@@ -241,6 +248,29 @@ def _line(name: str, native: float, ref: float, ref_name: str, target: float) ->
     )
 
 
+def _gradient_step_ms(algo: str, net_arch: list[int], steps: int) -> float:
+    """The best per-step wall time (ms) of ``steps`` gradient steps (batch 256) of SAC or TQC on
+    Finger-v0 with a filled buffer: what a CPU pays per update, by network size."""
+    from gymnasium.wrappers import RescaleAction
+
+    if algo == "tqc":
+        from sb3_contrib import TQC as cls
+    else:
+        cls = SAC
+    env = RescaleAction(gym.make(FINGER), -1.0, 1.0)
+    model = cls(
+        "MlpPolicy", env, learning_starts=0, batch_size=256, verbose=0, seed=0,
+        policy_kwargs={"net_arch": net_arch},
+    )  # fmt: skip
+    model.learn(300)
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        model.train(gradient_steps=steps, batch_size=256)
+        best = min(best, (time.perf_counter() - t0) / steps * 1e3)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -337,6 +367,15 @@ def main() -> None:
     torch.set_num_threads(args.torch_threads)
     rates = _best({"finger": finger.train, "pendulum": pendulum.train}, sac_rounds)
     _line("SAC training, 1 x Finger-v0", rates["finger"], rates["pendulum"], "Pendulum-v1", 0.9)
+    # A gradient step by network size: the ratio is what to read on a shared machine.
+    steps = 50 if args.quick else 200
+    small = _gradient_step_ms("sac", [64, 64], steps)
+    large = _gradient_step_ms("sac", [256, 256], steps)
+    tqc = _gradient_step_ms("tqc", [64, 64], steps) if _has("sb3_contrib") else math.nan
+    print(
+        f"gradient step, batch 256: SAC 64x64 {small:.2f} ms, SAC 256x256 {large:.2f} ms "
+        f"({small / large:.2f} of it), TQC 64x64 {tqc:.2f} ms"
+    )
     print(
         f"torch threads {torch.get_num_threads()} at the end; load average "
         f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}"

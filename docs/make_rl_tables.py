@@ -1,123 +1,67 @@
-"""The comparison tables of docs/rl.md: the committed agents beside the paper's controllers on the
-same 20 seeded episodes (seeds 0..19), nominal, under model mismatch and under a disturbance.
+"""The leaderboard and the learning curves of docs/rl.md, regenerated with one command:
 
-    python docs/make_rl_tables.py [--episodes 20] > /tmp/rl-tables.md
+    python docs/make_rl_tables.py [--episodes 20] [--out docs] [--curves docs/rl-curves.png]
 
-Mismatch: the plant is neo-Hookean while the controllers' model stays linear (what the paper's
-hardware did); the agents were trained on the linear plant. Disturbance: a 0.5 s pulse of 0.5 N m on
-the unactuated joint at t = 5 s.
+Every controller and every committed agent (experiments/agents/, rl-baselines3-zoo's layout, grouped
+by configuration over their training seeds; and the earlier single-seed folders) on the same 20
+seeded episodes (seeds 0..19, random targets), nominal, under model mismatch (plant neo-Hookean,
+the controllers' model linear) and under a disturbance (0.5 N m on q3 at 5-5.5 s): rliable's IQM
+with a 95 % bootstrap interval over seeds (softrigid.experiments.leaderboard). Writes
+OUT/leaderboard.json and OUT/leaderboard.md and prints the table.
 """
 
 from __future__ import annotations
 
 import argparse
 import pathlib
-import time
+import sys
 
-import gymnasium as gym
-import numpy as np
 import softrigid.envs  # noqa: F401
-from softrigid.controllers import CollocatedPD, SensorlessForcePID, ZeroPolicy
-from softrigid.envs import Pulse
-from softrigid.experiments.evaluate import episode_metrics, load_agent, rollout
+from softrigid.experiments.leaderboard import (
+    build_leaderboard,
+    default_entries,
+    format_leaderboard,
+    write_leaderboard,
+)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-AGENTS = ROOT / "experiments" / "agents"
-COLUMNS = [
-    ("steady_state_error", "steady-state error (rad)"),
-    ("settling_time", "settling time (s)"),
-    ("overshoot", "overshoot"),
-    ("control_effort", "effort (N^2 m^2 s)"),
-    ("return", "return"),
-    ("action_time_us", "one action (us)"),
-]
-FORCE_COLUMNS = [
-    ("force_error_rel", "force error (rel.)"),
-    ("control_effort", "effort (N^2 m^2 s)"),
-    ("return", "return"),
-    ("action_time_us", "one action (us)"),
-]
 
 
-def _policies(env, controller_coupling=None):
-    kw = {} if controller_coupling is None else {"coupling": controller_coupling}
-    return {
-        "PPO (finger-ppo)": lambda: load_agent(f"sb3:{AGENTS / 'finger-ppo'}", env),
-        "residual PPO on pd:none": lambda: load_agent(f"sb3:{AGENTS / 'finger-residual-ppo'}", env),
-        "pd:feedforward": lambda: CollocatedPD.for_env(env, compensation="feedforward", **kw),
-        "pd:feedback": lambda: CollocatedPD.for_env(env, compensation="feedback", **kw),
-        "pd:none": lambda: CollocatedPD.for_env(env, compensation="none", **kw),
-        "zero": lambda: ZeroPolicy.for_env(env),
-    }
+def curves(path: pathlib.Path) -> pathlib.Path:
+    """The learning curves of the agent groups with several seeds, with pd:none's and
+    pd:feedforward's returns on the same evaluation episodes (seeds 10000..10004)."""
+    from softrigid.controllers import CollocatedPD
+    from softrigid.experiments.rl_eval import episode_scores, plot_learning_curves
+    from softrigid.experiments.train import EVAL_SEED
 
-
-def table(env, policies, episodes, columns):
-    layout = env.unwrapped.observation_layout
-    head = "| policy | " + " | ".join(c[1] for c in columns) + " |"
-    lines = [head, "|" + "---|" * (len(columns) + 1)]
-    for name, make in policies.items():
-        policy = make()
-        rows = []
-        for seed in range(episodes):
-            traj = rollout(env, policy, seed)
-            rows.append(episode_metrics(traj, layout.actuated, layout.task, layout.dt))
-        cells = []
-        for key, _ in columns:
-            values = np.array([r[key] for r in rows], dtype=float)
-            ok = values[np.isfinite(values)]
-            if ok.size == 0:
-                cells.append("never")
-            else:
-                mean = f"{ok.mean():.3g}"
-                cells.append(
-                    mean if ok.size == values.size else f"{mean} ({ok.size}/{values.size})"
-                )
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    groups = {e.name: e.runs for e in default_entries() if e.kind == "agent" and len(e.runs) > 1}
+    refs = {}
+    for comp in ("none", "feedforward"):
+        s = episode_scores(
+            "softrigid/Finger-v0",
+            lambda env, comp=comp: CollocatedPD.for_env(env, compensation=comp),
+            episodes=5,
+            seed=EVAL_SEED,
+            env_kwargs={"random_target": True, "random_start": True},
+        )
+        refs[f"pd:{comp}"] = float(s["return"].mean())
+    return plot_learning_curves(groups, path, refs)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--out", default=str(ROOT / "docs"), help="folder of leaderboard.json/.md")
+    parser.add_argument("--curves", help="also draw the learning curves into this .png")
     args = parser.parse_args()
-    t0 = time.perf_counter()
-    kw = {"random_target": True}
-    pulse = [Pulse(joint=2, start=5.0, duration=0.5, torque=0.5)]
-    cases = [
-        ("Finger-v0, random targets", gym.make("softrigid/Finger-v0", **kw), None),
-        (
-            "Finger-v0, plant neo-Hookean, controllers' model linear",
-            gym.make("softrigid/Finger-v0", coupling="neo_hookean", **kw),
-            "linear",
-        ),
-        (
-            "Finger-v0, a 0.5 N m pulse on q3 at 5-5.5 s",
-            gym.make("softrigid/Finger-v0", disturbance=pulse, **kw),
-            None,
-        ),
-    ]
-    for title, env, cc in cases:
-        print(f"### {title}\n")
-        print(table(env, _policies(env, cc), args.episodes, COLUMNS))
-        print()
-    force = gym.make("softrigid/TestbedForce-v0", **kw)
-    print("### TestbedForce-v0, random F_d in [0.5, 2] N\n")
-    print(
-        table(
-            force,
-            {
-                "PPO (testbedforce-ppo)": lambda: load_agent(
-                    f"sb3:{AGENTS / 'testbedforce-ppo'}", force
-                ),
-                "force-pid": lambda: SensorlessForcePID.for_env(force),
-                "zero": lambda: ZeroPolicy.for_env(force),
-            },
-            args.episodes,
-            FORCE_COLUMNS,
-        )
+    board = build_leaderboard(
+        episodes=args.episodes, progress=lambda text: print(text, file=sys.stderr, flush=True)
     )
-    print(f"\n({args.episodes} episodes per row, seeds 0..{args.episodes - 1}; "
-          f"{time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    write_leaderboard(board, args.out)
+    print(format_leaderboard(board))
+    print(f"\n({board['wall_time_s']:.0f} s)")
+    if args.curves:
+        print(f"wrote {curves(pathlib.Path(args.curves))}")
 
 
 if __name__ == "__main__":
