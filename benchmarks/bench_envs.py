@@ -25,6 +25,10 @@ not reproduce the project's dynamics), never on a missed target.
 - flipper tracking: ``Flipper-v0`` with ``task="track"`` steps/s divided by ``Flipper-v0``
   regulation (the default task) steps/s; single env through ``gymnasium.make``, and batched
   through ``make_vec(..., 256, vectorization_mode="vector_entry_point")``. Target >= 0.5 for both.
+- testbed effects: ``Testbed-v0`` with ``effects="testbed"`` (the twin's unmodeled effects: motor
+  curve, friction, backlash, viscoelastic coupling, encoder quantization, latency) steps/s divided
+  by the ideal ``Testbed-v0`` steps/s; single env through ``gymnasium.make``, and batched through
+  ``make_vec(..., 256, vectorization_mode="vector_entry_point")``. Target >= 0.5 for both.
 - cold start: seconds from ``import softrigid.envs`` to the first finished step in a fresh
   process, compile time included, with a warm numba cache. Target < 3 s.
 - accuracy: largest deviation (rad) from scipy's DOP853 (rtol 1e-10) over 10 s of Finger-v0 at
@@ -104,7 +108,7 @@ def bench_single(steps: int, rounds: int) -> float:
 
 
 # ------------------------------------------------------------------ reference finger kernel
-# The paper's finger with its defaults (SPEC section 4), hand-specialized: three uniform rods,
+# The paper's finger with its defaults (docs/models.md, "The robots"), hand-specialized: three uniform rods,
 # joint angles relative (q1 to the +x axis), gravity along -y, joint springs, the linear q2 - q3
 # coupling and viscous damping on every joint.
 _L, _MASS, _G, _KD, _KC, _D = 1.0, 0.1, 9.81, 1.5, 2.0, 0.5
@@ -386,6 +390,37 @@ def bench_flipper(steps: int, num_envs: int, env_steps: int, rounds: int) -> tup
     return ratio_single, ratio_batched
 
 
+# ------------------------------------------------------------------------ testbed effects
+def bench_effects(steps: int, num_envs: int, env_steps: int, rounds: int) -> tuple[float, float]:
+    env_id = "softrigid/Testbed-v0"
+    single = _best_rates(
+        {
+            "ideal": _single_measure(env_id, steps),
+            "effects": _single_measure(env_id, steps, effects="testbed"),
+        },
+        rounds,
+    )
+    ratio_single = single["effects"] / single["ideal"]
+    print(
+        f"testbed      effects {single['effects']:9.0f} steps/s   ideal {single['ideal']:9.0f}"
+        f" steps/s   ratio {ratio_single:5.2f}  {_verdict(ratio_single >= 0.5, '>= 0.5')}"
+    )
+    batched = _best_rates(
+        {
+            "ideal": _vector_measure(env_id, num_envs, env_steps),
+            "effects": _vector_measure(env_id, num_envs, env_steps, effects="testbed"),
+        },
+        rounds,
+    )
+    ratio_batched = batched["effects"] / batched["ideal"]
+    print(
+        f"testbed x{num_envs} effects {batched['effects']:9.0f} env steps/s   ideal"
+        f" {batched['ideal']:9.0f} env steps/s   ratio {ratio_batched:5.2f}"
+        f"  {_verdict(ratio_batched >= 0.5, '>= 0.5')}"
+    )
+    return ratio_single, ratio_batched
+
+
 # ------------------------------------------------------------------ cold start, accuracy
 def bench_cold_start() -> float:
     code = (
@@ -445,15 +480,28 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--quick", action="store_true", help="fewer steps (a rough figure)")
+    figures = ("single", "kernel", "batched", "flipper", "effects", "cold", "accuracy")
+    parser.add_argument(
+        "--only", choices=figures, action="append", help="run only these figures (repeatable)"
+    )
     args = parser.parse_args()
     quick = args.quick
     rounds = 2 if quick else 3
-    bench_single(3000 if quick else 20000, rounds)
-    bench_kernel(quick, rounds)
-    bench_batched(1024, 20 if quick else 100)
-    bench_flipper(3000 if quick else 20000, 256, 20 if quick else 100, rounds)
-    bench_cold_start()
-    bench_accuracy()
+    run = set(args.only or figures)
+    if "single" in run:
+        bench_single(3000 if quick else 20000, rounds)
+    if "kernel" in run:
+        bench_kernel(quick, rounds)
+    if "batched" in run:
+        bench_batched(1024, 20 if quick else 100)
+    if "flipper" in run:
+        bench_flipper(3000 if quick else 20000, 256, 20 if quick else 100, rounds)
+    if "effects" in run:
+        bench_effects(3000 if quick else 20000, 256, 20 if quick else 100, rounds)
+    if "cold" in run:
+        bench_cold_start()
+    if "accuracy" in run:
+        bench_accuracy()
 
 
 if __name__ == "__main__":

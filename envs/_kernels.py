@@ -829,7 +829,9 @@ def _gear(F, k, tw, twd):
 def _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n):
     """Rates ``rs`` (ns,) of the effects' states ``xs`` (ns,) and the joint accelerations ``a``
     (n,) at ``(q, v)`` under the input ``u`` (n,), each friction joint's Coulomb force against
-    the direction ``fsign`` (nf,; 0: none); ``ue`` (n,), ``tg`` (nb,) are scratch."""
+    the direction ``fsign`` (nf,; 0: none; 2: held); ``ue`` (n,), ``tg`` (nb,) are scratch.
+    The caller finishes the rates: a held joint's ``a`` is 0, and a rotor's twist rate
+    ``rs[nz + nb + k]`` is the rotor's acceleration less its link's ``a``."""
     nz = F.km.shape[0]
     nb = F.bj.shape[0]
     for i in range(n):
@@ -856,14 +858,17 @@ def _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n):
             wdot += F.cg[k] * twd * twd
     for k in range(F.fj.shape[0]):
         j = F.fj[k]
-        ue[j] -= F.fv[k] * v[j] + fsign[k] * F.fc[k]
-        wdot += F.fv[k] * v[j] * v[j] + fsign[k] * F.fc[k] * v[j]
-    accel(q, v, ue, P, a, theta, omega, W, r, n)
+        sk = fsign[k] if fsign[k] != 2.0 else 0.0
+        ue[j] -= F.fv[k] * v[j] + sk * F.fc[k]
+        wdot += F.fv[k] * v[j] * v[j] + sk * F.fc[k] * v[j]
     for k in range(nb):
         j = F.bj[k]
         rs[nz + k] = xs[nz + nb + k]
-        rs[nz + nb + k] = (u[j] - tg[k]) / F.jr[k] - a[j]
+        rs[nz + nb + k] = (u[j] - tg[k]) / F.jr[k]  # the rotor's; the caller subtracts q_j''
     rs[nz + 2 * nb] = wdot
+    # Nothing reads ``a`` here after this: a read of it at a run-time index made the whole RK4
+    # loop three times slower (the caller reads it at the unrolled joint index instead).
+    accel(q, v, ue, P, a, theta, omega, W, r, n)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -891,13 +896,36 @@ def _mass_diag(P, q, j, theta, n):
 
 
 @njit(cache=True, error_model="numpy")
+def _holding_torque(x, u, P, F, fsign, held, k, S, Z, n):
+    """``M_jj q_j''`` of friction joint ``k`` at rest in state ``x`` with no Coulomb force on it:
+    the torque its friction must hold (``M_jj`` the diagonal entry; exact when joint ``j``'s row
+    of ``M`` has no other entry, as on the testbed). Not inlined: it runs only from rest."""
+    q, v, a = S[0, 0], S[0, 1], S[0, 2]
+    theta, omega, r = S[1, 0], S[1, 1], S[1, 2]
+    W = S[2]
+    xs, rs, ue, tg = Z[0], Z[1], Z[3], Z[4]
+    ns = x.shape[0] - 2 * n
+    for i in range(n):
+        q[i] = x[i]
+        v[i] = x[n + i]
+    for i in range(ns):
+        xs[i] = x[2 * n + i]
+    _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n)
+    j = F.fj[k]
+    for i in range(n):
+        if held[i] != 0.0:
+            a[i] = 0.0  # (a joint decided before this one: held)
+    return _mass_diag(P, q, j, theta, n) * a[j]
+
+
+@njit(cache=True, error_model="numpy")
 def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
     """:func:`_rk4_one` on the extended state ``x`` (2n + ns,) with friction's stick-slip
     (docs/models.md, "Friction"), each sub-step: a friction joint at rest whose holding torque
     ``M_jj q_j''`` (the other forces, from rest) is within the break-away torque is locked for the
     sub-step; else Coulomb friction opposes its motion (or, from rest, the torque that starts
     it), and a sub-step that reverses its velocity ends it at rest. ``S`` (4, max(n, 3), n) and
-    ``Z`` (6, 2n + ns) are scratch."""
+    ``Z`` (8, 2n + ns) are scratch."""
     n = _size(tag, u)
     ns = x.shape[0] - 2 * n
     nz = F.km.shape[0]
@@ -911,6 +939,12 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
     xs, rs, ss, ue = Z[0], Z[1], Z[2], Z[3]
     tg = Z[4]
     fsign = Z[5]
+    held = Z[6]  # (n,) 1.0 for a joint stiction holds this sub-step
+    rslot = Z[7]  # (n,) the rate slot of the rotor behind joint i, or -1
+    for i in range(n):
+        rslot[i] = -1.0
+    for k in range(nb):
+        rslot[F.bj[k]] = nz + nb + k
     for _ in range(nsub):
         for i in range(n):
             q[i] = x[i]
@@ -923,13 +957,14 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
         for k in range(nf):
             v0 = x[n + F.fj[k]]
             fsign[k] = 1.0 if v0 > 0.0 else (-1.0 if v0 < 0.0 else 0.0)
+        for i in range(n):
+            held[i] = 0.0
         for k in range(nf):
-            j = F.fj[k]
-            if fsign[k] == 0.0 and P.free[j]:
-                _fx_rates(q, v, xs, u, P, F, fsign, a, ue, tg, rs, theta, omega, W, r, n)
-                hold = _mass_diag(P, q, j, theta, n) * a[j]
+            if fsign[k] == 0.0:
+                hold = _holding_torque(x, u, P, F, fsign, held, k, S, Z, n)
                 if abs(hold) <= F.fs[k]:
-                    P.free[j] = False  # stuck for this sub-step
+                    fsign[k] = 2.0  # stuck for this sub-step
+                    held[F.fj[k]] = 1.0
                 else:
                     fsign[k] = 1.0 if hold > 0.0 else -1.0
         for stage in range(4):
@@ -937,10 +972,14 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
             w = 2.0 if stage == 1 or stage == 2 else 1.0
             c = dt if stage == 2 else 0.5 * dt
             for i in range(n):
+                ai = 0.0 if held[i] != 0.0 else a[i]
+                slot = int(rslot[i])
+                if slot >= 0:
+                    rs[slot] -= ai
                 sq[i] += w * v[i]
-                sv[i] += w * a[i]
+                sv[i] += w * ai
                 q[i] = x[i] + c * v[i]
-                v[i] = x[n + i] + c * a[i]
+                v[i] = x[n + i] + c * ai
             for i in range(ns):
                 ss[i] += w * rs[i]
                 xs[i] = x[2 * n + i] + c * rs[i]
@@ -951,9 +990,7 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
             x[2 * n + i] += dt / 6.0 * ss[i]
         for k in range(nf):
             j = F.fj[k]
-            if fsign[k] == 0.0:
-                P.free[j] = True  # (a friction joint is never one the model locks)
-            elif fsign[k] * x[n + j] < 0.0:  # friction reversed it: at rest instead
+            if fsign[k] != 2.0 and fsign[k] * x[n + j] < 0.0:  # reversed by friction: at rest
                 vj = x[n + j]
                 x[cw] += 0.5 * _mass_diag(P, x, j, theta, n) * vj * vj
                 for b in range(nb):
@@ -964,7 +1001,7 @@ def _rk4_fx_one(x, u, dt, nsub, P, F, S, Z, tag):
 
 @njit(cache=True, error_model="numpy")
 def _fx_scratch(n, ns):
-    return np.empty((4, max(n, 3), n)), np.empty((6, 2 * n + ns))
+    return np.empty((4, max(n, 3), n)), np.empty((8, 2 * n + ns))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1048,9 +1085,12 @@ def delivered_torque(t, mp):
 
 
 @njit(cache=True, error_model="numpy")
-def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, stop):
+def _env_fx_rows(X, act, ext, goal, ref, out, dlv, P, F, mp, sn, sp, cols, tag, start, stop):
     """:func:`_env_rows` with the effects: the motor curve ``mp`` (empty: none) between the
-    clipped action and the joint, the extended state, the effects' energy."""
+    clipped action and the joint (the delivered torque into ``dlv`` (B, m)), the extended state,
+    the effects' energy, and the sensing ``sn`` = [latency (1: observe the state at the step's
+    start), quantize (1: on the grids), velocity grid (rad/s), angle grid of each joint (n, rad)]
+    (``effects.sensing_params``; empty: the true state)."""
     n = tag.ndim if tag.ndim > 0 else P.parent.shape[0]
     m = act.shape[1]
     E = P.cc.shape[0]
@@ -1063,6 +1103,8 @@ def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, st
     lim = sp[6 : 6 + m]
     aidx = sp[6 + m : 6 + 2 * m]
     motor = mp.shape[0] > 0
+    late = sn.shape[0] > 0 and sn[0] != 0.0
+    grid = sn.shape[0] > 0 and sn[1] != 0.0
     c_tau, c_energy, c_reward = cols[1], cols[2], cols[3]
     c_rerr, c_rvel, c_rtau, c_status = cols[4], cols[5], cols[6], cols[7]
     c_force, c_delta, c_end = cols[8], cols[9], cols[10]
@@ -1082,7 +1124,9 @@ def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, st
         for k in range(m):
             t = min(max(act[b, k], -lim[k]), lim[k])
             row[c_tau + k] = t
-            u[int(aidx[k])] += delivered_torque(t, mp) if motor else t
+            d = delivered_torque(t, mp) if motor else t
+            dlv[b, k] = d
+            u[int(aidx[k])] += d
             r_tau += (t / lim[k]) ** 2
         for i in range(width):
             prev[i] = x[i]
@@ -1105,8 +1149,14 @@ def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, st
                 if not (delta[e] > vlo[e] and delta[e] < vhi[e]):
                     status = 2.0 + e
                     break
+        src = prev if late else x
         for i in range(2 * n):
-            row[i] = x[i]
+            row[i] = src[i]
+        if grid:
+            for i in range(2 * n):
+                res = sn[3 + i] if i < n else sn[2]
+                if res > 0.0:
+                    row[i] = res * math.floor(row[i] / res + 0.5)
         for i in range(g):
             row[2 * n + i] = goal[b, i]
         r_err = 0.0
@@ -1127,29 +1177,30 @@ def _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, st
 
 
 @njit(cache=True, error_model="numpy")
-def env_step_fx_serial(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp):
-    """:func:`env_step_serial` with the effects ``ep`` and the motor curve ``mp`` (empty: none)
-    on extended states ``X`` (B, 2n + ns)."""
+def env_step_fx_serial(X, act, ext, goal, ref, out, dlv, fp, ip, tag, sp, cols, ep, mp, sn):
+    """:func:`env_step_serial` with the effects ``ep``, the motor curve ``mp`` and the sensing
+    ``sn`` (each empty: none; see :func:`_env_fx_rows`) on extended states ``X`` (B, 2n + ns);
+    the delivered torques go to ``dlv`` (B, m). The reward scores the true state."""
     if not _actions_finite(act):
         return False
     P, F = unpack(fp, ip), unpack_effects(ep)
-    _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, 0, X.shape[0])
+    _env_fx_rows(X, act, ext, goal, ref, out, dlv, P, F, mp, sn, sp, cols, tag, 0, X.shape[0])
     return True
 
 
 @njit(cache=True, error_model="numpy")
-def _env_fx_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, c, nchunks):
-    start, stop = _chunk(c, nchunks, X.shape[0])
+def _env_fx_chunk(X, act, ext, goal, ref, out, dlv, fp, ip, tag, sp, cols, ep, mp, sn, c, nc):
+    start, stop = _chunk(c, nc, X.shape[0])
     if start < stop:
         P, F = unpack(fp, ip), unpack_effects(ep)
-        _env_fx_rows(X, act, ext, goal, ref, out, P, F, mp, sp, cols, tag, start, stop)
+        _env_fx_rows(X, act, ext, goal, ref, out, dlv, P, F, mp, sn, sp, cols, tag, start, stop)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def env_step_fx_parallel(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, nchunks):
-    """:func:`env_step_fx_serial` split in ``nchunks`` chunks over threads."""
+def env_step_fx_parallel(X, act, ext, goal, ref, out, dlv, fp, ip, tag, sp, cols, ep, mp, sn, nc):
+    """:func:`env_step_fx_serial` split in ``nc`` chunks over threads."""
     if not _actions_finite(act):
         return False
-    for c in prange(nchunks):
-        _env_fx_chunk(X, act, ext, goal, ref, out, fp, ip, tag, sp, cols, ep, mp, c, nchunks)
+    for c in prange(nc):
+        _env_fx_chunk(X, act, ext, goal, ref, out, dlv, fp, ip, tag, sp, cols, ep, mp, sn, c, nc)
     return True

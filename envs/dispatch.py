@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels, kernel_cache
-from .effects import delivered_torque
+from .effects import delivered_torque, quantize
 from .step_contract import StepLayout, reward_terms, step_status
 
 if TYPE_CHECKING:
@@ -159,6 +159,7 @@ class CompiledEnvStep:
         batch: int,
         parallel: bool,
         motor: Any = None,
+        sensing: Array | None = None,
     ) -> None:
         self.fp, self.ip, self.tag = model.kernel_params
         self.sp, self.cols = sp, layout.offsets
@@ -168,6 +169,9 @@ class CompiledEnvStep:
         self.effects = model.effects is not None or motor is not None
         self.ep = model.effects_params
         self.mp = np.zeros(0) if motor is None else motor.kernel_params()
+        self.sn = np.zeros(0) if sensing is None else np.asarray(sensing, dtype=np.float64)
+        self.effects = self.effects or self.sn.size > 0
+        self.delivered = np.zeros((batch, model.m))  # N m the motor delivered, last step
 
     def __call__(
         self, X: Array, act: Array, ext: Array, goal: Array, ref: Array, out: Array
@@ -178,12 +182,12 @@ class CompiledEnvStep:
         if self.effects:
             if self.parallel:
                 return _kernels.env_step_fx_parallel(
-                    X, act, ext, goal, ref, out, self.fp, self.ip, self.tag, self.sp, self.cols,
-                    self.ep, self.mp, self.nchunks,
+                    X, act, ext, goal, ref, out, self.delivered, self.fp, self.ip, self.tag,
+                    self.sp, self.cols, self.ep, self.mp, self.sn, self.nchunks,
                 )  # fmt: skip
             return _kernels.env_step_fx_serial(
-                X, act, ext, goal, ref, out, self.fp, self.ip, self.tag, self.sp, self.cols,
-                self.ep, self.mp,
+                X, act, ext, goal, ref, out, self.delivered, self.fp, self.ip, self.tag,
+                self.sp, self.cols, self.ep, self.mp, self.sn,
             )  # fmt: skip
         if self.parallel:
             return _kernels.env_step_parallel(
@@ -218,8 +222,11 @@ class NumpyEnvStep:
         weights: Mapping[str, float],
         torque_limit: Array,
         motor: Any = None,
+        sensing: Array | None = None,
     ) -> None:
         self.motor = motor  # effects.MotorCurve between the clipped action and the joint, or None
+        self.sn = np.zeros(0) if sensing is None else np.asarray(sensing, dtype=np.float64)
+        self.delivered: Array | None = None
         self.model, self.layout = model, layout
         self.dt, self.substeps, self.force_task = dt, substeps, force_task
         self.weights, self.torque_limit = dict(weights), np.asarray(torque_limit, dtype=float)
@@ -234,7 +241,8 @@ class NumpyEnvStep:
         model, n = self.model, self.model.n
         tau = np.clip(act, -self.torque_limit, self.torque_limit)
         u = ext.copy()
-        u[:, self.actuated] += tau if self.motor is None else delivered_torque(tau, self.motor)
+        self.delivered = tau if self.motor is None else delivered_torque(tau, self.motor)
+        u[:, self.actuated] += self.delivered
         prev = X.copy()
         model.integrate_numpy(X, u, self.dt, self.substeps)
         energy, delta, force = model.diagnostics_numpy(X)
@@ -245,7 +253,11 @@ class NumpyEnvStep:
         status = step_status(finite, delta, self.valid_lo, self.valid_hi)
         err = force[:, :1] - ref if self.force_task else X[:, self.actuated] - ref
         terms = reward_terms(err, X[:, n:], tau, self.torque_limit, self.weights)
-        self.layout.pack(out, X[:, : 2 * n], goal, tau, energy, terms, status, force, delta)
+        seen = (prev if self.sn.size and self.sn[0] else X)[:, : 2 * n]
+        if self.sn.size and self.sn[1]:  # the same grids as the kernel's (effects.quantize)
+            grid = np.concatenate([self.sn[3 : 3 + n], np.full(n, self.sn[2])])
+            seen = quantize(seen, grid)
+        self.layout.pack(out, seen, goal, tau, energy, terms, status, force, delta)
         return True
 
 
@@ -262,13 +274,17 @@ def make_env_step(
     parallel: bool = False,
     compiled: bool | None = None,
     motor: Any = None,
+    sensing: Array | None = None,
 ) -> CompiledEnvStep | NumpyEnvStep:
     """The env step for ``model``: compiled when it can be (and ``compiled`` is not False),
     else the NumPy twin. ``motor`` (an ``effects.MotorCurve``) turns each clipped action into
-    the torque the servo delivers (``effects.delivered_torque``)."""
+    the torque the servo delivers (``effects.delivered_torque``); ``sensing``
+    (``effects.sensing_params``) makes the observation the sensed state."""
     if use_compiled(model, compiled):
         sp = _kernels.pack_step(
             dt / substeps, substeps, force_task, dict(weights), torque_limit, model.actuated
         )
-        return CompiledEnvStep(model, layout, sp, batch, parallel, motor)
-    return NumpyEnvStep(model, layout, dt, substeps, force_task, weights, torque_limit, motor)
+        return CompiledEnvStep(model, layout, sp, batch, parallel, motor, sensing)
+    return NumpyEnvStep(
+        model, layout, dt, substeps, force_task, weights, torque_limit, motor, sensing
+    )

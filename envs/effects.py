@@ -43,6 +43,8 @@ __all__ = [
     "delivered_torque",
     "quantize",
     "sense",
+    "kernel_senses",
+    "sensing_params",
 ]
 
 Array = NDArray[np.float64]
@@ -468,3 +470,30 @@ def sense(
         out[:, :n] = quantize(out[:, :n], res[:n] if n <= 2 else np.resize(res, n))
         out[:, n:] = quantize(out[:, n:], enc.velocity_unit)
     return out
+
+
+def kernel_senses(effects: TestbedEffects | None) -> bool:
+    """Whether the compiled env step can do the sensing of ``effects`` itself (no noise, at
+    most one period of latency): then no Python runs per step for it."""
+    if effects is None:
+        return False
+    noisy = effects.noise is not None and (
+        effects.noise.angle_std > 0 or effects.noise.velocity_std > 0
+    )
+    return not noisy and (effects.latency is None or effects.latency.steps == 1)
+
+
+def sensing_params(effects: TestbedEffects | None, n: int) -> Array:
+    """The compiled env step's sensing ``[latency (0/1), quantize (0/1), velocity grid, angle
+    grid (n)]`` for :func:`kernel_senses` effects (empty: it observes the true state)."""
+    if not kernel_senses(effects) or (effects.encoder is None and effects.latency is None):
+        return np.zeros(0)
+    enc = effects.encoder
+    res = np.zeros(n) if enc is None else np.resize(enc.angle_resolution(), n)
+    return np.concatenate(
+        [
+            [float(effects.latency is not None), float(enc is not None)],
+            [0.0 if enc is None else enc.velocity_unit],
+            res,
+        ]
+    )

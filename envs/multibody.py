@@ -1,4 +1,4 @@
-"""Planar multibody dynamics of a tree of serial chains on a fixed base (SPEC section 2).
+"""Planar multibody dynamics of a tree of serial chains on a fixed base (docs/models.md, "Dynamics").
 
     M(q) q'' + C(q, q') q' + G(q) + F_K(q) + D q' = A tau + J_c(q)^T f_c        (paper eq. (dynamics))
 
@@ -577,10 +577,7 @@ class MultibodyModel:
             wdot += np.sum(fv * v[:, fj] ** 2 + sign * fc * v[:, fj], axis=1)
         a = self.forward_dynamics(q, v, ue)
         if stuck is not None and stuck.any():
-            for pattern in {tuple(row) for row in stuck[stuck.any(axis=1)]}:
-                rows = (stuck == np.array(pattern)).all(axis=1)
-                held = self._held_variant(pattern)
-                a[rows] = held.forward_dynamics(q[rows], v[rows], ue[rows])
+            a[:, fj] = np.where(stuck, 0.0, a[:, fj])  # held by stiction through the sub-step
         rates[:, :n] = v
         rates[:, n : 2 * n] = a
         if bj:
@@ -589,30 +586,6 @@ class MultibodyModel:
             rates[:, sphid] = rotor - a[:, bj]
         rates[:, sw] = wdot
         return rates
-
-    def _held_variant(self, pattern: tuple[bool, ...]) -> MultibodyModel:
-        """This model with the friction joints flagged in ``pattern`` locked too (cached)."""
-        cache = self._derived.setdefault("held_variants", {})
-        if pattern not in cache:
-            locked = list(self.locked)
-            for j, held in zip(self.effects.friction_joints, pattern):
-                locked[j] = locked[j] or held
-            cache[pattern] = MultibodyModel(
-                parent=self.parent,
-                length=self.length,
-                mass=self.mass,
-                com=self.com,
-                inertia=self.inertia,
-                gravity=self.gravity,
-                joint_stiffness=self.joint_stiffness,
-                joint_rest=self.joint_rest,
-                damping=self.damping,
-                actuated=self.actuated,
-                couplings=self.couplings,
-                walls=self.walls,
-                locked=tuple(locked),
-            )
-        return cache[pattern]
 
     def _friction_phase(self, x: Array, u: Array) -> tuple[Array | None, Array | None]:
         """Each friction joint's state for the next sub-step from ``x`` (B, state_dim):

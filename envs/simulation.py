@@ -22,7 +22,7 @@ from . import dispatch
 from .coupling import CouplingSpec
 from .dispatch import make_env_step
 from .disturbance import Schedule, as_schedule, disturbance_torque
-from .effects import delivered_torque, load_effects, sense
+from .effects import kernel_senses, load_effects, sense, sensing_params
 from .episode import EpisodeStarts, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
@@ -93,6 +93,9 @@ class Simulation:
             p is not None for p in (fx.encoder, fx.noise, fx.latency)
         )
         self.latency = 0 if fx is None or fx.latency is None else fx.latency.steps
+        # The env step senses itself unless noise (the copies' generators) or a longer latency
+        # needs Python: then it observes the true state and _sensed_state does the rest.
+        self._step_senses = self.sensing and kernel_senses(fx)
         model = self.model
         self.n, self.m = model.n, model.m
         self.actuated = list(model.actuated)
@@ -142,6 +145,7 @@ class Simulation:
             parallel=parallel,
             compiled=compiled,
             motor=self.motor,
+            sensing=sensing_params(fx, n) if self._step_senses else None,
         )
         lay = self.layout
         self._c_reward, self._c_status = lay.column("reward"), lay.column("status")
@@ -290,16 +294,17 @@ class Simulation:
             goal, ref = self.task.goal_and_reference(self.target, t_next)
         else:
             goal = ref = self.target
-        if self.latency:
+        py_sensing = self.sensing and not self._step_senses
+        if py_sensing and self.latency:
             start = self.X[:, : 2 * self.n].copy()
         if not self._step(self.X, a, ext, goal, ref, self.out):
             raise ValueError(
                 f"action {np.asarray(action).tolist()} is not finite; expected torques in N m "
                 f"within +-{self.torque_limit.tolist()}"
             )
-        if self.latency:
-            self._history = np.concatenate([self._history[1:], start[None]], 0)
-        if self.sensing:
+        if py_sensing:
+            if self.latency:
+                self._history = np.concatenate([self._history[1:], start[None]], 0)
             self.out[:, : 2 * self.n] = self._sensed_state()
         self.t = t_next
         if self.task.kind == "track":
@@ -396,8 +401,8 @@ class Simulation:
             d = self.model.dissipated_energy(self.X[rows])
             info["dissipated_energy"] = float(d[0]) if single else d
         if self.motor is not None:
-            t = delivered_torque(self.out[rows, self.layout.tau], self.motor)
-            info["motor_torque"] = t[0] if single else t
+            t = self._step.delivered[rows]
+            info["motor_torque"] = t[0].copy() if single else t.copy()
 
     def reset_info(self, rows: NDArray) -> dict[str, Any]:
         """The info of copies ``rows`` right after a reset (arrays with a leading axis)."""
