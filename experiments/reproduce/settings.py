@@ -153,7 +153,7 @@ def force_settings(s: Settings) -> dict[str, Any]:
     """The force part: four ``F_d`` (N) and the demonstration's 2.7 N (Fig. 8) on
     ``TestbedForce-v0``; the twin (neo-Hookean silicone with the testbed's effects) where the linear
     model is calibrated from trials pressing with ``calibration_forces`` (N, as the uncalibrated
-    controller estimates them; five with quick, nine in the full run) whose sensor reading falls in ``operating_range`` (N: 0.5-2.7 N and a
+    controller estimates them) whose sensor reading falls in ``operating_range`` (N: 0.5-2.7 N and a
     margin) and run; the ideal neo-Hookean plant for the controller on its own model."""
     from softrigid.envs.robot_params import TestbedParams
 
@@ -161,9 +161,8 @@ def force_settings(s: Settings) -> dict[str, Any]:
         "env_id": FORCE,
         "forces": [0.5, 1.0, 1.5, 2.0],
         "demo_force": 2.7,
-        "calibration_forces": (
-            [0.3, 0.6, 1.0, 1.4, 1.8] if s.quick else [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8]
-        ),
+        # the same nine with quick: five (0.3, 0.6, ..., 1.8) put 0.5 N at 27% instead of 12%
+        "calibration_forces": [0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8],
         "operating_range": (0.4, 3.0),
         "plant": "neo_hookean",
         "twin": {"coupling": "neo_hookean", "effects": "testbed"},

@@ -604,6 +604,7 @@ def _broken(results):
     m = fi["metrics"]
     dm = di["metrics"]
     grid = fl["grid"]["rms_tracking_error"]
+    reg = fl["regulate"]["metrics"]
     ideal = r["identification"]
     ideal["fits"] = {k: {"r2": v, "r2_coupling": v} for k, v in ideal["ideal"]["r2"].items()}
     return {
@@ -622,6 +623,14 @@ def _broken(results):
             "finger",
             fi | {"metrics": m | {"pd:no-K_au": m["pd:feedforward"]}},
         ),
+        "flipper_regulation": (
+            "flipper",
+            fl | {"regulate": fl["regulate"] | {"metrics": reg | {"pd:feedback": reg["pd:none"]}}},
+        ),
+        "flipper_regulation_naive_worse": (
+            "flipper",
+            fl | {"regulate": fl["regulate"] | {"metrics": reg | {"pd:none": reg["pd:feedback"]}}},
+        ),
         "flipper_tracking_naive_worse": (
             "flipper",
             fl
@@ -636,6 +645,9 @@ def _broken(results):
         "identification_no_model_exact": ("identification", ideal),
         "identification_linear_marginal": ("identification", ideal),
         "identification_r2_neo_hookean": ("identification", ideal),
+        "identification_r2_linear": ("identification", ideal),
+        "identification_r2_distance": ("identification", ideal),
+        "identification_r2_rejection": ("identification", ideal),
         # feedback compensation without the measured q_u (feedforward's numbers)
         "disturbance_feedback_rejects": (
             "disturbance",
@@ -677,3 +689,30 @@ def test_theorem1_check_sees_zero_dynamics_that_do_not_converge():
         results = {"zero_dynamics": {"testbed": z}}
         assert bool(judge["theorem1_zero_dynamics_converge"](results)[1]) is converges, z
         assert judge["theorem1_vdot_nonpositive"](results)[1], z
+
+
+def test_identification_ranking_disagrees_over_a_range_the_motor_curve_does_not_cover(tmp_path):
+    """The ranking claims see the protocol's range: set points within +-0.6 rad (a held trial
+    needs at most ~0.5 N m there) leave the twin's motor offset and friction dominant, and the
+    neo-Hookean law is no longer best."""
+    from softrigid.experiments.collect import collect
+    from softrigid.experiments.identify import identify
+
+    kw = rp.identification_settings(QUICK)
+    c = kw["collect"]
+    path = tmp_path / "trials.csv"
+    collect(
+        c["env_id"],
+        trials=c["trials"],
+        out=path,
+        env_kwargs=c["env_kwargs"],
+        angle_range=(-0.6, 0.6),
+        seed=c["seed"],
+        progress=False,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fits, _ = identify(path, **kw["identify"])
+    results = {"fits": {m: {"r2": f.r2, "r2_coupling": f.r2} for m, f in fits.items()}}
+    judge = {c.id: c.judge for c in CLAIMS}
+    assert not judge["identification_neo_hookean_best"](results)[1], results
