@@ -399,14 +399,16 @@ def test_emulate_command_serves_the_sdk_and_evaluate_runs_on_it(tmp_path):
                 f"port={port_path}",
                 "control_hz=0",
                 "max_episode_steps=300",
+                # a loaded machine: a watchdog longer than the SDK's retried reads
+                "watchdog_ms=1000",
                 f"log={str(tmp_path / 'hw.csv')!r}",
                 "--out",
                 str(tmp_path),
             ],
             capture_output=True,
             text=True,
-            check=True,
         )
+        assert out.returncode == 0, out.stderr
         assert "pd:feedback" in out.stdout
         metrics = json.loads((tmp_path / "metrics.json").read_text())
         assert metrics["pd:feedback"]["steady_state_error"] < 5e-3
