@@ -252,7 +252,7 @@ class NumpyEnvStep:
             energy, delta, force = model.diagnostics_numpy(X)
         status = step_status(finite, delta, self.valid_lo, self.valid_hi)
         err = force[:, :1] - ref if self.force_task else X[:, self.actuated] - ref
-        terms = reward_terms(err, X[:, n:], tau, self.torque_limit, self.weights)
+        terms = reward_terms(err, X[:, n : 2 * n], tau, self.torque_limit, self.weights)
         seen = (prev if self.sn.size and self.sn[0] else X)[:, : 2 * n]
         if self.sn.size and self.sn[1]:  # the same grids as the kernel's (effects.quantize)
             grid = np.concatenate([self.sn[3 : 3 + n], np.full(n, self.sn[2])])

@@ -371,3 +371,98 @@ def test_potential_gradient_and_hessian_kernel_equal_multibody(model):
             rtol=SAME_FORMULA,
             atol=SAME_FORMULA,
         )
+
+
+# ------------------------------------------------------------------ the testbed twin's effects
+EFFECT_VARIANTS = [
+    (f"testbed-{coupling}-{extra}-effects", coupling, extra)
+    for coupling in COUPLINGS
+    for extra in ("plain", "wall", "locked")
+]
+
+
+def _effects_model(coupling, extra):
+    from softrigid.envs.effects import load_effects
+
+    params = ROBOTS["testbed"]()
+    walls = (params.force_wall(),) if "wall" in extra else ()
+    locked = (False, True) if "locked" in extra else None
+    return params.build(coupling, walls=walls, locked=locked, effects=load_effects("testbed"))
+
+
+def _effects_states(model, B=6):
+    """Extended states: random, one at rest (stiction decides), one inside the gear's play."""
+    q, qd = _states(model, B)
+    q[1], qd[1] = model.joint_rest, 0.0  # at rest: the small torque below stays held
+    X = model.initial_state(q, qd)
+    X[2, 2 * model.n] += 0.05  # the Maxwell branch loaded
+    X[3, 2 * model.n + 1] = 0.01  # the gear twisted past its play
+    X[4, 2 * model.n + 2] = -0.5  # the rotor moving against the link
+    return X
+
+
+@pytest.mark.parametrize("coupling, extra", [v[1:] for v in EFFECT_VARIANTS],
+                         ids=[v[0] for v in EFFECT_VARIANTS])  # fmt: skip
+def test_effects_rk4_serial_parallel_and_numpy_agree(coupling, extra):
+    model = _effects_model(coupling, extra)
+    X0 = _effects_states(model)
+    U = np.zeros((6, model.n))
+    # Row 1 starts at rest under less than the break-away torque: held until the rotor, across
+    # the play, strikes the gear (the stiction and the reversal branches both run).
+    U[:, 0] = [0.3, 0.01, -0.2, 0.05, 0.0, 1.0]
+    out = {}
+    for label, kw in (
+        ("serial", {}),
+        ("parallel", {"parallel": True}),
+        ("numpy", {"compiled": False}),
+    ):
+        X = X0.copy()
+        model.step(X, U, 0.05, 50, **kw)
+        out[label] = X
+    for label in ("parallel", "numpy"):
+        np.testing.assert_allclose(out[label], out["serial"], rtol=SAME_FORMULA,
+                                   atol=SAME_FORMULA, err_msg=label)  # fmt: skip
+    e_k = model.diagnostics(out["serial"])
+    e_n = model.diagnostics(out["serial"], compiled=False)
+    for a, b in zip(e_k, e_n):
+        np.testing.assert_allclose(a, b, rtol=SAME_FORMULA, atol=SAME_FORMULA)
+
+
+@pytest.mark.parametrize("force_task", [False, True], ids=["regulate", "force"])
+def test_effects_env_step_kernel_and_twin_agree(force_task):
+    from softrigid.envs.effects import load_effects, sensing_params
+
+    fx = load_effects("testbed")
+    model = _effects_model("neo_hookean", "wall" if force_task else "plain")
+    layout = StepLayout(n=2, m=1, goal_dim=1, n_walls=len(model.walls), n_couplings=1)
+    kwargs = dict(
+        dt=0.01, substeps=10, force_task=force_task, weights=dict(REWARD_WEIGHTS),
+        torque_limit=np.full(1, 2.0), batch=6, motor=fx.motor, sensing=sensing_params(fx, 2),
+    )  # fmt: skip
+    steps = {
+        "compiled": dispatch.make_env_step(model, layout, **kwargs),
+        "parallel": dispatch.make_env_step(model, layout, parallel=True, **kwargs),
+        "twin": dispatch.make_env_step(model, layout, compiled=False, **kwargs),
+    }
+    X0 = _effects_states(model)
+    act = np.array([[0.8], [0.1], [-2.5], [1.5], [0.0], [-0.4]])
+    ext = np.zeros((6, 2))
+    goal = np.full((6, 1), 0.5)
+    got = {}
+    for label, step in steps.items():
+        X, out = X0.copy(), layout.buffer(6)
+        for _ in range(3):
+            assert step(X, act, ext, goal, goal, out)
+        got[label] = (X, out, np.array(step.delivered, copy=True))
+    X_ref, out_ref, d_ref = got["compiled"]
+    for label in ("parallel", "twin"):
+        X, out, d = got[label]
+        np.testing.assert_allclose(X, X_ref, rtol=SAME_FORMULA, atol=SAME_FORMULA, err_msg=label)
+        np.testing.assert_allclose(
+            out, out_ref, rtol=SAME_FORMULA, atol=SAME_FORMULA, err_msg=label
+        )
+        np.testing.assert_allclose(d, d_ref, rtol=1e-15, err_msg=label)
+    # The observation is the sensed state: on the encoder grid, one step late.
+    ticks = out_ref[:, :2] / fx.encoder.angle_resolution()
+    np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-9)
+    assert not np.allclose(out_ref[:, :2], X_ref[:, :2], atol=1e-3)
