@@ -81,15 +81,18 @@ def _load() -> str:
     return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores"
 
 
-def _run(cmd: list[str], env: dict, cwd: Path) -> tuple[subprocess.CompletedProcess, float, float]:
-    """Run ``cmd``; returns it, its wall time and the CPU time (user + sys) of its process tree."""
+def _run(
+    cmd: list[str], env: dict, cwd: Path, ok: tuple[int, ...] = (0,)
+) -> tuple[subprocess.CompletedProcess, float, float]:
+    """Run ``cmd``; returns it, its wall time and the CPU time (user + sys) of its process tree.
+    An exit status not in ``ok`` ends the benchmark."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    if done.returncode != 0:
+    if done.returncode not in ok:
         raise SystemExit(
             f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stdout}\n{done.stderr}"
         )
@@ -186,10 +189,15 @@ def main() -> int:
         runs = [("--quick", ["--quick"], 30.0)] + ([("full", [], 90.0)] if args.full else [])
         for label, extra, target in runs:
             out = tmp / f"reproduce-{label.strip('-')}"
-            _, wall, cpu = _run(
+            done, wall, cpu = _run(
                 [str(venv / "bin" / "softrigid"), "reproduce", *extra, "--out", str(out)],
                 _fresh_cache(tmp, base_env, f"reproduce-{label.strip('-')}"),
                 tmp,
+                ok=(0, 1),  # 1: a claim or a part failed, said in its output; the time still counts
+            )
+            lines = (done.stdout + done.stderr).strip().splitlines()
+            print(
+                f"  exit {done.returncode}: {' / '.join(ln for ln in lines if 'claims agree' in ln or 'failed' in ln)}"
             )
             summary = json.loads((out / "summary.json").read_text())
             print(
