@@ -32,6 +32,7 @@ __all__ = [
     "agent_groups",
     "default_entries",
     "build_leaderboard",
+    "merge_leaderboards",
     "write_leaderboard",
     "read_leaderboard",
     "format_leaderboard",
@@ -198,11 +199,7 @@ def build_leaderboard(
                 "results": results,
             }
         )
-    for cond in conditions:
-        order = sorted(rows, key=lambda r: -r["results"][cond.name]["return"]["iqm"])
-        for i, r in enumerate(order):
-            r.setdefault("rank", {})[cond.name] = i + 1
-    rows.sort(key=lambda r: r["rank"][conditions[0].name])
+    _rank(rows, [c.name for c in conditions])
     return {
         "format": FORMAT,
         "env_id": env_id,
@@ -224,6 +221,31 @@ def build_leaderboard(
         "entries": rows,
         "wall_time_s": round(time.perf_counter() - t0, 1),
     }
+
+
+def _rank(rows: list[dict[str, Any]], conditions: Sequence[str]) -> None:
+    for cond in conditions:
+        order = sorted(rows, key=lambda r: -r["results"][cond]["return"]["iqm"])
+        for i, r in enumerate(order):
+            r.setdefault("rank", {})[cond] = i + 1
+    rows.sort(key=lambda r: r["rank"][conditions[0]])
+
+
+def merge_leaderboards(*boards: Mapping[str, Any]) -> dict[str, Any]:
+    """One leaderboard from boards built on the same env, episodes and conditions (entries
+    evaluated at different times), ranked again; refused when they differ."""
+    first = dict(boards[0])
+    for b in boards[1:]:
+        for key in ("env_id", "episodes", "seeds", "conditions"):
+            if b[key] != first[key]:
+                raise ValueError(f"cannot merge leaderboards with different {key}")
+    rows = [dict(r) for b in boards for r in b["entries"]]
+    for r in rows:
+        r["rank"] = {}
+    _rank(rows, [c["name"] for c in first["conditions"]])
+    first["entries"] = rows
+    first["wall_time_s"] = round(sum(b["wall_time_s"] for b in boards), 1)
+    return first
 
 
 def _relative(path: pathlib.Path) -> str:

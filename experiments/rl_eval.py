@@ -29,6 +29,7 @@ __all__ = [
     "episode_scores",
     "iqm_interval",
     "learning_curves",
+    "time_to_beat",
     "plot_learning_curves",
 ]
 
@@ -130,6 +131,18 @@ def learning_curves(
             curves.append(y)
         out[key] = np.array(curves)
     return out
+
+
+def time_to_beat(run: str | pathlib.Path, threshold: float) -> tuple[int, float] | None:
+    """The first periodic evaluation of ``run`` (``evaluations.csv``) whose mean return beats
+    ``threshold``: ``(env steps, wall time s since training started)``, or None. Add the run's
+    start-up (``run.yml``'s duration minus the last evaluation's wall time) for the time from
+    the command."""
+    rows = list(csv.DictReader((pathlib.Path(run) / "evaluations.csv").open()))
+    for r in rows:
+        if float(r["mean_return"]) > threshold:
+            return int(r["timesteps"]), float(r["wall_time_s"])
+    return None
 
 
 def plot_learning_curves(
