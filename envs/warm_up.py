@@ -71,4 +71,24 @@ def warm_up() -> float:
             )
             goal = np.zeros((2, model.m))
             step(x.copy(), np.zeros((2, model.m)), u, goal, goal, layout.buffer(2))
+    _warm_up_testbed_effects()
     return time.perf_counter() - start
+
+
+def _warm_up_testbed_effects() -> None:
+    """The testbed twin's effects (``effects="testbed"``: an extended state, the motor curve and
+    the sensing) run kernels of their own; they are reached through the envs themselves, single
+    and threaded, so that whatever the twin's step calls is compiled."""
+    import gymnasium as gym
+
+    from .vector_env import MIN_THREADED_BATCH
+
+    for env_id in ("softrigid/Testbed-v0", "softrigid/TestbedForce-v0"):
+        env = gym.make(env_id, effects="testbed")
+        env.reset(seed=0)
+        env.step(np.zeros(env.action_space.shape))
+        env.close()
+        venv = gym.make_vec(env_id, num_envs=MIN_THREADED_BATCH, effects="testbed")
+        venv.reset(seed=0)
+        venv.step(np.zeros(venv.action_space.shape))
+        venv.close()
