@@ -15,7 +15,7 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
     """The robot model a model-based controller of ``env`` uses.
 
     - default: the plant's model, without the things a controller does not know about (walls,
-      the clamp);
+      the clamp, the testbed twin's unmodeled effects);
     - ``model``: a ``MultibodyModel`` (used as is), a parameter object of the env's robot, or a dict
       of overrides of the plant's parameters (``{"coupling_stiffness": 0.3}``);
     - ``coupling``: build the model on another coupling law (a name or a ``CouplingModel``).
@@ -34,6 +34,9 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
         params = replace(plant_params, **model)
     else:
         params = params_from(type(plant_params), model)
-    if model is None and coupling is None:
+    if model is None and coupling is None and getattr(base.model, "effects", None) is None:
         return replace(base.model, walls=(), locked=None)
+    # The twin's effects (friction, backlash, viscoelastic silicone) are the plant's, never the
+    # controller's: it keeps the nominal model (with backlash the plant moved the rotor's
+    # inertia off link 1; the nominal build keeps it there).
     return params.build(base.coupling if coupling is None else coupling)

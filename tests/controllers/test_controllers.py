@@ -419,3 +419,19 @@ def test_force_pid_says_so_when_the_batch_size_changes_mid_episode():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         policy(obs)  # after reset(): a new batch size is a new start, no warning
+
+
+@pytest.mark.parametrize("env_id", ["softrigid/Testbed-v0", "softrigid/TestbedForce-v0"])
+def test_the_twins_effects_are_the_plants_not_the_controllers(env_id):
+    """A controller of the twin (effects="testbed") holds the nominal model: the effects are what
+    the plant has and the model lacks, so its law equals the ideal env's law."""
+    twin, ideal = gym.make(env_id, effects="testbed"), gym.make(env_id)
+    assert twin.unwrapped.model.effects is not None
+    make = SensorlessForcePID.for_env if "Force" in env_id else CollocatedPD.for_env
+    on_twin, on_ideal = make(twin), make(ideal)
+    assert on_twin.model.effects is None
+    np.testing.assert_array_equal(
+        on_twin.model.mass_matrix(np.zeros(2)), on_ideal.model.mass_matrix(np.zeros(2))
+    )
+    obs, _ = ideal.reset(seed=0)
+    np.testing.assert_array_equal(on_twin(obs), on_ideal(obs))
