@@ -97,6 +97,12 @@ class SensorlessForcePID(Policy):
         ``CollocatedPD.for_env`` (a linear-coupling controller on a neo-Hookean plant is the
         paper's hardware situation)."""
         base = getattr(env, "unwrapped", env)
+        layout = ObservationLayout.from_env(env)
+        if layout.task != "force":  # before reading a contact radius the env may not have
+            raise ValueError(
+                f"SensorlessForcePID needs a force task; this env's task is {layout.task!r} "
+                "(softrigid/TestbedForce-v0, or TestbedHardware-v0 with task='force')"
+            )
         r_c = contact_radius if contact_radius is not None else base.params.contact_radius
         return cls(
             controller_model(env, model=model, coupling=coupling),

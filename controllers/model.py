@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 from softrigid.envs.multibody import MultibodyModel
@@ -31,6 +31,13 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
     if model is None:
         params = plant_params
     elif isinstance(model, dict):
+        names = {f.name for f in fields(plant_params)}
+        unknown = sorted(set(model) - names)
+        if unknown:
+            raise ValueError(
+                f"model={{...}} has unknown field(s) {', '.join(map(repr, unknown))} for "
+                f"{type(plant_params).__name__}; accepted: {', '.join(sorted(names))}"
+            )
         params = replace(plant_params, **model)
     else:
         params = params_from(type(plant_params), model)

@@ -23,6 +23,8 @@ __all__ = ["Policy", "ObservationLayout", "as_gain_matrix"]
 def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = False) -> NDArray:
     """A gain as an (m, m) symmetric positive (semi)definite matrix from a scalar, a diagonal (m,)
     or a matrix (m, m); a clear ``ValueError`` otherwise."""
+    if isinstance(value, np.ndarray):  # say it as the user would write it, not as array([...])
+        value = value.tolist()
     what = (
         f"a number, {m} numbers (a diagonal) or a symmetric {m}x{m} matrix, "
         f"{'positive semidefinite' if allow_zero else 'positive definite'}"

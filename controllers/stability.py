@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.validation import check_number
 
 from .pd import CollocatedPD
 from .policy import ObservationLayout, as_gain_matrix
@@ -50,6 +51,12 @@ BASIN_HORIZON_LIMITS = (2.0, 60.0)  # s
 #: simulation is skipped with the reason in the report, the eigenvalues are still checked. At the
 #: limit the simulation takes about 30 s on this project's 2-core machine.
 BASIN_SUBSTEP_LIMIT = 200_000
+#: the check's argument bounds: configurations sampled (the arrays are samples x n x n floats),
+#: the range's half-width (rad; starts drawn in rest +- q_range), a gain's largest eigenvalue (beyond
+#: it the closed loop's eigenvalues overflow double precision long before any robot could use it)
+MAX_SAMPLES = 1_000_000
+MAX_Q_RANGE = 2 * math.pi
+MAX_GAIN = 1e9
 
 
 @dataclass(frozen=True)
@@ -577,8 +584,12 @@ def check_stability(
     model = _plain(model)
     n, m = model.n, model.m
     a, u = list(model.actuated), list(model.unactuated)
-    K_P = as_gain_matrix("K_P", K_P, m)
-    K_D = as_gain_matrix("K_D", K_D, m, allow_zero=True)
+    K_P = _bounded_gain("K_P", as_gain_matrix("K_P", K_P, m))
+    K_D = _bounded_gain("K_D", as_gain_matrix("K_D", K_D, m, allow_zero=True))
+    check_number("samples", samples, low=1, high=MAX_SAMPLES, integer=True)
+    check_number("basin_samples", basin_samples, low=1, high=MAX_SAMPLES, integer=True)
+    check_number("seed", seed, low=0, integer=True)
+    check_number("valid_fraction", valid_fraction, low=0, low_open=True, high=1)
     lo = np.broadcast_to(np.asarray(q_low, dtype=np.float64), (n,))
     hi = np.broadcast_to(np.asarray(q_high, dtype=np.float64), (n,))
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
@@ -709,7 +720,10 @@ def certify(
     "certify an env" for the command, the sweeps and ``softrigid reproduce``."""
     import gymnasium as gym
 
+    check_number("q_range", q_range, low=0, low_open=True, high=MAX_Q_RANGE)
     own = isinstance(env, str)
+    if not own and getattr(getattr(env, "unwrapped", env), "simulation", None) is None:
+        raise TypeError(f"env={env!r}: expected a softrigid env id or a simulated softrigid env")
     if not own and env_kwargs:
         raise ValueError("env_kwargs is for an env id; this env is made already")
     made = gym.make(env, **(env_kwargs or {})) if own else env
@@ -733,3 +747,14 @@ def certify(
     finally:
         if own:
             made.close()
+
+
+def _bounded_gain(name: str, K: NDArray) -> NDArray:
+    """``K`` if its largest eigenvalue is at most :data:`MAX_GAIN`; else a ValueError."""
+    top = float(np.linalg.eigvalsh(K).max())
+    if top > MAX_GAIN:
+        raise ValueError(
+            f"{name} has an eigenvalue {top:.3g}: above {MAX_GAIN:g} the check's numbers overflow "
+            "double precision; expected a gain of a robot's scale"
+        )
+    return K

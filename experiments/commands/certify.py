@@ -7,6 +7,8 @@ import json
 import math
 from datetime import datetime, timezone
 
+from softrigid.controllers.stability import MAX_Q_RANGE, MAX_SAMPLES
+
 from ..checks import atomic_write_text, check_env_id, check_output_file, number_type
 from .common import add_env_kwargs, add_force, argv_of, gain, options_of, parse_env_kwargs
 
@@ -31,15 +33,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_env_kwargs(parser)
     parser.add_argument(
         "--q-range",
-        type=number_type(0, low_open=True),
+        type=number_type(0, MAX_Q_RANGE, low_open=True),
         default=math.pi,
-        help="half-width of the configuration range around the rest pose, rad (default: pi)",
+        help="half-width of the configuration range around the rest pose, rad, at most 2 pi "
+        "(default: pi)",
     )
     parser.add_argument(
         "--samples",
-        type=number_type(1, integer=True),
+        type=number_type(1, MAX_SAMPLES, integer=True),
         default=20000,
-        help="configurations sampled for the bounds",
+        help=f"configurations sampled for the bounds, at most {MAX_SAMPLES:,}",
     )
     parser.add_argument(
         "--out",

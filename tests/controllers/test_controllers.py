@@ -435,3 +435,12 @@ def test_the_twins_effects_are_the_plants_not_the_controllers(env_id):
     )
     obs, _ = ideal.reset(seed=0)
     np.testing.assert_array_equal(on_twin(obs), on_ideal(obs))
+
+
+def test_controller_refusals_name_what_is_wrong():
+    """Issue 20's probe: a force PID on a regulation env read a contact radius it has not (an
+    AttributeError); an unknown model field was a raw TypeError from the parameter class."""
+    with pytest.raises(ValueError, match="needs a force task; this env's task is 'regulate'"):
+        SensorlessForcePID.for_env(gym.make("softrigid/Finger-v0"))
+    with pytest.raises(ValueError, match=r"unknown field\(s\) 'nope' for FingerParams; accepted: "):
+        CollocatedPD.for_env(gym.make("softrigid/Finger-v0"), model={"nope": 1})

@@ -187,3 +187,31 @@ def test_a_stiff_coupling_is_answered_without_an_unbounded_simulation(finger):
     # the paper's finger is simulated as before
     paper = certify("softrigid/Finger-v0", K_P, K_D, samples=500, basin_samples=8)
     assert paper.numerical.basin_skipped is None and paper.numerical.basin_converged == 8
+
+
+CERTIFY_REFUSALS = [
+    ({"samples": 0}, ValueError, r"samples=0 is out of range; expected an integer >= 1"),
+    (
+        {"samples": 10**12},
+        ValueError,
+        r"samples=1000000000000 is out of range",
+    ),  # 21 TiB of samples
+    ({"samples": 2.5}, ValueError, r"samples=2.5 is not an integer"),
+    ({"basin_samples": 0}, ValueError, r"basin_samples=0 is out of range"),
+    ({"seed": -1}, ValueError, r"seed=-1 is out of range"),
+    ({"q_range": -1.0}, ValueError, r"q_range=-1.0 is out of range; expected a finite number > 0"),
+    ({"q_range": 1e6}, ValueError, r"q_range=1000000.0 is out of range.*<= 6.28"),
+    ({"K_P": 1e300}, ValueError, r"K_P has an eigenvalue 1e\+300: above 1e\+09"),
+    ({"env": None}, TypeError, r"env=None: expected a softrigid env id"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), CERTIFY_REFUSALS)
+def test_certify_refuses_arguments_it_cannot_answer_for(kwargs, error, message):
+    """Issue 20's probe: samples=0 gave bounds from the rest pose alone, 1e12 samples a traceback,
+    K_P = 1e300 'SATISFIED' with an overflowing numerical check, q_range=1e6 a basin that blew up."""
+    from softrigid.controllers.stability import certify
+
+    args = {"env": "softrigid/Finger-v0", "K_P": K_P, "K_D": K_D} | kwargs
+    with pytest.raises(error, match=message):
+        certify(args.pop("env"), args.pop("K_P"), args.pop("K_D"), **args)
