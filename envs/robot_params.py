@@ -43,7 +43,7 @@ def _vector(
     what = f"a number or a sequence of {n} numbers{' in ' + unit if unit else ''}"
     if lower is not None:
         what += f", each {'>' if strict else '>='} {lower:g}"
-    if _has_text(value):  # np.asarray("0.1", float) would quietly parse it
+    if _has_text(value) or _has_bool(value):  # np.asarray("0.1"/True, float) would parse it
         _fail(owner, name, value, what)
     try:
         arr = np.asarray(value, dtype=np.float64)
@@ -69,13 +69,25 @@ def _has_text(value: Any) -> bool:
     return isinstance(value, np.ndarray) and value.dtype.kind in "SU"
 
 
+def _has_bool(value: Any) -> bool:
+    """True for a bool (a NumPy bool too), or a sequence or array holding one: ``True`` is not
+    1 kg or 1 N m."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return isinstance(value, np.ndarray) and value.dtype == np.bool_
+
+
 def _scalar(
     owner: str, name: str, value: Any, *, lower: float | None, strict: bool, unit: str
 ) -> float:
     what = f"a finite number{' in ' + unit if unit else ''}"
     if lower is not None:
         what += f" {'>' if strict else '>='} {lower:g}"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.floating, np.integer)
+    ):
         _fail(owner, name, value, what)
     v = float(value)
     if not math.isfinite(v) or (lower is not None and (v <= lower if strict else v < lower)):
@@ -569,8 +581,10 @@ def _read_overrides(path: pathlib.Path) -> dict[str, Any]:
                 import tomli as tomllib
             data = tomllib.loads(text)
     except ValueError as err:
+        kind = "JSON" if path.suffix == ".json" else "TOML"
         raise ValueError(
-            f"model={str(path)!r} is not a valid {path.suffix.lstrip('.') or 'TOML'} file: {err}"
+            f"model={str(path)!r} is not a valid {kind} file ({err}); expected a .toml or .json "
+            "file of parameter fields, such as softrigid identify writes"
         ) from err
     if not isinstance(data, dict):
         raise ValueError(f"model={str(path)!r}: expected a table of parameter fields")

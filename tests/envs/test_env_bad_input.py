@@ -41,6 +41,21 @@ CONSTRUCTION = [
     ("softrigid/Flipper-v0", {"frequency": 1.0}, ValueError, r"frequency= is for task='track'"),
     ("softrigid/Flipper-v0", {"task": "track", "reference": 3}, TypeError, r"reference=3"),
     ("softrigid/TestbedForce-v0", {"coupling": "rejection", "target": 50.0}, ValueError, r"F_d=50"),
+    # issue 20's probe: True was used as 1 kg / 1 N m
+    (
+        "softrigid/Finger-v0",
+        {"model": {"link_mass": True}},
+        ValueError,
+        r"link_mass=True is invalid",
+    ),
+    ("softrigid/Testbed-v0", {"model": {"torque_limit": True}}, ValueError, r"torque_limit=True"),
+    ("softrigid/Flipper-v0", {"model": {"link_length": [0.5, True]}}, ValueError, r"link_length="),
+    (
+        "softrigid/TestbedForce-v0",
+        {"model": {"link_mass": np.bool_(True)}},
+        ValueError,
+        r"link_mass=",
+    ),
 ]
 
 
@@ -185,8 +200,8 @@ def test_parameter_files(tmp_path):
     cases = [
         (binary, r"fit.toml' is not a text file \(byte 128 is not UTF-8\)"),
         (tmp_path / "missing.toml", r"missing.toml': cannot read the parameter file"),
-        (bad_toml, r"bad.toml' is not a valid toml file"),
-        (bad_json, r"bad.json' is not a valid json file"),
+        (bad_toml, r"bad.toml' is not a valid TOML file"),
+        (bad_json, r"bad.json' is not a valid JSON file"),
     ]
     for path, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -209,3 +224,11 @@ def test_force_task_refuses_a_negative_desired_force(kwargs, options, message):
     env = gym.make("softrigid/TestbedForce-v0", target=0.0)  # F_d = 0: no contact asked, accepted
     assert env.reset(seed=0)[0][-1] == 0.0
     gym.make("softrigid/Testbed-v0", target=-1.0).reset(seed=0)  # an angle may be negative
+
+
+def test_a_parameter_file_that_is_not_toml_says_what_is_expected(tmp_path):
+    """Issue 20's probe: model="x.csv" was parsed as TOML and called "not a valid csv file"."""
+    f = tmp_path / "x.csv"
+    f.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match=r"is not a valid TOML file .*expected a \.toml or \.json"):
+        gym.make("softrigid/Testbed-v0", model=str(f))
