@@ -24,6 +24,11 @@ CASES = {
     "finger-ppo": ("softrigid/Finger-v0", "return", -233.0, -400.0),
     "finger-residual-ppo": ("softrigid/Finger-v0", "return", -91.6, -120.0),
     "testbedforce-ppo": ("softrigid/TestbedForce-v0", "return", -49.7, -100.0),
+    # rl-zoo3's layout: seed 1 of the 5-seed residual group (ppo-finger-residual.yml, final model;
+    # 2-episode mean -101) and seed 0 of the +-1 N m residual with the integral observation
+    # (-157 on 2 episodes: about pd:none, docs/rl.md)
+    "ppo/softrigid-Finger-v0_8": ("softrigid/Finger-v0", "return", -100.3, -120.0),
+    "ppo/softrigid-Finger-v0_1": ("softrigid/Finger-v0", "return", -139.4, -200.0),
 }
 
 

@@ -1,0 +1,68 @@
+# softrigid run record (format 1): what made this run
+format: 1
+command: train
+argv:
+- softrigid
+- train
+- softrigid/Finger-v0
+- --algo
+- ppo
+- --hyperparams
+- experiments/config/ppo-finger-residual.yml
+- --seed
+- '0'
+- --timesteps
+- '300000'
+- --out
+- experiments/agents/finger-residual-ppo
+- --no-progress
+cwd: .
+time: '2026-12-14T06:41:32+00:00'
+duration_s: 0.0
+env_id: softrigid/Finger-v0
+env_kwargs:
+  random_target: true
+  random_start: true
+gains: null
+seed: 0
+seeds:
+- 10000
+- 10001
+- 10002
+- 10003
+- 10004
+args:
+  algo: ppo
+  timesteps: 300000
+  n_envs: 16
+  device: cpu
+  residual: null
+  randomize: {}
+  resume: false
+  interrupted: false
+  trained_timesteps: 303104
+  wall_time_s: 81.52
+outputs:
+- best_model.zip
+- best_vecnormalize.pkl
+- config.yml
+- evaluations.csv
+- model.zip
+- monitor.csv
+- progress.csv
+- training.png
+- vecnormalize.pkl
+git_commit: 00243de2803957c5768dc3b6fc2a692afcc76021
+git_dirty: true
+versions:
+  python: 3.11.7
+  softrigid: 0.1.0
+  numpy: 2.4.6
+  gymnasium: 1.4.0
+  scipy: 1.17.1
+  numba: 0.68.1
+  pyyaml: 6.0.4
+  stable-baselines3: 2.9.2
+  torch: 2.13.0+cpu
+  dynamixel-sdk: 4.1.0
+platform: Linux-6.18.44-fc-v1607-x86_64-with-glibc2.36
