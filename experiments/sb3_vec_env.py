@@ -242,7 +242,7 @@ class NativeVecEnv(VecEnv):
         base = self.vector_env.unwrapped
         if attr_name == "state" and hasattr(base, "simulation"):
             sim = base.simulation
-            return [(sim.X[i, : sim.n].copy(), sim.X[i, sim.n :].copy()) for i in idx]
+            return [(sim.X[i, : sim.n].copy(), sim.X[i, sim.n : 2 * sim.n].copy()) for i in idx]
         if attr_name == "np_random":
             rngs = getattr(base, "_rngs", None)  # the project's per-copy generators
             if rngs is not None:

@@ -446,3 +446,19 @@ def test_torch_threads_survive_the_kernel_threads():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-1] == "1"
+
+
+def test_get_attr_state_is_q_and_qd_on_the_twin_too():
+    """With the twin's effects the simulation's state has internal columns after q, q' (the
+    coupling's Maxwell branch, the gear, the dissipated energy): `state` is still (q, q')."""
+    from softrigid.experiments.sb3_vec_env import make_native_vec_env
+
+    venv = make_native_vec_env(
+        "softrigid/Testbed-v0", n_envs=2, seed=0, env_kwargs={"effects": "testbed"}
+    )
+    venv.reset()
+    sim = venv.get_attr("simulation")[0]
+    assert sim.X.shape[1] > 2 * sim.n
+    q, qd = venv.get_attr("state", indices=[1])[0]
+    assert q.shape == qd.shape == (sim.n,)
+    np.testing.assert_array_equal(np.concatenate([q, qd]), sim.X[1, : 2 * sim.n])
