@@ -17,6 +17,7 @@ section "where we differ from the paper" from the same results, with the numbers
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -217,20 +218,36 @@ def _ideal_exact(r: Mapping[str, Any]) -> Judgement:
     return ours, agrees, f"the ideal {ideal['plant']} plant (effects=None), the same trials"
 
 
-def _ranking(r: Mapping[str, Any]) -> list[str]:
-    return sorted(r["fits"], key=lambda m: -r["fits"][m]["r2"])
+def _ranked(fit: Mapping[str, Any]) -> bool:
+    """A fit that takes part in the ranking: fitted, physical, a finite R^2 (identify marks the
+    others; a NaN must not sort anywhere)."""
+    r2 = fit.get("r2")
+    return fit.get("physical", True) and r2 is not None and math.isfinite(r2)
+
+
+def _ranking(r: Mapping[str, Any]) -> tuple[list[str], list[str]]:
+    """``(the ranked models, best first; the models identify marked not fitted or not physical)``."""
+    fits = r["fits"]
+    ranked = sorted((m for m in fits if _ranked(fits[m])), key=lambda m: -fits[m]["r2"])
+    return ranked, [m for m in fits if m not in ranked]
+
+
+def _order_note(ranked: list[str], unranked: list[str]) -> str:
+    note = "ranking: " + " > ".join(ranked)
+    return note + (f"; not physical or not fitted: {', '.join(unranked)}" if unranked else "")
 
 
 def _nh_best(r: Mapping[str, Any]) -> Judgement:
-    order = _ranking(r)
-    ours = {f"r2_{m}": r["fits"][m]["r2"] for m in order}
-    return ours, order[0] == "neo_hookean", "ranking: " + " > ".join(order)
+    ranked, unranked = _ranking(r)
+    ours = {f"r2_{m}": r["fits"][m]["r2"] for m in [*ranked, *unranked]}
+    return ours, bool(ranked) and ranked[0] == "neo_hookean", _order_note(ranked, unranked)
 
 
 def _rejection_worst(r: Mapping[str, Any]) -> Judgement:
-    order = _ranking(r)
-    ours = {f"r2_{m}": r["fits"][m]["r2"] for m in order}
-    return ours, order[-1] == "rejection", "ranking: " + " > ".join(order)
+    ranked, unranked = _ranking(r)
+    ours = {f"r2_{m}": r["fits"][m]["r2"] for m in [*ranked, *unranked]}
+    worst = "rejection" in unranked or (bool(ranked) and ranked[-1] == "rejection")
+    return ours, worst, _order_note(ranked, unranked)
 
 
 def _linear_marginal(r: Mapping[str, Any]) -> Judgement:

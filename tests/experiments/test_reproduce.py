@@ -716,3 +716,18 @@ def test_identification_ranking_disagrees_over_a_range_the_motor_curve_does_not_
     results = {"fits": {m: {"r2": f.r2, "r2_coupling": f.r2} for m, f in fits.items()}}
     judge = {c.id: c.judge for c in CLAIMS}
     assert not judge["identification_neo_hookean_best"](results)[1], results
+
+
+def test_the_ranking_claims_rank_only_physical_fits():
+    """identify marks a fit not physical (k <= 0) or not fitted (R^2 NaN) instead of aborting: the
+    ranking judges must not sort a NaN, and a best model that is not physical is not best."""
+    judge = {c.id: c.judge for c in CLAIMS}
+    r = _ident()
+    r["fits"]["rejection"] = {"r2": float("nan"), "r2_coupling": float("nan"), "physical": False}
+    assert judge["identification_neo_hookean_best"](r)[1]
+    ours, agrees, note = judge["identification_rejection_worst"](r)
+    assert agrees and "not physical or not fitted: rejection" in note
+    r = _ident(nh=0.99)
+    r["fits"]["neo_hookean"]["physical"] = False  # the best R^2, but k <= 0
+    ours, agrees, note = judge["identification_neo_hookean_best"](r)
+    assert not agrees and note.startswith("ranking: linear")
