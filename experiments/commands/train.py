@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     from ..rl_wrappers import parse_randomize
     from ..train import parse_set, train
 
-    seeds = parse_seeds(args.seeds) if args.seeds else None
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     if seeds and args.resume:
         raise UsageError("--seeds and --resume: resume each seed's folder on its own")
     if args.resume:

@@ -213,3 +213,18 @@ def test_sigterm_and_sighup_save_like_ctrl_c(tmp_path, sig):
     record = yaml.safe_load((out / "run.yml").read_text())
     assert record["args"]["interrupted"] and record["args"]["signal"] == sig.name
     assert np.isfinite(record["args"]["wall_time_s"])
+
+
+@pytest.mark.parametrize(
+    ("text", "seeds"), [("0-4", [0, 1, 2, 3, 4]), ("3", [3]), ("0,5,7", [0, 5, 7]), ("2-2", [2])]
+)
+def test_seeds_are_read(text, seeds):
+    from softrigid.experiments.commands.train import parse_seeds
+
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["4-0", "a-b", "1,1", "-1", "", "0-"])
+def test_bad_seeds_are_refused(text, capsys):
+    assert main(["train", "--seeds", text, "--no-progress"]) == 2
+    assert "--seeds" in capsys.readouterr().err
