@@ -196,6 +196,16 @@ def _check_writable_place(folder: pathlib.Path, option: str, shown: pathlib.Path
         )
 
 
+def _check_not_dangling(path: pathlib.Path, option: str) -> None:
+    """A :class:`UsageError` when ``path`` is a symbolic link to nothing: writing through it
+    would fail (``File exists``) only after the work, or replace the link."""
+    if path.is_symlink() and not path.exists():
+        raise UsageError(
+            f"{option} {path} is a symbolic link to {os.readlink(path)}, which does not exist; "
+            "remove the link, create its target, or choose another name"
+        )
+
+
 def check_output_file(
     path: str | os.PathLike[str],
     *,
@@ -212,6 +222,7 @@ def check_output_file(
     from .run_record import record_path
 
     path = pathlib.Path(path)
+    _check_not_dangling(path, option)
     if not path.name or path.name in (".", ".."):
         raise UsageError(f"{option} {str(path)!r}: expected a file name")
     if path.name.endswith(RECORD_SUFFIXES):
@@ -245,22 +256,34 @@ def check_output_dir(
     force: bool = False,
     option: str = "--out",
     numbered: bool = False,
+    names: Iterable[str] = (),
 ) -> pathlib.Path:
     """Check the output folder ``path`` before any work (module docstring); return the folder to
     use: ``path``, or with ``numbered`` (a default the command chose) and without ``force`` the
-    next free numbered folder when ``path`` holds files already."""
+    next free numbered folder when ``path`` holds files already.
+
+    ``names``: the files the command writes into the folder (``metrics.json``, ...): with
+    ``force``, one that is a folder there is refused now, as it could not be replaced later."""
     path = pathlib.Path(path)
+    _check_not_dangling(path, option)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{option} {path} is a file; expected a folder (new or empty)")
     if path.is_dir():
         held = sorted(p.name for p in path.iterdir())
         if held and not force:
             if numbered:
-                return check_output_dir(next_free_dir(path), option=option)
+                return check_output_dir(next_free_dir(path), option=option, names=names)
             shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
             raise UsageError(
                 f"{option} {path} already holds {len(held)} file(s) ({shown}); pass --force "
                 "to write into it (files of the same names are replaced), or choose a new folder"
+            )
+        in_the_way = [n for n in names if (path / n).is_dir()]
+        if in_the_way:
+            raise UsageError(
+                f"{option} {path}: {', '.join(str(path / n) for n in in_the_way)} "
+                f"{'is a folder' if len(in_the_way) == 1 else 'are folders'}, where this run "
+                "writes a file of that name; remove it, or choose another --out"
             )
         why = _probe_writable(path)
         if why is not None:

@@ -90,6 +90,7 @@ def collect(
     prompt: Callable[[str], Any] | None = None,
     progress: bool = True,
     argv: Sequence[str] | None = None,
+    on_start: Callable[[], Any] | None = None,
 ) -> CollectReport:
     """Run the protocol and write the trial log ``out`` (a ``.csv`` name).
 
@@ -106,7 +107,11 @@ def collect(
     ``force``; bad input is one before any work; a run that fails once started is a
     :class:`CollectError` whose message says which file keeps the samples (the partial log
     ``k.partial-<hex>.csv``, whole rows, and its record ``k.partial-<hex>.run.yml``; none when
-    no sample was logged).
+    no sample was logged). ``on_start()`` is called once the envs are made and the set points
+    checked, before the first trial (the command shows the setup's warnings then).
+
+    The protocol ends each trial itself (static, or ``max_time``), so ``env_kwargs`` must not
+    set ``max_episode_steps``: it is refused rather than recorded as if it had applied.
     """
     started = datetime.now(timezone.utc)
     check_env_id(
@@ -145,6 +150,13 @@ def collect(
             "env_kwargs clamp=...: collect clamps link 2 itself in the held trials; "
             "set where with --held-angle"
         )
+    if env_kwargs.get("max_episode_steps") is not None:
+        # the loop below never reads truncation: a limit would be recorded, not applied
+        raise UsageError(
+            f"--env-kwargs max_episode_steps={env_kwargs['max_episode_steps']!r}: collect runs "
+            f"each trial until both links are static, or for {max_time:g} s at most (its own "
+            "limit), not for an episode length; leave max_episode_steps out"
+        )
     if hardware and env_kwargs.get("task", "regulate") != "regulate":
         raise UsageError(
             f"env_kwargs task={env_kwargs['task']!r}: collect runs the hardware env's "
@@ -169,6 +181,8 @@ def collect(
         if not hardware:
             envs[True] = gym.make(env_id, **env_kwargs, clamp=held_angle)
         _check_reach(envs[False].unwrapped, hardware, lo, hi, held_angle)
+        if on_start is not None:
+            on_start()
     except BaseException:
         for env in envs.values():
             env.close()

@@ -26,7 +26,7 @@ import json
 import math
 import pathlib
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
@@ -69,6 +69,11 @@ __all__ = [
     "GAIN_NAMES",
     "check_evaluation",
     "check_controller",
+    "check_policy_gains",
+    "gains_used",
+    "actuated_count",
+    "GAIN_OPTIONS",
+    "OUTPUT_NAMES",
     "write_evaluation",
 ]
 
@@ -81,6 +86,9 @@ POLICY_SPECS = (
     "zero",
     "random",
 )
+
+#: the files evaluate writes into its folder (the plots: those of the task)
+OUTPUT_NAMES = ("metrics.json", "trajectories.png", "torques.png", "force.png", "run.yml")
 
 GAINS_FILE = "config/gains.yml"  # inside softrigid.experiments, shipped as package data
 _FALLBACK_KEY = "default"
@@ -505,6 +513,7 @@ class EvaluationJob:
         set_("policies", _check_policies(self.policies, self.env_id, self.env_kwargs))
         set_("env_kwargs", _check_env_kwargs(self.env_kwargs))
         set_("gains", _check_gains(self.gains))
+        check_policy_gains(self.env_id, self.policies, self.gains)
         check_controller(self.controller)
         if self.controller is not None:
             set_("controller", _copied(self.controller))
@@ -525,10 +534,15 @@ def _check_policies(policies: Any, env_id: str, env_kwargs: Any) -> tuple[str, .
     if not policies:
         raise UsageError("no policy given; pass at least one --policy")
     kwargs = env_kwargs if isinstance(env_kwargs, dict) else None
-    for spec in policies:
+    for i, spec in enumerate(policies):
         if not isinstance(spec, str):
             raise UsageError(
                 f"policy {spec!r}: expected a spec string; one of {', '.join(POLICY_SPECS)}"
+            )
+        if spec in policies[:i]:
+            # its results would be one row of the table, one key of metrics.json: say so
+            raise UsageError(
+                f"--policy {spec} is given twice; give each policy once (one row each)"
             )
         if spec.startswith("sb3:"):
             _, path = parse_agent_spec(spec)
@@ -585,6 +599,95 @@ def _check_gains(gains: Any) -> dict[str, Any] | None:
         for v in value if isinstance(value, (list, tuple)) else [value]:
             check_number(name, v, low=0)
     return _copied(gains)
+
+
+#: which gains each policy uses (``sb3:``: any, through a residual base it may have)
+_USES = {"pd": ("K_P", "K_D"), "force-pid": ("K_P", "K_I", "K_D")}
+#: the command-line options of the gains
+GAIN_OPTIONS = {"K_P": "--kp", "K_D": "--kd", "K_I": "--ki"}
+
+
+def gains_used(spec: str) -> tuple[str, ...]:
+    """The names of the gains policy ``spec`` uses: ``K_P``, ``K_D`` for ``pd:*``, and ``K_I``
+    too for ``force-pid``; none for ``zero`` and ``random``; all for ``sb3:`` (a residual base
+    takes them)."""
+    if spec.startswith("pd:"):
+        return _USES["pd"]
+    if spec == "force-pid":
+        return _USES["force-pid"]
+    if spec.startswith("sb3:"):
+        return GAIN_NAMES
+    return ()
+
+
+def actuated_count(env_id: str) -> int:
+    """How many actuated joints the robot of ``env_id`` has (a gain's diagonal has that many
+    entries), from its parameter class, without making the env (nor opening a port)."""
+    import softrigid.envs as se
+    from gymnasium.envs.registration import load_env_creator
+    from softrigid.envs.robot_params import TestbedParams
+
+    robot = None
+    if env_id != se.HARDWARE_ENV_ID:  # the hardware env drives the testbed
+        robot = getattr(load_env_creator(gym.spec(env_id).entry_point), "robot", None)
+    params_cls = robot.params_cls if robot is not None else TestbedParams
+    return len(params_cls().actuated_joints())
+
+
+def check_policy_gains(
+    env_id: str,
+    policies: Sequence[str],
+    gains: dict[str, Any] | None,
+    *,
+    options: dict[str, str] | None = None,
+    unused: bool = False,
+) -> None:
+    """A :class:`~.checks.UsageError`, before any env is made, when a given gain cannot serve a
+    chosen policy: the PD law (``pd:*``) needs ``K_P``, ``K_D`` > 0 (positive definite), each a
+    number or a diagonal of one entry per actuated joint; ``force-pid`` takes single numbers.
+    With ``unused``, a gain that no chosen policy uses is refused too (the command line's rule:
+    it would be recorded as if it had run). ``options``: how the message names each gain
+    (``{"K_P": "--kp", ...}``; default ``K_P=``)."""
+    given = {k: v for k, v in (gains or {}).items() if v is not None}
+
+    def named(name: str, value: Any) -> str:
+        text = (
+            ",".join(f"{float(v):g}" for v in value)
+            if isinstance(value, (list, tuple))
+            else (f"{float(value):g}")
+        )
+        return f"argument {options[name]}: {text!r}" if options else f"{name}={value!r}"
+
+    pd = [s for s in policies if s.startswith("pd:")]
+    m = actuated_count(env_id) if pd and given else 1
+    for name, value in given.items():
+        values = list(value) if isinstance(value, (list, tuple)) else [value]
+        users = [s for s in policies if name in gains_used(s)]
+        if unused and not users:
+            who = "force-pid" if name == "K_I" else "pd:* and force-pid"
+            where = f"argument {options[name]}" if options else f"gains {name}={value!r}"
+            raise UsageError(
+                f"{where}: {name} is a gain of {who} only (or an sb3 agent's residual base), "
+                f"and none of the chosen policies ({', '.join(policies)}) uses it; leave it out "
+                "(it would be recorded as if it had run)"
+            )
+        if "force-pid" in users and len(values) != 1:
+            raise UsageError(
+                f"{named(name, value)}: force-pid takes a single number ({name} of the force "
+                "loop, not a diagonal)"
+            )
+        if name in _USES["pd"] and pd:
+            if len(values) not in (1, m):
+                raise UsageError(
+                    f"{named(name, value)} has {len(values)} entries; {env_id} has {m} actuated "
+                    f"joint{'s' if m > 1 else ''}: expected a number > 0"
+                    + (f" or {m} numbers > 0 separated by commas (a diagonal)" if m > 1 else "")
+                )
+            if any(float(v) <= 0 for v in values):
+                raise UsageError(
+                    f"{named(name, value)} is out of range for {pd[0]}; expected a number > 0 "
+                    "(or a diagonal of them): the PD law needs positive definite gains"
+                )
 
 
 def _copied(mapping: dict[str, Any]) -> dict[str, Any]:
@@ -676,6 +779,7 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     gains: dict[str, Any] | None = None,
     controller: dict[str, Any] | None = None,
+    on_start: Callable[[], Any] | None = None,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, list[Trajectory]]]:
     """Run the :class:`EvaluationJob` ``job``: each of its policies over the same episodes.
 
@@ -692,7 +796,9 @@ def evaluate(
     ``metrics.json``, the plots and the run record ``run.yml`` there (:func:`write_evaluation`;
     ``argv`` is the command line it records, default ``sys.argv``). The job is checked when it
     is made, and ``out`` before any episode: a new or empty folder, or with ``force`` any folder
-    (``experiments.checks.check_output_dir``).
+    (``experiments.checks.check_output_dir``). ``on_start()`` is called once the first env and
+    policy are made, before the first episode (the command shows the setup's warnings then, and
+    none when the setup fails).
     """
     started = datetime.now(timezone.utc)
     job = _job_of(
@@ -708,7 +814,7 @@ def evaluate(
         },
     )
     if out is not None:
-        out = check_output_dir(out, force=force)
+        out = check_output_dir(out, force=force, names=OUTPUT_NAMES)
     results: dict[str, dict[str, Any]] = {}
     trajectories: dict[str, list[Trajectory]] = {}
     total = job.episodes * len(job.policies)
@@ -718,8 +824,10 @@ def evaluate(
 
         bar = tqdm(total=total, desc=f"evaluate {job.env_id}", unit="episode")
     try:
-        for spec in job.policies:
-            results[spec], trajectories[spec] = _evaluate_policy(job, spec, vectorized, bar)
+        for i, spec in enumerate(job.policies):
+            results[spec], trajectories[spec] = _evaluate_policy(
+                job, spec, vectorized, bar, on_start if i == 0 else None
+            )
     finally:
         if bar is not None:
             bar.close()
@@ -738,13 +846,19 @@ def evaluate(
 
 
 def _evaluate_policy(
-    job: EvaluationJob, spec: str, vectorized: bool, bar: Any
+    job: EvaluationJob,
+    spec: str,
+    vectorized: bool,
+    bar: Any,
+    on_start: Callable[[], Any] | None = None,
 ) -> tuple[dict[str, Any], list[Trajectory]]:
     """The mean metrics and the trajectories of policy ``spec`` over the job's episodes."""
     env = gym.make(job.env_id, **job.env_kwargs)
     try:
         policy = make_policy(spec, env, job.gains, seed=job.seed, controller=job.controller)
         layout = ObservationLayout.from_env(env)
+        if on_start is not None:
+            on_start()
         if vectorized:
             venv = gym.make_vec(
                 job.env_id,
@@ -798,7 +912,10 @@ def write_evaluation(
     if not isinstance(job, EvaluationJob):
         raise TypeError(f"write_evaluation: job={job!r}: expected an EvaluationJob")
     out = pathlib.Path(out)
-    given = {k: v for k, v in (job.gains or {}).items() if v is not None}
+    # only the given gains some policy used: one that none used did not run (the command line
+    # refuses it, check_policy_gains; a sweep over policies and gains may pass one)
+    used = {name for spec in job.policies for name in gains_used(spec)}
+    given = {k: v for k, v in (job.gains or {}).items() if v is not None and k in used}
     call_args = {
         "specs": list(job.policies),
         "episodes": job.episodes,

@@ -183,12 +183,17 @@ def _design(law, q1: NDArray, q2: NDArray, fixed_kd1: float | None) -> NDArray:
 
 
 def _ols(X: NDArray, y: NDArray) -> tuple[NDArray, NDArray, float]:
-    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-    resid = y - X @ beta
-    dof = max(1, len(y) - X.shape[1])
-    sigma2 = float(resid @ resid) / dof
-    cov = sigma2 * np.linalg.pinv(X.T @ X)
-    return beta, np.sqrt(np.maximum(np.diag(cov), 0.0)), float(resid @ resid)
+    # data of absurd magnitude (tau ~ 1e200) overflows the sums of squares: that is not a
+    # warning with numpy's source line but a fit that is not finite, which fit_model reports
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+        resid = y - X @ beta
+        dof = max(1, len(y) - X.shape[1])
+        rss = float(resid @ resid)
+        sigma2 = rss / dof
+        cov = sigma2 * np.linalg.pinv(X.T @ X)
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return beta, se, rss
 
 
 def _fmt_cond(c: float) -> str:
@@ -331,9 +336,25 @@ def fit_model(
     beta, se, rss = _ols(X, y)
     k = float(beta[0])
     k_d1 = float(beta[1]) if joint_stiffness is None else float(joint_stiffness)
-    if not (math.isfinite(k) and math.isfinite(k_d1) and np.all(np.isfinite(se))):
+    infinite = [
+        what
+        for what, value in (
+            ("k", k),
+            ("k_d1", k_d1),
+            ("the standard error of k", se[0]),
+            ("the standard error of k_d1", se[-1] if p == 2 else 0.0),
+            ("the residual sum of squares", rss),
+        )
+        if not math.isfinite(value)
+    ]
+    if infinite:
+        scale = float(np.max(np.abs(y)))
         return _not_fitted(
-            name, len(y), f"the fit is not finite (k = {k}, k_d1 = {k_d1})", condition_number=cond
+            name,
+            len(y),
+            f"the fit is not finite: {', '.join(infinite)} overflow(s) (k = {k:.4g}, k_d1 = "
+            f"{k_d1:.4g}, |tau| up to {scale:.3g} N m); check the units of the tau column",
+            condition_number=cond,
         )
     problems = []
     if k <= 0:
@@ -461,6 +482,28 @@ def _read_log(path: str | pathlib.Path) -> TrialData:
         ) from err
 
 
+def _check_no_repeats(data: TrialData) -> None:
+    """An :class:`IdentificationError` when a row is repeated, every standard column equal
+    (``trial`` and ``t`` included): a log appended to itself, or a trial pasted twice, is not new
+    data, yet each copy would count as a sample and shrink every standard error by sqrt(2)."""
+    if len(data) < 2:
+        return
+    floats = [getattr(data, c) for c in ("t", "q1", "q2", "dq1", "dq2", "tau", "held")]
+    order = np.lexsort([*floats, data.trial])
+    rows = np.column_stack([c[order] for c in floats])
+    trial = data.trial[order]  # int64, compared as such (ids beyond 2**53 stay apart)
+    same = np.all(rows[1:] == rows[:-1], axis=1) & (trial[1:] == trial[:-1])
+    if not same.any():
+        return
+    first = order[int(np.flatnonzero(same)[0]) + 1]
+    raise IdentificationError(
+        f"{data.path}: {int(same.sum())} row(s) repeat another row exactly (the first: trial "
+        f"{int(data.trial[first])} at t = {float(data.t[first]):g} s): a log appended to itself, "
+        "or a trial pasted twice, is not new data and would shrink every standard error; "
+        "remove the repeated rows (each sample once)"
+    )
+
+
 def identify(
     path: str | pathlib.Path,
     models: Sequence[str] | None = None,
@@ -517,8 +560,12 @@ def identify(
     if delta_max is not None:
         delta_max = check_number("delta_max", delta_max, low=0, low_open=True)
     if out is not None:
-        out = check_output_dir(out, force=force)
+        names = ["identify.json", "identify-summary.json", "identify.png", "run.yml"]
+        out = check_output_dir(
+            out, force=force, names=[*names, *(f"fitted-{m}.toml" for m in models)]
+        )
     data = _read_log(path)
+    _check_no_repeats(data)
     static = (np.abs(data.dq1) < static_velocity) & (np.abs(data.dq2) < static_velocity)
     in_range = (
         np.ones(len(data), bool) if delta_max is None else np.abs(data.q1 - data.q2) <= delta_max

@@ -20,6 +20,7 @@ import io
 import math
 import os
 import pathlib
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -121,8 +122,8 @@ def _fmt(value: Any) -> str:
 
 @dataclass(frozen=True)
 class TrialData:
-    """The standard columns of a trial log, as float arrays of shape (N,) in the units of
-    ``COLUMNS`` (``held`` is 0.0 or 1.0, ``trial`` a whole number); ``path`` the file read."""
+    """The standard columns of a trial log, as arrays of shape (N,) in the units of ``COLUMNS``:
+    floats (``held`` 0.0 or 1.0), and ``trial`` int64 (ids read exactly); ``path`` the file read."""
 
     path: str
     t: NDArray
@@ -142,13 +143,55 @@ class TrialData:
         return TrialData(self.path, *(getattr(self, c)[mask] for c in COLUMNS))
 
 
+def _number(cell: str | None) -> float | None:
+    """The float of a CSV cell, or None when it is not a number. Python's ``float`` also reads
+    ``1_000`` (a digit separator of Python source, not of a CSV file): refused here."""
+    if cell is None or "_" in cell:
+        return None
+    try:
+        return float(cell)
+    except ValueError:
+        return None
+
+
+#: trial ids are read as int64: a larger one could not be told from its neighbours
+_TRIAL_MAX = 2**63 - 1
+
+
+def _trial_id(cell: str | None, where: str) -> int:
+    """The trial id of a ``trial`` cell: an integer, read exactly (``17``, or ``17.0`` as a
+    spreadsheet writes it); as a float, ids above 2**53 would merge (1e21 and 1e21 + 1)."""
+    text = (cell or "").strip()
+    expected = "expected a whole number (the trial's id)"
+    if re.fullmatch(r"[+-]?[0-9]+", text):
+        value = int(text)
+    else:
+        v = _number(cell)
+        if v is None or not math.isfinite(v):
+            shown = "<missing>" if cell is None else cell
+            raise TrialLogError(f"{where}: {shown!r} is not a number; {expected}")
+        if not v.is_integer():
+            raise TrialLogError(f"{where}: {expected}, got {cell!r}")
+        if abs(v) > 2**53:
+            raise TrialLogError(
+                f"{where}: {cell!r} is a float beyond 2**53, where neighbouring whole numbers "
+                "cannot be told apart; write the trial id as an integer (digits only)"
+            )
+        value = int(v)
+    if abs(value) > _TRIAL_MAX:
+        raise TrialLogError(
+            f"{where}: trial id {cell!r} is beyond the ids a trial log holds (|id| < 2**63)"
+        )
+    return value
+
+
 def load_trials(path: str | pathlib.Path) -> TrialData:
     """Read a trial-log CSV; extra columns are allowed and ignored.
 
     Raises :class:`TrialLogError` (a ``ValueError``) naming the file, row and column when the file
     is missing or empty, lacks a standard column or names a column twice, or holds a cell that is
-    not a finite number (``held`` must be 0 or 1, ``trial`` a whole number). Blank rows are
-    skipped.
+    not a finite number (``1_000`` is not one: a CSV has no digit separators; ``held`` must be 0
+    or 1, ``trial`` a whole number, read as an integer). Blank rows are skipped.
     """
     path = pathlib.Path(path)
     try:
@@ -181,29 +224,25 @@ def load_trials(path: str | pathlib.Path) -> TrialData:
                 f"{path}: missing column(s) {', '.join(missing)}; a trial log needs {', '.join(COLUMNS)} (extra columns are allowed)"
             )
         index = {c: header.index(c) for c in COLUMNS}
-        values: dict[str, list[float]] = {c: [] for c in COLUMNS}
+        values: dict[str, list[Any]] = {c: [] for c in COLUMNS}
         for row_number, row in enumerate(reader, start=2):
             if not row or all(not cell.strip() for cell in row):
                 continue
             for c in COLUMNS:
-                try:
-                    v = float(row[index[c]])
-                except (IndexError, ValueError):
-                    cell = row[index[c]] if index[c] < len(row) else "<missing>"
-                    raise TrialLogError(
-                        f"{path}, row {row_number}, column {c}: {cell!r} is not a number"
-                    ) from None
+                cell = row[index[c]] if index[c] < len(row) else None
+                where = f"{path}, row {row_number}, column {c}"
+                if c == "trial":
+                    values[c].append(_trial_id(cell, where))
+                    continue
+                v = _number(cell)
+                if v is None:
+                    shown = "<missing>" if cell is None else cell
+                    raise TrialLogError(f"{where}: {shown!r} is not a number")
                 if not math.isfinite(v):
-                    raise TrialLogError(f"{path}, row {row_number}, column {c}: {v} is not finite")
+                    raise TrialLogError(f"{where}: {v} is not finite")
                 if c == "held" and v not in (0.0, 1.0):
-                    raise TrialLogError(
-                        f"{path}, row {row_number}, column held: expected 0 or 1, got {row[index[c]]!r}"
-                    )
-                if c == "trial" and not v.is_integer():
-                    raise TrialLogError(
-                        f"{path}, row {row_number}, column trial: expected a whole number (the "
-                        f"trial's id), got {row[index[c]]!r}"
-                    )
+                    raise TrialLogError(f"{where}: expected 0 or 1, got {cell!r}")
                 values[c].append(v)
-    data = {c: np.array(v, dtype=np.float64) for c, v in values.items()}
+    data = {c: np.array(v, dtype=np.float64) for c, v in values.items() if c != "trial"}
+    data["trial"] = np.array(values["trial"], dtype=np.int64)
     return TrialData(str(path), *(data[c] for c in COLUMNS))

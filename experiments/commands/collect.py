@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import number_type
-from .common import add_env_kwargs, add_force, argv_of, parse_env_kwargs
+from ..checks import UsageError, number_type
+from .common import WarningLines, add_env_kwargs, add_force, argv_of, parse_env_kwargs
 
 HELP = "run the paper's model-validation protocol and write a trial log"
 DESCRIPTION = (
@@ -71,18 +71,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..collect import collect
 
-    report = collect(
-        args.env_id,
-        trials=args.trials,
-        out=args.out,
-        force=args.force,
-        env_kwargs=parse_env_kwargs(args.env_kwargs),
-        angle_range=tuple(args.range),
-        held_angle=args.held_angle,
-        noise_q=args.noise_q,
-        noise_tau=args.noise_tau,
-        seed=args.seed,
-        argv=argv_of(args),
-    )
+    low, high = args.range
+    if not low < high:  # collect() would name its own angle_range
+        raise UsageError(
+            f"argument --range: '{low:g} {high:g}': expected LOW < HIGH (set points, rad)"
+        )
+    # warnings (an env without calibration, ...) one line each, shown when the trials start
+    with WarningLines("collect") as shown:
+        report = collect(
+            args.env_id,
+            trials=args.trials,
+            out=args.out,
+            force=args.force,
+            env_kwargs=parse_env_kwargs(args.env_kwargs),
+            angle_range=(low, high),
+            held_angle=args.held_angle,
+            noise_q=args.noise_q,
+            noise_tau=args.noise_tau,
+            seed=args.seed,
+            argv=argv_of(args),
+            on_start=shown.flush,
+        )
     print(report.summary())
     return 0

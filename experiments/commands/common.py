@@ -8,17 +8,21 @@ import ast
 import math
 import pathlib
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from ..checks import UsageError, check_output_dir
 
 __all__ = [
+    "WarningLines",
     "add_env_kwargs",
     "add_force",
+    "any_gain",
     "argv_of",
     "default_out",
     "gain",
+    "gain_type",
     "options_of",
     "out_dir",
     "parse_env_kwargs",
@@ -57,19 +61,88 @@ def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
-def gain(text: str) -> Any:
-    """A gain from the command line: a number >= 0 or a comma-separated diagonal of them."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected a number >= 0 or numbers separated by commas"
-        ) from None
-    if not all(math.isfinite(v) and v >= 0 for v in values):
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected finite numbers >= 0 (a gain, or a comma-separated diagonal)"
-        )
-    return values[0] if len(values) == 1 else values
+def gain_type(*, positive: bool) -> Callable[[str], Any]:
+    """An argparse ``type`` for a gain: a number or a comma-separated diagonal of them, finite
+    and ``> 0`` (``positive``: the PD law needs positive definite gains) or ``>= 0``."""
+    bound = "> 0" if positive else ">= 0"
+
+    def parse(text: str) -> Any:
+        try:
+            if "_" in text:  # float() reads 1_000; a command line means a typo
+                raise ValueError(text)
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: expected a number {bound} or numbers separated by commas"
+            ) from None
+        if not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: expected finite numbers {bound} (a gain, or a comma-separated diagonal)"
+            )
+        if not all(v > 0 if positive else v >= 0 for v in values):
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is out of range; expected a number {bound} (or a comma-separated "
+                "diagonal of them)"
+                + (": the PD law needs positive definite gains" if positive else "")
+            )
+        return values[0] if len(values) == 1 else values
+
+    parse.__name__ = "gain"
+    return parse
+
+
+#: a PD gain (``certify``'s ``--kp``, ``--kd``): finite and > 0, a number or a diagonal
+gain = gain_type(positive=True)
+#: a gain of any policy (``evaluate``: ``force-pid`` may take 0); the PD's > 0 is checked
+#: before work, against the policies chosen (``experiments.evaluate.check_policy_gains``)
+any_gain = gain_type(positive=False)
+
+
+class WarningLines:
+    """Python warnings as the command's one-line ``softrigid COMMAND: warning: ...`` on stderr
+    (no source line), held back until :meth:`flush` (the work starts) and then shown as they
+    come; those of a setup that fails are dropped, its one-line error says what went wrong.
+
+    Use as a context manager around the command's work."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+        self.held: list[str] = []
+        self.live = False
+        self._seen: set[str] = set()
+        self._catch = warnings.catch_warnings()
+
+    def _show(self, message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+        text = " ".join(str(message).split())
+        if text in self._seen:
+            return
+        self._seen.add(text)
+        if self.live:
+            self._print(text)
+        else:
+            self.held.append(text)
+
+    def _print(self, text: str) -> None:
+        from tqdm import tqdm
+
+        tqdm.write(f"softrigid {self.command}: warning: {text}", file=sys.stderr)
+
+    def flush(self) -> None:
+        """Show the warnings held back, and the next ones as they come."""
+        self.live = True
+        for text in self.held:
+            self._print(text)
+        self.held = []
+
+    def __enter__(self) -> WarningLines:
+        self._catch.__enter__()
+        warnings.showwarning = self._show
+        return self
+
+    def __exit__(self, kind: Any, err: Any, tb: Any) -> None:
+        self._catch.__exit__(kind, err, tb)
+        if err is None:
+            self.flush()
 
 
 def argv_of(args: argparse.Namespace) -> list[str]:
@@ -86,12 +159,15 @@ def default_out(command: str, name: str) -> pathlib.Path:
     return pathlib.Path("runs") / f"{command}-{name}"
 
 
-def out_dir(args: argparse.Namespace, default: pathlib.Path) -> pathlib.Path:
+def out_dir(
+    args: argparse.Namespace, default: pathlib.Path, names: Iterable[str] = ()
+) -> pathlib.Path:
     """The output folder: ``--out`` (new, empty, or any with ``--force``), or the default, numbered
-    when it is taken (``experiments.checks.check_output_dir``)."""
+    when it is taken (``experiments.checks.check_output_dir``; ``names``: the files the command
+    writes there)."""
     if args.out:
-        return check_output_dir(args.out, force=args.force)
-    return check_output_dir(default, force=args.force, numbered=True)
+        return check_output_dir(args.out, force=args.force, names=names)
+    return check_output_dir(default, force=args.force, numbered=True, names=names)
 
 
 def add_env_kwargs(parser: argparse.ArgumentParser) -> None:

@@ -5,9 +5,18 @@ from __future__ import annotations
 import argparse
 from datetime import datetime, timezone
 
-from ..checks import number_type
+from ..checks import check_env_id, number_type
 from ..evaluate import POLICY_SPECS
-from .common import add_env_kwargs, add_force, argv_of, default_out, gain, out_dir, parse_env_kwargs
+from .common import (
+    WarningLines,
+    add_env_kwargs,
+    add_force,
+    any_gain,
+    argv_of,
+    default_out,
+    out_dir,
+    parse_env_kwargs,
+)
 
 HELP = "run policies on an env; print a metrics table, write metrics.json and plots"
 DESCRIPTION = (
@@ -42,14 +51,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_env_kwargs(parser)
     parser.add_argument(
         "--kp",
-        type=gain,
-        help="K_P, a number or a comma-separated diagonal (default: the env's, config/gains.yml)",
+        type=any_gain,
+        help="K_P of pd:* and force-pid: a number, or for pd:* a comma-separated diagonal, > 0 "
+        "for pd:* (>= 0 for force-pid) (default: the env's, config/gains.yml)",
     )
-    parser.add_argument("--kd", type=gain, help="K_D (default: the env's, config/gains.yml)")
+    parser.add_argument(
+        "--kd",
+        type=any_gain,
+        help="K_D of pd:* and force-pid, as --kp (default: the env's, config/gains.yml)",
+    )
     parser.add_argument(
         "--ki",
         type=number_type(0),
-        help="K_I of force-pid (default: TestbedForce-v0's, config/gains.yml)",
+        help="K_I of force-pid, >= 0 (default: TestbedForce-v0's, config/gains.yml)",
     )
     parser.add_argument(
         "--out",
@@ -62,28 +76,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..evaluate import EvaluationJob, evaluate, format_table, write_evaluation
+    from ..evaluate import (
+        GAIN_OPTIONS,
+        OUTPUT_NAMES,
+        EvaluationJob,
+        check_policy_gains,
+        evaluate,
+        format_table,
+        write_evaluation,
+    )
 
     started = datetime.now(timezone.utc)
-    job = EvaluationJob(
-        args.env_id,
-        tuple(args.policy),
-        episodes=args.episodes,
-        seed=args.seed,
-        env_kwargs=parse_env_kwargs(args.env_kwargs),
-        gains={"K_P": args.kp, "K_D": args.kd, "K_I": args.ki},
-    )
-    out = out_dir(args, default_out("evaluate", args.env_id.split("/")[-1]))
-    results, trajectories = evaluate(job)
-    print(format_table(results), flush=True)  # printed before anything is written
-    write_evaluation(
-        out,
-        job,
-        results,
-        trajectories,
-        force=args.force,
-        argv=argv_of(args),
-        started=started,
-    )
+    gains = {"K_P": args.kp, "K_D": args.kd, "K_I": args.ki}
+    # warnings of the setup (an env without calibration, ...) one line each, shown when the
+    # first episode starts; a setup that fails shows its one-line error only
+    with WarningLines("evaluate") as shown:
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
+        # the gains first, named by option; one that no chosen policy uses is refused (run.yml
+        # would list it as if it had run)
+        check_env_id(args.env_id, command="evaluate")
+        check_policy_gains(args.env_id, args.policy, gains, options=GAIN_OPTIONS, unused=True)
+        job = EvaluationJob(
+            args.env_id,
+            tuple(args.policy),
+            episodes=args.episodes,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            gains=gains,
+        )
+        out = out_dir(args, default_out("evaluate", args.env_id.split("/")[-1]), OUTPUT_NAMES)
+        results, trajectories = evaluate(job, on_start=shown.flush)
+        print(format_table(results), flush=True)  # printed before anything is written
+        write_evaluation(
+            out,
+            job,
+            results,
+            trajectories,
+            force=args.force,
+            argv=argv_of(args),
+            started=started,
+        )
     print(f"\nwrote {out / 'metrics.json'}, the plots and the run record run.yml in {out}/")
     return 0

@@ -8,7 +8,7 @@ import sys
 import warnings
 
 from ..checks import number_type
-from .common import add_force, argv_of, default_out, out_dir
+from .common import WarningLines, add_force, argv_of, default_out, out_dir
 
 HELP = "fit the coupling models to a trial log by least squares (table, JSON, plot)"
 DESCRIPTION = (
@@ -73,10 +73,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from softrigid.envs.coupling import coupling_names
+
     from ..identify import IdentificationWarning, format_fits, identify
 
-    out = out_dir(args, default_out("identify", pathlib.Path(args.trials).stem))
-    with warnings.catch_warnings():
+    models = args.models or coupling_names()[:4]
+    names = ["identify.json", "identify-summary.json", "identify.png", "run.yml"]
+    names += [f"fitted-{m}.toml" for m in models]
+    out = out_dir(args, default_out("identify", pathlib.Path(args.trials).stem), names)
+    # other warnings (numpy's) one line each, never with a source line
+    with WarningLines("identify"), warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentificationWarning)  # printed below, one line each
         fits, summary = identify(
             args.trials,

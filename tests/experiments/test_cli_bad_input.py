@@ -61,9 +61,16 @@ TWO_TAUS = "t,q1,q2,dq1,dq2,tau,held,trial,tau\n" + "".join(
     line + ",0.0\n" for line in GOOD_LOG.splitlines()[1:]
 )
 _rows = GOOD_LOG.splitlines()
+_cells = _rows[1].split(",")
+UNDERSCORE_TAU = "\n".join([_rows[0], ",".join([*_cells[:5], "1_000", *_cells[6:]]), *_rows[2:]])
 HALF_TRIAL = "\n".join([_rows[0], _rows[1].rsplit(",", 1)[0] + ",0.5", *_rows[2:]]) + "\n"
 
-# (id, argv, files to create first {name: text or bytes}, fragment of the message)
+
+class SymLink(str):
+    """A file of a case that is a symbolic link to this path (which may not exist)."""
+
+
+# (id, argv, files to create first {name: text, bytes or SymLink}, fragment of the message)
 CASES = [
     # env ids: the ids of `softrigid list`, and the ones each command serves
     (
@@ -185,7 +192,20 @@ CASES = [
         "collect-range-reversed",
         ["collect", "softrigid/Testbed-v0", "--range", "1", "-1"],
         {},
-        "expected (low, high) in rad with low < high",
+        "argument --range: '1 -1': expected LOW < HIGH",  # was angle_range=(1.0, -1.0): ...
+    ),
+    (
+        "collect-range-empty",
+        ["collect", "softrigid/Testbed-v0", "--range", "0.5", "0.5"],
+        {},
+        "argument --range: '0.5 0.5': expected LOW < HIGH",
+    ),
+    (
+        "collect-max-episode-steps",  # was ignored, and recorded in run.yml as if applied
+        ["collect", "softrigid/Testbed-v0", "--trials", "4", "--out", "t.csv"]
+        + ["--env-kwargs", "max_episode_steps=5"],
+        {},
+        "--env-kwargs max_episode_steps=5: collect runs each trial until both links are static",
     ),
     (
         "collect-range-inf",
@@ -258,6 +278,78 @@ CASES = [
         ["evaluate", "softrigid/Finger-v0", "--policy", "pd:none", "--kp", "1,nan"],
         {},
         "argument --kp: '1,nan': expected finite numbers >= 0",
+    ),
+    # gains: named by option, > 0 where the PD law needs it, and used by a chosen policy
+    (
+        "evaluate-zero-kp",  # was "K_P=0.0 is invalid: ... positive definite", late
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:feedforward", "--kp", "0"],
+        {},
+        "argument --kp: '0' is out of range for pd:feedforward; expected a number > 0",
+    ),
+    (
+        "evaluate-zero-kd-diagonal",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:none", "--kd", "1,0"],
+        {},
+        "argument --kd: '1,0' is out of range for pd:none; expected a number > 0",
+    ),
+    (
+        "evaluate-kp-diagonal-too-long",  # was "K_P=[1.0, 2.0, 3.0] has 3 entries"
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--policy", "pd:none"]
+        + ["--kp", "1,2,3"],
+        {},
+        "argument --kp: '1,2,3' has 3 entries; softrigid/Finger-v0 has 2 actuated joints",
+    ),
+    (
+        "evaluate-kp-diagonal-on-one-joint",
+        ["evaluate", "softrigid/Testbed-v0", "--policy", "pd:none", "--kp", "1,2"],
+        {},
+        "argument --kp: '1,2' has 2 entries; softrigid/Testbed-v0 has 1 actuated joint",
+    ),
+    (
+        "force-pid-kp-diagonal",  # was "K_P=[1.0, 2.0] is not a number"
+        ["evaluate", "softrigid/TestbedForce-v0", "--policy", "force-pid", "--kp", "1,2"],
+        {},
+        "argument --kp: '1,2': force-pid takes a single number",
+    ),
+    (
+        "evaluate-ki-without-force-pid",  # was recorded in run.yml's gains, unused
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:feedforward", "--ki", "5"],
+        {},
+        "argument --ki: K_I is a gain of force-pid only (or an sb3 agent's residual base), and "
+        "none of the chosen policies (pd:feedforward) uses it",
+    ),
+    (
+        "evaluate-kp-with-zero",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--policy", "random"]
+        + ["--kp", "5"],
+        {},
+        "argument --kp: K_P is a gain of pd:* and force-pid only (or an sb3 agent's residual "
+        "base), and none of the chosen policies (zero, random) uses it",
+    ),
+    (
+        "certify-zero-kd",  # was "K_D=array([[0., 0.], [0., 0.]]) is invalid", late
+        ["certify", "softrigid/Finger-v0", "--kd", "0"],
+        {},
+        "argument --kd: '0' is out of range; expected a number > 0",
+    ),
+    (
+        "certify-zero-kp-diagonal",
+        ["certify", "softrigid/Finger-v0", "--kp", "2,0"],
+        {},
+        "argument --kp: '2,0' is out of range; expected a number > 0",
+    ),
+    (
+        "evaluate-policy-twice",  # was one row, the second dropped without a word
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--policy", "zero"],
+        {},
+        "--policy zero is given twice; give each policy once",
+    ),
+    (
+        "evaluate-hardware-without-port",  # was a gymnasium UserWarning and its source line first
+        ["evaluate", HW, "--policy", "zero", "--env-kwargs", "max_episode_steps=50"]
+        + ["port='/dev/softrigid-nonexistent'"],
+        {},
+        "serial port /dev/softrigid-nonexistent does not exist",
     ),
     (
         "evaluate-negative-ki",
@@ -363,6 +455,36 @@ CASES = [
         ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--out", "{tmp}/f.txt/run"],
         {"f.txt": "a file"},
         "f.txt is a file, not a folder",
+    ),
+    (
+        "evaluate-out-dangling-link",  # was refused after every episode: "lnk: File exists"
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--out", "lnk"],
+        {"lnk": SymLink("/softrigid-nonexistent")},
+        "--out lnk is a symbolic link to /softrigid-nonexistent, which does not exist",
+    ),
+    (
+        "identify-out-dangling-link",
+        ["identify", "t.csv", "--out", "lnk"],
+        {"t.csv": GOOD_LOG, "lnk": SymLink("/softrigid-nonexistent")},
+        "--out lnk is a symbolic link to /softrigid-nonexistent, which does not exist",
+    ),
+    (
+        "collect-out-dangling-link",
+        ["collect", "softrigid/Testbed-v0", "--out", "k.csv", "--force"],
+        {"k.csv": SymLink("/softrigid-nonexistent.csv")},
+        "--out k.csv is a symbolic link to /softrigid-nonexistent.csv, which does not exist",
+    ),
+    (
+        "evaluate-force-over-a-folder-of-an-output-name",  # was refused after the episodes
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--out", "d", "--force"],
+        {"d/metrics.json/x": ""},
+        "--out d: d/metrics.json is a folder, where this run writes a file of that name",
+    ),
+    (
+        "identify-force-over-a-folder-of-an-output-name",
+        ["identify", "t.csv", "--out", "d", "--force"],
+        {"t.csv": GOOD_LOG, "d/identify.png/x": ""},
+        "--out d: d/identify.png is a folder, where this run writes a file of that name",
     ),
     (
         "evaluate-out-is-a-file",
@@ -493,6 +615,30 @@ CASES = [
         "t.csv, row 2, column trial: expected a whole number (the trial's id), got '0.5'",
     ),
     (
+        "identify-rows-repeated",  # was n doubled and every k_se shrunk by sqrt(2), no word
+        ["identify", "t.csv", "--out", "id"],
+        {"t.csv": GOOD_LOG + "".join(GOOD_LOG.splitlines(keepends=True)[1:])},
+        "t.csv: 36 row(s) repeat another row exactly (the first: trial 0 at t = 0 s)",
+    ),
+    (
+        "identify-underscore-in-a-number",  # was read as 1000
+        ["identify", "t.csv"],
+        {"t.csv": UNDERSCORE_TAU},
+        "t.csv, row 2, column tau: '1_000' is not a number",
+    ),
+    (
+        "identify-trial-id-beyond-int64",
+        ["identify", "t.csv"],
+        {"t.csv": _log([(0.1, 0.0, 0.03, 1, 10**21), (0.2, 0.0, 0.06, 0, 10**21 + 1)])},
+        "column trial: trial id '1000000000000000000000' is beyond the ids a trial log holds",
+    ),
+    (
+        "identify-trial-id-float-beyond-2-53",
+        ["identify", "t.csv"],
+        {"t.csv": _log([(0.1, 0.0, 0.03, 1, "1e17"), (0.2, 0.0, 0.06, 0, "1e17")])},
+        "column trial: '1e17' is a float beyond 2**53",
+    ),
+    (
         "identify-unknown-model",
         ["identify", "t.csv", "--models", "hookean"],
         {"t.csv": GOOD_LOG},
@@ -504,7 +650,11 @@ CASES = [
 def _snapshot(root: pathlib.Path) -> dict[str, str]:
     return {
         str(p.relative_to(root)): (
-            hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+            f"-> {os.readlink(p)}"
+            if p.is_symlink()
+            else hashlib.sha256(p.read_bytes()).hexdigest()
+            if p.is_file()
+            else "dir"
         )
         for p in sorted(root.rglob("*"))
     }
@@ -530,7 +680,9 @@ def test_refusal_exits_2_with_one_line_and_changes_no_file(
     for name, content in files.items():
         path = tmp_path / name
         path.parent.mkdir(parents=True, exist_ok=True)
-        if isinstance(content, bytes):
+        if isinstance(content, SymLink):
+            path.symlink_to(content)
+        elif isinstance(content, bytes):
             path.write_bytes(content)
         else:
             path.write_text(content)
@@ -552,8 +704,19 @@ def test_refusal_exits_2_with_one_line_and_changes_no_file(
         ["certify", "softrigid/Testbed-v0", "--samples", "-5"],
         ["collect", "softrigid/Finger-v0"],
         ["evaluate", "softrigid/Finger-v0", "--policy", "force-pid"],
+        # the hardware env warns of its missing calibration (a gymnasium UserWarning with its
+        # source line, printed before the error) while the port is refused: one line only
+        [
+            "evaluate",
+            HW,
+            "--policy",
+            "zero",
+            "--env-kwargs",
+            "max_episode_steps=50",
+            "port='/dev/softrigid-nonexistent'",
+        ],
     ],
-    ids=["unknown-env", "argparse", "collect-env", "force-pid"],
+    ids=["unknown-env", "argparse", "collect-env", "force-pid", "hardware-without-port"],
 )
 def test_the_console_script_refuses_without_a_traceback(tmp_path, argv):
     out = subprocess.run(["softrigid", *argv], capture_output=True, text=True, cwd=tmp_path)
@@ -611,6 +774,10 @@ def test_collect_on_the_hardware_env_with_stdin_closed_keeps_the_old_log(tmp_pat
         ({"K_D": 0.0}, "K_D=0.0 is out of range; expected a finite number > 0"),  # was refused late
         ({"angle_range": (-3.0, 1.0)}, "set points outside what link 1 can reach"),
         ({"env_kwargs": "coupling=linear"}, "expected a dict"),
+        (
+            {"env_kwargs": {"max_episode_steps": 5}},  # was ignored, recorded as if applied
+            "max_episode_steps=5: collect runs each trial until both links are static",
+        ),
         ({"out": "k.txt"}, "expected a file name ending in .csv"),
     ],
 )
@@ -639,6 +806,22 @@ def test_collect_refuses_bad_input_before_any_work(tmp_path, kwargs, fragment):
         (("softrigid/Finger-v0", ["zero"]), {"seed": 1.5}, "seed=1.5 is not an integer"),
         (("softrigid/Finger-v0", ["pd:none"]), {"gains": {"K_P": math.nan}}, "K_P=nan"),
         (("softrigid/Finger-v0", ["pd:none"]), {"gains": {"K_D": [1.0, -1.0]}}, "K_D=-1.0"),
+        (
+            ("softrigid/Finger-v0", ["pd:none"]),
+            {"gains": {"K_P": 0.0}},
+            "K_P=0.0 is out of range for pd:none; expected a number > 0",
+        ),
+        (
+            ("softrigid/Finger-v0", ["pd:none"]),
+            {"gains": {"K_P": [1.0, 2.0, 3.0]}},
+            "K_P=[1.0, 2.0, 3.0] has 3 entries; softrigid/Finger-v0 has 2 actuated joints",
+        ),
+        (
+            ("softrigid/TestbedForce-v0", ["force-pid"]),
+            {"gains": {"K_I": [1.0, 2.0]}},
+            "K_I=[1.0, 2.0]: force-pid takes a single number",
+        ),
+        (("softrigid/Finger-v0", ["zero", "zero"]), {}, "--policy zero is given twice"),
         (("softrigid/Finger-v0", ["zero"]), {"out": "/proc/softrigid-x"}, "cannot create files"),
     ],
 )

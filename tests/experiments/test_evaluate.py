@@ -232,3 +232,44 @@ def test_rollout_vector_does_not_allocate_a_large_step_limit_up_front():
         tracemalloc.stop()
     assert [len(t.t) for t in trajs] == [51] * 4
     assert peak < 50e6  # bytes
+
+
+def test_run_record_lists_only_the_gains_a_policy_used(tmp_path):
+    """A sweep over policies and gains may pass a gain no chosen policy uses (the command line
+    refuses it): run.yml's gains list it as if it had run no more (was K_I: 5.0 beside pd:*)."""
+    from softrigid.experiments.evaluate import EvaluationJob, evaluate, gains_used
+    from softrigid.experiments.run_record import read_run_record
+
+    assert gains_used("pd:none") == ("K_P", "K_D") and gains_used("zero") == ()
+    assert gains_used("force-pid") == ("K_P", "K_I", "K_D")
+    job = EvaluationJob(
+        "softrigid/Testbed-v0",
+        ("pd:none", "zero"),
+        env_kwargs={"max_episode_steps": 5},
+        gains={"K_P": 2.0, "K_I": 5.0},
+    )
+    calls = []
+    evaluate(job, progress=False, out=tmp_path, on_start=lambda: calls.append(1))
+    assert calls == [1]  # once, before the first episode
+    record = read_run_record(tmp_path)
+    assert record["gains"] == {"K_P": 2.0, "K_D": 0.02}  # Testbed's K_D; no K_I
+    assert record["policies"] == {"pd:none": {"K_P": 2.0, "K_D": 0.02}, "zero": None}
+
+
+@pytest.mark.parametrize(
+    ("env_id", "count"),
+    [
+        ("softrigid/Finger-v0", 2),
+        ("softrigid/Flipper-v0", 1),
+        ("softrigid/Testbed-v0", 1),
+        ("softrigid/TestbedForce-v0", 1),
+        ("softrigid/TestbedHardware-v0", 1),
+    ],
+)
+def test_actuated_count_is_the_envs_without_making_one(env_id, count):
+    from softrigid.controllers import ObservationLayout
+    from softrigid.experiments.evaluate import actuated_count
+
+    assert actuated_count(env_id) == count
+    if env_id != "softrigid/TestbedHardware-v0":  # its make opens a port
+        assert ObservationLayout.from_env(gym.make(env_id)).m == count

@@ -326,6 +326,57 @@ def test_trial_log_reader_errors_name_the_row(tmp_path):
         load_trials(tmp_path / "nope.csv")
 
 
+@pytest.mark.filterwarnings(NEGATIVE_SPRING)
+def test_trial_ids_are_read_as_integers(trial_logs, tmp_path):
+    """Ids above 2**53 (written as integers) were read as floats, and neighbours merged into
+    one trial (refused as "a single trial"); they are int64 now, and the fit is the same as
+    with small ids. A float id beyond 2**53, inexact, is refused."""
+    source = trial_logs["linear", 1.0]
+    lines = source.read_text().splitlines()
+    col = lines[0].split(",").index("trial")
+    big = tmp_path / "big.csv"
+
+    def shifted(line: str) -> str:
+        cells = line.split(",")
+        cells[col] = str(2**60 + int(cells[col]))
+        return ",".join(cells)
+
+    big.write_text("\n".join([lines[0], *map(shifted, lines[1:])]) + "\n")
+    data = load_trials(big)
+    assert data.trial.dtype == np.int64
+    assert len(np.unique(data.trial)) == len(np.unique(load_trials(source).trial)) == 30
+    fits, summary = identify(big)
+    small, _ = identify(source)
+    assert summary["trials"] == 30
+    assert fits["linear"].k == small["linear"].k and fits["linear"].r2_cv == small["linear"].r2_cv
+    assert float(2**60) == float(2**60 + 1)  # as floats, neighbouring ids were one
+
+
+def test_a_fit_of_absurd_magnitude_names_what_overflowed(trial_logs, tmp_path):
+    """tau x 1e200: the sums of squares overflow. Was: 2 numpy RuntimeWarnings with their source
+    lines, and "the fit is not finite (k = 2.5e+199, ...)" showing finite numbers."""
+    source = trial_logs["linear", 1.0]
+    lines = source.read_text().splitlines()
+    col = lines[0].split(",").index("tau")
+    huge = tmp_path / "huge.csv"
+
+    def scaled(line: str) -> str:
+        cells = line.split(",")
+        cells[col] = repr(float(cells[col]) * 1e200)
+        return ",".join(cells)
+
+    huge.write_text("\n".join([lines[0], *map(scaled, lines[1:])]) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # numpy's overflow warnings: none
+        warnings.simplefilter("ignore", IdentificationWarning)
+        fits, summary = identify(huge)
+    assert summary["ranking"] == []
+    for fit in fits.values():
+        assert not fit.fitted
+        assert "the residual sum of squares" in fit.problems[0] and "overflow" in fit.problems[0]
+        assert "check the units of the tau column" in fit.problems[0]
+
+
 # ---------------------------------------------------------------- data that cannot determine a fit
 def _subset(source, tmp_path, name, keep) -> object:
     """A trial log of the rows of ``source`` that ``keep(held, trial)`` selects."""
