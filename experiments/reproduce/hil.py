@@ -23,7 +23,8 @@ from .settings import (
 
 def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """The regulator on ``TestbedHardware-v0`` against the in-process emulator (dynamixel-sdk on a
-    pty, lock step), beside ``Testbed-v0`` with the same 5 ms step."""
+    pty, lock step), beside ``Testbed-v0`` with the same 5 ms step, both on the twin with its
+    effects (``hil_settings``: the emulator and the simulation run the same twin)."""
     from softrigid.hardware import Calibration, Emulator
 
     from ..evaluate import evaluate
@@ -32,7 +33,11 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     spec, steps, dt = kw["spec"], kw["steps"], kw["dt"]
     log = out / "hil-trial-log.csv"
     log.unlink(missing_ok=True)
-    with Emulator(lockstep_dt=dt) as emu, contextlib.redirect_stdout(io.StringIO()):
+    effects = kw["effects"]
+    with (
+        Emulator(lockstep_dt=dt, effects=effects) as emu,
+        contextlib.redirect_stdout(io.StringIO()),
+    ):
         hw_metrics, hw = evaluate(
             HARDWARE,
             [spec],
@@ -53,7 +58,11 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
         TESTBED,
         [spec],
         seed=kw["seed"],
-        env_kwargs={"model": {"dt": dt, "substeps": 5}, "max_episode_steps": steps},
+        env_kwargs={
+            "model": {"dt": dt, "substeps": 5},
+            "max_episode_steps": steps,
+            "effects": effects,
+        },
         progress=False,
     )
     bar.update("simulation")
@@ -86,6 +95,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
         "spec": spec,
         "steps": steps,
         "dt": dt,
+        "effects": effects,
         "quantization_rad": tick,
         "hardware_metrics": hw_metrics[spec],
         "simulation_metrics": sim_metrics[spec],

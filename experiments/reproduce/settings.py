@@ -216,5 +216,6 @@ def hil_settings(s: Settings) -> dict[str, Any]:
         "steps": 400 if s.quick else 2000,
         "dt": 0.005,
         "retries": 10,
+        "effects": "testbed",  # the twin, in the emulator and in Testbed-v0 alike
         "seed": s.seed,
     }

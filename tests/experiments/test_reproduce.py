@@ -287,14 +287,24 @@ def test_hil_simulation_side_is_evaluates(quick_run):
         "softrigid/Testbed-v0",
         [kw["spec"]],
         seed=kw["seed"],
-        env_kwargs={"model": {"dt": kw["dt"], "substeps": 5}, "max_episode_steps": kw["steps"]},
+        env_kwargs={
+            "model": {"dt": kw["dt"], "substeps": 5},
+            "max_episode_steps": kw["steps"],
+            "effects": kw["effects"],
+        },
         progress=False,
     )
     part = summary["parts"]["hil"]["results"]
+    assert kw["effects"] == part["effects"] == "testbed"  # the emulator runs the same twin
     assert part["simulation_metrics"]["rms_tracking_error"] == pytest.approx(
         sim[kw["spec"]]["rms_tracking_error"], rel=1e-12
     )
-    assert part["hardware_metrics"]["steady_state_error"] < 5e-3  # a few encoder ticks
+    # the twin over the bus (the Goal Current's rounding, the encoder's ticks, the motor curve)
+    # is the twin in simulation: the same steady-state error (the motor curve's offset leaves
+    # ~0.29 rad for a law that does not know it)
+    assert part["hardware_metrics"]["steady_state_error"] == pytest.approx(
+        part["simulation_metrics"]["steady_state_error"], abs=2e-3
+    )
 
 
 @pytest.mark.slow
