@@ -18,7 +18,8 @@ naming the file.
 
 Nothing silently wrong. Data that cannot determine any fit is refused
 (:class:`IdentificationError`, no file written), with the cause and the data that would fix it:
-fewer than 2 trials (one set point), no more samples than parameters, ``tau`` constant; with
+a row repeated exactly (a log appended to itself), fewer than 2 trials (one set point), no more
+samples than parameters, ``tau`` constant; with
 ``k_d1`` fitted, no trial with link 2 held, or ``delta`` and ``q1`` (nearly) proportional over
 the samples (the condition number of ``[delta, q1]`` with unit-length columns, Belsley's scaling,
 above :data:`COND_ERROR`): the coupling cannot be told from the joint spring.
