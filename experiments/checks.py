@@ -143,6 +143,8 @@ def number_type(
 
     def parse(text: str) -> Any:
         try:
+            if "_" in text:  # int() and float() read 1_000 (Python source); a typo here
+                raise ValueError(text)
             value = int(text) if integer else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}") from None

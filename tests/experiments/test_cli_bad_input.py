@@ -183,6 +183,12 @@ CASES = [
         "argument --noise-tau: '-0.1' is out of range; expected a finite number >= 0",
     ),
     (
+        "collect-underscore-in-a-number",  # float() reads 1_0 as 10
+        ["collect", "softrigid/Testbed-v0", "--trials", "1_0"],
+        {},
+        "argument --trials: '1_0': expected an integer >= 2",
+    ),
+    (
         "collect-one-trial",
         ["collect", "softrigid/Testbed-v0", "--trials", "1"],
         {},
