@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     import softrigid.envs  # noqa: F401
     from softrigid.controllers.stability import certify
 
-    from ..evaluate import default_gains
+    from ..evaluate import GAIN_OPTIONS, check_policy_gains, default_gains
     from ..run_record import write_run_record
 
     started = datetime.now(timezone.utc)
@@ -69,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
         "certify softrigid/Testbed-v0 with --env-kwargs model=<its parameter file>",
     )
     env_kwargs = parse_env_kwargs(args.env_kwargs)
+    # the gains of the PD law it certifies, checked as evaluate checks them (named by option)
+    check_policy_gains(
+        args.env_id, ["pd:feedforward"], {"K_P": args.kp, "K_D": args.kd}, options=GAIN_OPTIONS
+    )
     path = None
     if args.out:
         path = check_output_file(args.out, force=args.force, suffixes=(".json",))

@@ -26,6 +26,8 @@ BAD_OPTIONS = [
     (["evaluate", "softrigid/Finger-v0", "--policy", "pd:none", "--episodes", "0"], "--episodes"),
     (["train", "softrigid/Finger-v0", "--timesteps", "-5"], "--timesteps"),
     (["certify", "softrigid/Finger-v0", "--samples", "x"], "--samples"),
+    (["certify", "softrigid/Finger-v0", "--samples", "1000000000000"], "--samples"),
+    (["certify", "softrigid/Finger-v0", "--q-range", "1e6"], "--q-range"),
     (["emulate", "--baudrate", "0"], "--baudrate"),
     (["emulate", "--motor-ids", "1,1"], "an id appears twice"),
     (["collect", "softrigid/Testbed-v0", "--trials", "1"], "--trials"),
@@ -58,6 +60,8 @@ def test_a_bad_option_is_one_line_and_status_2(argv, says, capsys, tmp_path, mon
 
 
 def test_a_refused_input_after_parsing_is_one_line_and_status_2(capsys, tmp_path):
+    assert main(["certify", "softrigid/Finger-v0", "--kp", "1,2,3"]) == 2
+    assert "--kp" in _one_error_line(capsys.readouterr().err, "certify")
     """Refusals a command makes itself (UsageError / ValueError): the same line, status 2."""
     assert main(["evaluate", "softrigid/NoSuchEnv-v0", "--policy", "pd:none"]) == 2
     _one_error_line(capsys.readouterr().err, "evaluate")
