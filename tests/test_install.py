@@ -87,12 +87,13 @@ def test_the_wheel_holds_what_a_user_runs(built):
     names = set(zipfile.ZipFile(built[0]).namelist())
     assert "softrigid/__init__.py" in names
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
-    expected = []
-    for agent in sorted((ROOT / "experiments" / "agents").iterdir()):
-        for name in ("model.zip", "best_model.zip", "config.yml", "run.yml"):
-            if (agent / name).exists():
-                expected.append(f"softrigid/experiments/agents/{agent.name}/{name}")
-    assert len(expected) >= 3  # the committed agents: there is something to ship
+    agents = ROOT / "experiments" / "agents"
+    expected = [
+        f"softrigid/experiments/agents/{path.relative_to(agents)}"
+        for path in sorted(agents.rglob("*"))
+        if path.is_file() and "checkpoints" not in path.parts and "__pycache__" not in path.parts
+    ]
+    assert len([n for n in expected if n.endswith(".zip")]) >= 3  # the committed agents
     for folder in ("sweeps", "config", "commands"):
         for path in sorted((ROOT / "experiments" / folder).glob("*.*")):
             if path.suffix in (".yml", ".py"):
