@@ -30,7 +30,7 @@ from softrigid.envs.equilibrium import holding_angle, static_contact_force
 from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.validation import check_number
 
-from .gains import ForceGains
+from .gains import ForceGains, gain_view
 from .model import controller_model
 from .policy import ObservationLayout, Policy
 
@@ -115,21 +115,10 @@ class SensorlessForcePID(Policy):
             clip=clip,
         )
 
-    @property
-    def K_P(self) -> float:
-        return self.gains.K_P
-
-    @property
-    def K_I(self) -> float:
-        return self.gains.K_I
-
-    @property
-    def K_D(self) -> float:
-        return self.gains.K_D
-
-    @property
-    def integral_limit(self) -> float:
-        return self.gains.integral_limit
+    K_P = gain_view("K_P", "proportional gain on the force error, N m/N.")
+    K_I = gain_view("K_I", "integral gain on the force error, N m/(N s).")
+    K_D = gain_view("K_D", "derivative gain on the actuated link's velocity, N m s/rad.")
+    integral_limit = gain_view("integral_limit", "bound on ``|K_I int e_f|``, N m.")
 
     def force_estimate(self, q: ArrayLike) -> NDArray:
         """``F_k(q)`` (...) in N from the controller's model."""

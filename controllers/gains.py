@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -10,7 +11,17 @@ from softrigid.envs.validation import check_number
 
 from .policy import as_gain_matrix
 
-__all__ = ["PDGains", "ForceGains"]
+__all__ = ["PDGains", "ForceGains", "gain_view"]
+
+
+def gain_view(name: str, doc: str) -> Any:
+    """A read-only property of a controller that shows ``self.gains.<name>`` (the controller's
+    gains live in one validated object; these views keep ``controller.K_P`` and the like)."""
+
+    def get(self: Any) -> Any:
+        return getattr(self.gains, name)
+
+    return property(get, doc=doc)
 
 
 @dataclass(frozen=True, eq=False)

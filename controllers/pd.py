@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
 
-from .gains import PDGains
+from .gains import PDGains, gain_view
 from .model import controller_model
 from .policy import ObservationLayout, Policy
 
@@ -116,15 +116,8 @@ class CollocatedPD(Policy):
             clip=clip,
         )
 
-    @property
-    def K_P(self) -> NDArray:
-        """(m, m) proportional gain, N m/rad."""
-        return self.gains.K_P
-
-    @property
-    def K_D(self) -> NDArray:
-        """(m, m) derivative gain, N m s/rad."""
-        return self.gains.K_D
+    K_P = gain_view("K_P", "(m, m) proportional gain, N m/rad.")
+    K_D = gain_view("K_D", "(m, m) derivative gain, N m s/rad.")
 
     # ------------------------------------------------------------------ the law
     def target(self, obs: NDArray) -> NDArray:
