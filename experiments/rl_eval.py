@@ -159,13 +159,15 @@ def plot_learning_curves(
     import matplotlib.pyplot as plt
     from rliable import metrics
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
     for i, (name, runs) in enumerate(groups.items()):
         c = learning_curves(runs)
         y = c["mean_return"]
         valid = np.isfinite(y).all(axis=0)
         iqm = np.array([metrics.aggregate_iqm(y[:, j : j + 1]) for j in range(y.shape[1])])
-        wall = np.nanmedian(c["wall_time_s"], axis=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # no seed evaluated yet there
+            wall = np.nanmedian(c["wall_time_s"], axis=0)
         for ax, x in ((axes[0], c["steps"]), (axes[1], wall)):
             ax.plot(x[valid], iqm[valid], color=f"C{i}", label=f"{name} ({len(runs)} seeds)")
             ax.fill_between(
@@ -178,9 +180,10 @@ def plot_learning_curves(
     axes[1].set_xlabel("wall time (s, median over seeds)")
     axes[0].set_ylabel("evaluation return (5 episodes)")
     axes[0].set_yscale("symlog", linthresh=100)
-    axes[1].legend(fontsize=7, loc="lower right")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=3)
     fig.suptitle("IQM over seeds, band: lowest to highest seed")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     path = pathlib.Path(path)
     fig.savefig(path, dpi=100)
     plt.close(fig)
