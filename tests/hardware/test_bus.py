@@ -26,6 +26,7 @@ from dynamixel_sdk import (
     PacketHandler,
     PortHandler,
 )
+from hardware_envs import connect
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from softrigid.hardware import Calibration, Emulator
@@ -43,24 +44,8 @@ ACCESS, RANGE, LENGTH, LIMIT, INSTRUCTION, RESULT_FAIL = (
 )
 
 
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    # More patient still than conftest's 102 ms: on a loaded 2-CPU machine the in-process
-    # emulator's thread can be kept off the CPU for longer than that. Delay faults exceed it.
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-    return 202
-
-
 def _hex(text: str) -> bytes:
     return bytes(int(x, 16) for x in text.split())
-
-
-def _connect(emu: Emulator, baudrate: int = 1_000_000) -> tuple[PortHandler, PacketHandler]:
-    port = PortHandler(emu.port)
-    assert port.openPort() and port.setBaudRate(baudrate)
-    return port, PacketHandler(2.0)
 
 
 def _read4(ph, port, dxl_id, address) -> int:
@@ -315,7 +300,7 @@ def test_fast_sync_and_fast_bulk_read_status_are_the_emanuals():
 # ---------------------------------------------------------------------------- every instruction via the SDK
 def test_every_instruction_through_the_sdk():
     with Emulator(motor_ids="1,3", encoder_id=2) as emu:
-        port, ph = _connect(emu)
+        port, ph = connect(emu)
         try:
             # PING and broadcast PING: the whole bus, any ids
             assert ph.ping(port, 1)[:2] == (1020, COMM_SUCCESS)
@@ -407,7 +392,7 @@ def test_every_instruction_through_the_sdk():
 
 def test_factory_reset_modes():
     with Emulator(motor_ids=(5,), encoder_id=2) as emu:
-        port, ph = _connect(emu)
+        port, ph = connect(emu)
         try:
             for dxl_id in (5, 2):
                 assert ph.write1ByteTxRx(port, dxl_id, 9, 7) == (COMM_SUCCESS, 0)
@@ -436,112 +421,100 @@ def test_factory_reset_modes():
 
 
 # ---------------------------------------------------------------------------- the device's rules
-def test_errors_like_the_devices():
-    with Emulator() as emu:
-        port, ph = _connect(emu)
-        try:
-            assert ph.write1ByteTxRx(port, 1, 14, 0) == (COMM_SUCCESS, ACCESS)  # no such address
-            assert ph.write2ByteTxRx(port, 1, 65, 0) == (COMM_SUCCESS, ACCESS)  # 66 does not exist
-            assert ph.write1ByteTxRx(port, 1, 116, 0) == (COMM_SUCCESS, LENGTH)  # 1 of 4 bytes
-            assert ph.write1ByteTxRx(port, 1, 64, 2) == (COMM_SUCCESS, RANGE)
-            assert ph.write1ByteTxRx(port, 1, 11, 2) == (COMM_SUCCESS, RANGE)  # no mode 2
-            assert ph.write1ByteTxRx(port, 1, 13, 1) == (COMM_SUCCESS, RANGE)  # Protocol 1.0
-            assert ph.write4ByteTxRx(port, 1, 116, 5000) == (COMM_SUCCESS, LIMIT)  # Max Position
-            assert ph.write4ByteTxRx(port, 1, 104, 351) == (COMM_SUCCESS, LIMIT)  # Velocity Limit
-            assert ph.write4ByteTxRx(port, 1, 112, 351) == (COMM_SUCCESS, LIMIT)
-            assert ph.write2ByteTxRx(port, 1, 100, 900) == (COMM_SUCCESS, LIMIT)  # PWM Limit
-            assert ph.write2ByteTxRx(port, 1, 126, 5) == (COMM_SUCCESS, ACCESS)  # read-only
-            data, result, error = ph.readTxRx(port, 1, 700, 2)
-            assert (result, error) == (COMM_SUCCESS, ACCESS)  # beyond the control table
-            # the encoder board has no Torque Enable: an error, not a silent success
-            assert ph.write1ByteTxRx(port, 2, 64, 1) == (COMM_SUCCESS, ACCESS)
-            assert ph.write1ByteTxRx(port, 2, 70, 0) == (COMM_SUCCESS, ACCESS)
-            # an instruction the device does not have (Control Table Backup): Instruction Error
-            backup = bytes([0x01, 0x43, 0x54, 0x52, 0x4C])
-            assert _transact(ph, port, 1, P.Instruction.CONTROL_TABLE_BACKUP, backup) == (
-                COMM_SUCCESS,
-                INSTRUCTION,
-            )
-            # SYNC_READ sent to one device (not broadcast): Instruction Error
-            params = bytes([132, 0, 4, 0, 1])
-            assert _transact(ph, port, 1, P.Instruction.SYNC_READ, params) == (
-                COMM_SUCCESS,
-                INSTRUCTION,
-            )
-            # ... for broadcast too: each device answers with the error
-            host = _Host(emu)
-            try:
-                raw = P.encode(P.BROADCAST_ID, 0x7F)
-                replies = P.PacketParser().feed(host.ask(" ".join(f"{b:02X}" for b in raw)))
-                assert [(r.id, r.params) for r in replies] == [(1, bytes([2])), (2, bytes([2]))]
-            finally:
-                host.close()
-            # a wrong CRC: a CRC error
-            bad = bytearray(P.encode(1, P.Instruction.PING))
-            bad[-1] ^= 0xFF
-            port.writePort(bytes(bad))
-            time.sleep(0.02)
-            (reply,) = P.PacketParser().feed(port.readPort(64))
-            assert reply.params == bytes([P.Error.CRC])
-            # indirect addresses: Present Position through Indirect Data 1..4, LED through 5
-            for k, address in enumerate((132, 133, 134, 135, 65)):
-                assert ph.write2ByteTxRx(port, 1, 168 + 2 * k, address) == (COMM_SUCCESS, 0)
-            assert ph.read4ByteTxRx(port, 1, 224)[0] == ph.read4ByteTxRx(port, 1, 132)[0]
-            assert ph.write1ByteTxRx(port, 1, 228, 1) == (COMM_SUCCESS, 0)
-            assert emu.motor.get("led") == 1
-            assert ph.write4ByteTxRx(port, 1, 224, 0) == (COMM_SUCCESS, ACCESS)  # read-only target
-            assert ph.write1ByteTxRx(port, 1, 224, 0) == (COMM_SUCCESS, LENGTH)  # 1 of its 4 bytes
-            assert ph.write2ByteTxRx(port, 1, 168, 20) == (COMM_SUCCESS, RANGE)  # EEPROM: no
-        finally:
-            port.closePort()
+def test_errors_like_the_devices(link):
+    emu, port, ph = link
+    assert ph.write1ByteTxRx(port, 1, 14, 0) == (COMM_SUCCESS, ACCESS)  # no such address
+    assert ph.write2ByteTxRx(port, 1, 65, 0) == (COMM_SUCCESS, ACCESS)  # 66 does not exist
+    assert ph.write1ByteTxRx(port, 1, 116, 0) == (COMM_SUCCESS, LENGTH)  # 1 of 4 bytes
+    assert ph.write1ByteTxRx(port, 1, 64, 2) == (COMM_SUCCESS, RANGE)
+    assert ph.write1ByteTxRx(port, 1, 11, 2) == (COMM_SUCCESS, RANGE)  # no mode 2
+    assert ph.write1ByteTxRx(port, 1, 13, 1) == (COMM_SUCCESS, RANGE)  # Protocol 1.0
+    assert ph.write4ByteTxRx(port, 1, 116, 5000) == (COMM_SUCCESS, LIMIT)  # Max Position
+    assert ph.write4ByteTxRx(port, 1, 104, 351) == (COMM_SUCCESS, LIMIT)  # Velocity Limit
+    assert ph.write4ByteTxRx(port, 1, 112, 351) == (COMM_SUCCESS, LIMIT)
+    assert ph.write2ByteTxRx(port, 1, 100, 900) == (COMM_SUCCESS, LIMIT)  # PWM Limit
+    assert ph.write2ByteTxRx(port, 1, 126, 5) == (COMM_SUCCESS, ACCESS)  # read-only
+    data, result, error = ph.readTxRx(port, 1, 700, 2)
+    assert (result, error) == (COMM_SUCCESS, ACCESS)  # beyond the control table
+    # the encoder board has no Torque Enable: an error, not a silent success
+    assert ph.write1ByteTxRx(port, 2, 64, 1) == (COMM_SUCCESS, ACCESS)
+    assert ph.write1ByteTxRx(port, 2, 70, 0) == (COMM_SUCCESS, ACCESS)
+    # an instruction the device does not have (Control Table Backup): Instruction Error
+    backup = bytes([0x01, 0x43, 0x54, 0x52, 0x4C])
+    assert _transact(ph, port, 1, P.Instruction.CONTROL_TABLE_BACKUP, backup) == (
+        COMM_SUCCESS,
+        INSTRUCTION,
+    )
+    # SYNC_READ sent to one device (not broadcast): Instruction Error
+    params = bytes([132, 0, 4, 0, 1])
+    assert _transact(ph, port, 1, P.Instruction.SYNC_READ, params) == (
+        COMM_SUCCESS,
+        INSTRUCTION,
+    )
+    # ... for broadcast too: each device answers with the error
+    host = _Host(emu)
+    try:
+        raw = P.encode(P.BROADCAST_ID, 0x7F)
+        replies = P.PacketParser().feed(host.ask(" ".join(f"{b:02X}" for b in raw)))
+        assert [(r.id, r.params) for r in replies] == [(1, bytes([2])), (2, bytes([2]))]
+    finally:
+        host.close()
+    # a wrong CRC: a CRC error
+    bad = bytearray(P.encode(1, P.Instruction.PING))
+    bad[-1] ^= 0xFF
+    port.writePort(bytes(bad))
+    time.sleep(0.02)
+    (reply,) = P.PacketParser().feed(port.readPort(64))
+    assert reply.params == bytes([P.Error.CRC])
+    # indirect addresses: Present Position through Indirect Data 1..4, LED through 5
+    for k, address in enumerate((132, 133, 134, 135, 65)):
+        assert ph.write2ByteTxRx(port, 1, 168 + 2 * k, address) == (COMM_SUCCESS, 0)
+    assert ph.read4ByteTxRx(port, 1, 224)[0] == ph.read4ByteTxRx(port, 1, 132)[0]
+    assert ph.write1ByteTxRx(port, 1, 228, 1) == (COMM_SUCCESS, 0)
+    assert emu.motor.get("led") == 1
+    assert ph.write4ByteTxRx(port, 1, 224, 0) == (COMM_SUCCESS, ACCESS)  # read-only target
+    assert ph.write1ByteTxRx(port, 1, 224, 0) == (COMM_SUCCESS, LENGTH)  # 1 of its 4 bytes
+    assert ph.write2ByteTxRx(port, 1, 168, 20) == (COMM_SUCCESS, RANGE)  # EEPROM: no
 
 
-def test_status_return_level_and_broadcast():
-    with Emulator() as emu:
-        port, ph = _connect(emu)
-        try:
-            # the level is the one after the write: this write is not answered already
-            assert ph.write1ByteTxRx(port, 1, 68, 1)[0] != COMM_SUCCESS
-            assert emu.motor.get("status_return_level") == 1
-            assert ph.write1ByteTxRx(port, 1, 65, 1)[0] != COMM_SUCCESS  # no status for a write
-            assert emu.motor.get("led") == 1  # but it was done
-            assert ph.read1ByteTxRx(port, 1, 65)[:2] == (1, COMM_SUCCESS)  # reads answer
-            port.clearPort()
-            ph.write1ByteTxOnly(port, 1, 68, 0)
-            time.sleep(0.02)
-            assert ph.read1ByteTxRx(port, 1, 65)[1] != COMM_SUCCESS  # nothing but PING
-            assert ph.ping(port, 1)[1] == COMM_SUCCESS
-            ph.write1ByteTxOnly(port, 1, 68, 2)
-            time.sleep(0.02)
-            assert ph.write1ByteTxRx(port, 1, 65, 0) == (COMM_SUCCESS, 0)
-            # broadcast: WRITE is done by all and answered by none; READ is not executed
-            port.clearPort()
-            ph.write1ByteTxRx(port, P.BROADCAST_ID, 9, 3)
-            time.sleep(0.02)
-            assert port.getBytesAvailable() == 0
-            assert emu.motor.get("return_delay_time") == emu.encoder.get("return_delay_time") == 3
-            port.writePort(P.encode(P.BROADCAST_ID, P.Instruction.READ, bytes([0, 0, 2, 0])))
-            time.sleep(0.02)
-            assert port.getBytesAvailable() == 0
-        finally:
-            port.closePort()
+def test_status_return_level_and_broadcast(link):
+    emu, port, ph = link
+    # the level is the one after the write: this write is not answered already
+    assert ph.write1ByteTxRx(port, 1, 68, 1)[0] != COMM_SUCCESS
+    assert emu.motor.get("status_return_level") == 1
+    assert ph.write1ByteTxRx(port, 1, 65, 1)[0] != COMM_SUCCESS  # no status for a write
+    assert emu.motor.get("led") == 1  # but it was done
+    assert ph.read1ByteTxRx(port, 1, 65)[:2] == (1, COMM_SUCCESS)  # reads answer
+    port.clearPort()
+    ph.write1ByteTxOnly(port, 1, 68, 0)
+    time.sleep(0.02)
+    assert ph.read1ByteTxRx(port, 1, 65)[1] != COMM_SUCCESS  # nothing but PING
+    assert ph.ping(port, 1)[1] == COMM_SUCCESS
+    ph.write1ByteTxOnly(port, 1, 68, 2)
+    time.sleep(0.02)
+    assert ph.write1ByteTxRx(port, 1, 65, 0) == (COMM_SUCCESS, 0)
+    # broadcast: WRITE is done by all and answered by none; READ is not executed
+    port.clearPort()
+    ph.write1ByteTxRx(port, P.BROADCAST_ID, 9, 3)
+    time.sleep(0.02)
+    assert port.getBytesAvailable() == 0
+    assert emu.motor.get("return_delay_time") == emu.encoder.get("return_delay_time") == 3
+    port.writePort(P.encode(P.BROADCAST_ID, P.Instruction.READ, bytes([0, 0, 2, 0])))
+    time.sleep(0.02)
+    assert port.getBytesAvailable() == 0
 
 
-def test_hardware_errors_follow_shutdown_and_reboot_clears_them():
-    with Emulator() as emu:
-        port, ph = _connect(emu)
-        try:
-            ph.write1ByteTxRx(port, 1, 64, 1)
-            emu.set_hardware_error(0x01)  # input voltage: not in Shutdown (52): torque stays on
-            value, result, error = ph.read1ByteTxRx(port, 1, 70)
-            assert value == 0x01 and error & P.Error.ALERT and emu.torque_enabled
-            emu.set_hardware_error(0x20)  # overload: torque off
-            assert not emu.torque_enabled
-            assert ph.write1ByteTxRx(port, 1, 64, 1)[1] == ACCESS | P.Error.ALERT
-            assert ph.reboot(port, 1) == (COMM_SUCCESS, P.Error.ALERT)  # answered, then rebooted
-            assert ph.read1ByteTxRx(port, 1, 70)[:3] == (0, COMM_SUCCESS, 0)
-        finally:
-            port.closePort()
+def test_hardware_errors_follow_shutdown_and_reboot_clears_them(link):
+    emu, port, ph = link
+    ph.write1ByteTxRx(port, 1, 64, 1)
+    emu.set_hardware_error(0x01)  # input voltage: not in Shutdown (52): torque stays on
+    value, result, error = ph.read1ByteTxRx(port, 1, 70)
+    assert value == 0x01 and error & P.Error.ALERT and emu.torque_enabled
+    emu.set_hardware_error(0x20)  # overload: torque off
+    assert not emu.torque_enabled
+    assert ph.write1ByteTxRx(port, 1, 64, 1)[1] == ACCESS | P.Error.ALERT
+    assert ph.reboot(port, 1) == (COMM_SUCCESS, P.Error.ALERT)  # answered, then rebooted
+    assert ph.read1ByteTxRx(port, 1, 70)[:3] == (0, COMM_SUCCESS, 0)
 
 
 # ---------------------------------------------------------------------------- the operating modes
@@ -553,113 +526,105 @@ def _settle(ph, port, dxl_id, goal, tolerance=20, reads=2000):
     raise AssertionError(f"ID {dxl_id} did not reach {goal}: at {position}")
 
 
-def test_position_mode_with_its_pid_and_profile():
-    with Emulator() as emu:
-        port, ph = _connect(emu)
-        try:
-            _position_servo(emu, ph, port)
-            start = _read4(ph, port, 1, 132)
-            assert _read4(ph, port, 1, 116) == start == 2048  # torque on: it holds where it is
-            # no profile: a step to the goal; the servo's dynamics take about 0.1-0.3 s
-            ph.write4ByteTxRx(port, 1, 116, 2548)
-            t0 = emu.t
-            _settle(ph, port, 1, 2548)
-            step_time = emu.t - t0
-            assert 0.02 < step_time < 0.5
-            # a trapezoidal profile: Profile Velocity 50 (11.45 rpm), Acceleration 10
-            ph.write4ByteTxRx(port, 1, 108, 10)
-            ph.write4ByteTxRx(port, 1, 112, 50)
-            ph.write4ByteTxRx(port, 1, 116, 1548)
-            t0 = emu.t
-            peak = 0
-            while True:
-                velocity = abs(_read4(ph, port, 1, 136))  # Velocity Trajectory
-                peak = max(peak, velocity)
-                status = ph.read1ByteTxRx(port, 1, 123)[0]
-                if not status & 0x02:  # the profile is over
-                    break
-            distance = 1000 / 4096  # rev
-            v, a = 50 * 0.229 / 60, 10 * 214.577 / 3600  # rev/s, rev/s^2
-            expected = distance / v + v / a  # trapezoid: travel time
-            assert emu.t - t0 == pytest.approx(expected, abs=0.02)
-            assert peak == 50 and status & 0x30 == 0x30  # trapezoidal
-            _settle(ph, port, 1, 1548, tolerance=3)
-            assert ph.read1ByteTxRx(port, 1, 123)[0] & 0x01  # in position
-            # Goal PWM limits the output
-            ph.write4ByteTxRx(port, 1, 112, 0)
-            ph.write2ByteTxRx(port, 1, 100, 100)
-            ph.write4ByteTxRx(port, 1, 116, 2548)
-            pwm = [
-                abs(
-                    int.from_bytes(
-                        ph.read2ByteTxRx(port, 1, 124)[0].to_bytes(2, "little"),
-                        "little",
-                        signed=True,
-                    )
-                )
-                for _ in range(20)
-            ]
-            assert max(pwm) == 100
-            # a higher P gain: a smaller steady-state error against the springs
-            ph.write2ByteTxRx(port, 1, 100, 885)
-            errors = {}
-            for gain in (200, 3200):
-                ph.write2ByteTxRx(port, 1, 84, gain)
-                ph.write4ByteTxRx(port, 1, 116, 2900)
-                for _ in range(400):
-                    position = _read4(ph, port, 1, 132)
-                errors[gain] = abs(2900 - position)
-            assert errors[3200] < errors[200]
-        finally:
-            port.closePort()
+def test_position_mode_with_its_pid_and_profile(link):
+    emu, port, ph = link
+    _position_servo(emu, ph, port)
+    start = _read4(ph, port, 1, 132)
+    assert _read4(ph, port, 1, 116) == start == 2048  # torque on: it holds where it is
+    # no profile: a step to the goal; the servo's dynamics take about 0.1-0.3 s
+    ph.write4ByteTxRx(port, 1, 116, 2548)
+    t0 = emu.t
+    _settle(ph, port, 1, 2548)
+    step_time = emu.t - t0
+    assert 0.02 < step_time < 0.5
+    # a trapezoidal profile: Profile Velocity 50 (11.45 rpm), Acceleration 10
+    ph.write4ByteTxRx(port, 1, 108, 10)
+    ph.write4ByteTxRx(port, 1, 112, 50)
+    ph.write4ByteTxRx(port, 1, 116, 1548)
+    t0 = emu.t
+    peak = 0
+    while True:
+        velocity = abs(_read4(ph, port, 1, 136))  # Velocity Trajectory
+        peak = max(peak, velocity)
+        status = ph.read1ByteTxRx(port, 1, 123)[0]
+        if not status & 0x02:  # the profile is over
+            break
+    distance = 1000 / 4096  # rev
+    v, a = 50 * 0.229 / 60, 10 * 214.577 / 3600  # rev/s, rev/s^2
+    expected = distance / v + v / a  # trapezoid: travel time
+    assert emu.t - t0 == pytest.approx(expected, abs=0.02)
+    assert peak == 50 and status & 0x30 == 0x30  # trapezoidal
+    _settle(ph, port, 1, 1548, tolerance=3)
+    assert ph.read1ByteTxRx(port, 1, 123)[0] & 0x01  # in position
+    # Goal PWM limits the output
+    ph.write4ByteTxRx(port, 1, 112, 0)
+    ph.write2ByteTxRx(port, 1, 100, 100)
+    ph.write4ByteTxRx(port, 1, 116, 2548)
+    pwm = [
+        abs(
+            int.from_bytes(
+                ph.read2ByteTxRx(port, 1, 124)[0].to_bytes(2, "little"),
+                "little",
+                signed=True,
+            )
+        )
+        for _ in range(20)
+    ]
+    assert max(pwm) == 100
+    # a higher P gain: a smaller steady-state error against the springs
+    ph.write2ByteTxRx(port, 1, 100, 885)
+    errors = {}
+    for gain in (200, 3200):
+        ph.write2ByteTxRx(port, 1, 84, gain)
+        ph.write4ByteTxRx(port, 1, 116, 2900)
+        for _ in range(400):
+            position = _read4(ph, port, 1, 132)
+        errors[gain] = abs(2900 - position)
+    assert errors[3200] < errors[200]
 
 
-def test_extended_current_based_velocity_and_pwm_modes():
-    with Emulator() as emu:
-        port, ph = _connect(emu)
-        try:
-            # extended position: beyond one turn
-            _position_servo(emu, ph, port, mode=4)
-            ph.write4ByteTxRx(port, 1, 116, 2048 + 6000)
-            _settle(ph, port, 1, 8048, tolerance=50)  # the springs pull back about 30 pulses
-            # position mode wraps Present Position back within one turn
-            _position_servo(emu, ph, port, mode=3)
-            assert 0 <= _read4(ph, port, 1, 132) < 4096
-            # current-based position: the current never exceeds Goal Current
-            _position_servo(emu, ph, port, mode=5)
-            here = _read4(ph, port, 1, 132)
-            assert ph.write2ByteTxRx(port, 1, 102, 200) == (COMM_SUCCESS, 0)
-            ph.write4ByteTxRx(port, 1, 116, here + 800)
-            currents = []
-            for _ in range(600):
-                value = ph.read2ByteTxRx(port, 1, 126)[0]
-                currents.append(int.from_bytes(value.to_bytes(2, "little"), "little", signed=True))
-            assert max(abs(c) for c in currents) == 200
-            # held against the springs with at most Goal Current: P gain 800 / 128 = 6.25 units
-            # per pulse, so about 200 / 6.25 = 32 pulses short
-            assert abs(_read4(ph, port, 1, 132) - (here + 800)) <= 40
-            # velocity: the PI holds Goal Velocity; Profile Acceleration ramps it
-            _position_servo(emu, ph, port, mode=1)
-            ph.write4ByteTxRx(port, 1, 108, 20)
-            ph.write4ByteTxRx(port, 1, 104, 60)
-            ramp = [_read4(ph, port, 1, 136) for _ in range(3)]
-            assert 0 < ramp[0] < ramp[1] < ramp[2] < 60  # 312 units/s: 60 in 0.19 s
-            for _ in range(300):
-                velocity = _read4(ph, port, 1, 128)
-            assert abs(velocity - 60) <= 2 and _read4(ph, port, 1, 136) == 60
-            assert ph.read1ByteTxRx(port, 1, 122)[0] == 1  # Moving
-            ph.write4ByteTxRx(port, 1, 104, -30)
-            for _ in range(300):
-                velocity = _read4(ph, port, 1, 128)
-            assert abs(velocity + 30) <= 2
-            # PWM: the output is Goal PWM
-            _position_servo(emu, ph, port, mode=16)
-            ph.write2ByteTxRx(port, 1, 100, (-300) & 0xFFFF)
-            for _ in range(50):
-                pwm = ph.read2ByteTxRx(port, 1, 124)[0]
-            assert pwm == (-300) & 0xFFFF and _read4(ph, port, 1, 128) < -20
-        finally:
-            port.closePort()
+def test_extended_current_based_velocity_and_pwm_modes(link):
+    emu, port, ph = link
+    # extended position: beyond one turn
+    _position_servo(emu, ph, port, mode=4)
+    ph.write4ByteTxRx(port, 1, 116, 2048 + 6000)
+    _settle(ph, port, 1, 8048, tolerance=50)  # the springs pull back about 30 pulses
+    # position mode wraps Present Position back within one turn
+    _position_servo(emu, ph, port, mode=3)
+    assert 0 <= _read4(ph, port, 1, 132) < 4096
+    # current-based position: the current never exceeds Goal Current
+    _position_servo(emu, ph, port, mode=5)
+    here = _read4(ph, port, 1, 132)
+    assert ph.write2ByteTxRx(port, 1, 102, 200) == (COMM_SUCCESS, 0)
+    ph.write4ByteTxRx(port, 1, 116, here + 800)
+    currents = []
+    for _ in range(600):
+        value = ph.read2ByteTxRx(port, 1, 126)[0]
+        currents.append(int.from_bytes(value.to_bytes(2, "little"), "little", signed=True))
+    assert max(abs(c) for c in currents) == 200
+    # held against the springs with at most Goal Current: P gain 800 / 128 = 6.25 units
+    # per pulse, so about 200 / 6.25 = 32 pulses short
+    assert abs(_read4(ph, port, 1, 132) - (here + 800)) <= 40
+    # velocity: the PI holds Goal Velocity; Profile Acceleration ramps it
+    _position_servo(emu, ph, port, mode=1)
+    ph.write4ByteTxRx(port, 1, 108, 20)
+    ph.write4ByteTxRx(port, 1, 104, 60)
+    ramp = [_read4(ph, port, 1, 136) for _ in range(3)]
+    assert 0 < ramp[0] < ramp[1] < ramp[2] < 60  # 312 units/s: 60 in 0.19 s
+    for _ in range(300):
+        velocity = _read4(ph, port, 1, 128)
+    assert abs(velocity - 60) <= 2 and _read4(ph, port, 1, 136) == 60
+    assert ph.read1ByteTxRx(port, 1, 122)[0] == 1  # Moving
+    ph.write4ByteTxRx(port, 1, 104, -30)
+    for _ in range(300):
+        velocity = _read4(ph, port, 1, 128)
+    assert abs(velocity + 30) <= 2
+    # PWM: the output is Goal PWM
+    _position_servo(emu, ph, port, mode=16)
+    ph.write2ByteTxRx(port, 1, 100, (-300) & 0xFFFF)
+    for _ in range(50):
+        pwm = ph.read2ByteTxRx(port, 1, 124)[0]
+    assert pwm == (-300) & 0xFFFF and _read4(ph, port, 1, 128) < -20
 
 
 def test_a_program_written_for_a_real_xm430():
@@ -717,7 +682,7 @@ def test_any_bus_and_ids():
     with pytest.raises(ValueError, match="its own id"):
         Emulator(motor_ids=(2,), encoder_id=2)
     with Emulator(motor_ids=(4, 9), encoder_id=None) as emu:
-        port, ph = _connect(emu)
+        port, ph = connect(emu)
         try:
             assert ph.ping(port, 1)[1] != COMM_SUCCESS and ph.ping(port, 2)[1] != COMM_SUCCESS
             # the second servo turns its own unloaded rotor
@@ -826,7 +791,7 @@ def test_present_current_is_the_simulated_current_not_goal_current():
         return int.from_bytes(value.to_bytes(size, "little"), "little", signed=True)
 
     with Emulator() as emu:
-        port, ph = _connect(emu)
+        port, ph = connect(emu)
         try:
             assert ph.write2ByteTxRx(port, 1, 102, 300) == (COMM_SUCCESS, 0)  # torque off
             for _ in range(3):

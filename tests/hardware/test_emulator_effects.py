@@ -18,13 +18,6 @@ from softrigid.hardware.control_table import CURRENT_UNIT_A, TICKS_PER_REV
 TICK = 2 * np.pi / TICKS_PER_REV
 
 
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-
-
 def _drive(emu: Emulator, units: int, cycles: int) -> tuple[list, list]:
     """``cycles`` control cycles at Goal Current ``units``: the angles the bus read (rad) and the
     emulator's true ones after each."""

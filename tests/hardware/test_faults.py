@@ -21,13 +21,12 @@ import textwrap
 import time
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401
 from dynamixel_sdk import PacketHandler, PortHandler
+from hardware_envs import open_env
 from softrigid.hardware import (
-    Calibration,
     Emulator,
     HardwareConnectionError,
     HardwareError,
@@ -41,27 +40,8 @@ from softrigid.hardware.trial_log import load_trials
 NOT_CONFIRMED = "TORQUE OFF NOT CONFIRMED"
 
 
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    # More patient still than conftest's 102 ms: on a loaded 2-CPU machine the in-process
-    # emulator's thread can be kept off the CPU for longer than that. Delay faults exceed it.
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-    return 202
-
-
-@pytest.fixture
-def emulator():
-    emu = Emulator()
-    emu.start()
-    yield emu
-    emu.stop()
-
-
 def _env(emu, log, **kwargs):
-    kwargs = {"calibration": Calibration(), "control_hz": 0, "watchdog_ms": 1000} | kwargs
-    return gym.make("softrigid/TestbedHardware-v0", port=emu.port, log=log, **kwargs)
+    return open_env(emu, log=log, **kwargs)
 
 
 def _fresh_torque_enable(emu: Emulator, dxl_id: int = 1) -> int:

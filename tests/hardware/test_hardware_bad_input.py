@@ -13,10 +13,10 @@ import errno
 import math
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401
+from hardware_envs import open_env
 from softrigid.hardware import (
     Calibration,
     CalibrationError,
@@ -39,31 +39,8 @@ from softrigid.hardware.control_table import CURRENT_UNIT_A
 HW = "softrigid/TestbedHardware-v0"
 
 
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    # As in the other hardware suites: a loaded machine can keep the emulator's thread off the CPU
-    # for longer than the SDK's 34 ms; the faults below are scaled to the timeout in force.
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-
-
-@pytest.fixture
-def emulator():
-    emu = Emulator()
-    emu.start()
-    yield emu
-    emu.stop()
-
-
 def _env(emu, tmp_path, **kwargs):
-    kwargs = {
-        "calibration": Calibration(),
-        "control_hz": 0,
-        "log": tmp_path / "log.csv",
-        "watchdog_ms": 1000,
-    } | kwargs
-    return gym.make(HW, port=emu.port, **kwargs)
+    return open_env(emu, **({"log": tmp_path / "log.csv"} | kwargs))
 
 
 # ---------------------------------------------------------------------------- the applied torque

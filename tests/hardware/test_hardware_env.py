@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
+from hardware_envs import connect, open_env
 from softrigid.controllers import CollocatedPD
 from softrigid.envs.step_contract import REWARD_WEIGHTS, reward_terms
 from softrigid.hardware import (
@@ -41,16 +42,6 @@ from softrigid.hardware.control_table import (
     signed,
     span,
 )
-
-
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    # More patient still than conftest's 102 ms: on a loaded 2-CPU machine the in-process
-    # emulator's thread can be kept off the CPU for longer than that. Delay faults exceed it.
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-    return 202
 
 
 # ---------------------------------------------------------------------------- the wire protocol
@@ -108,10 +99,7 @@ def test_parser_resynchronizes_after_garbage_and_splits_streams():
 def test_control_table_widths_and_signedness():
     assert signed(0xFFFF, 2) == -1 and signed(0x7FFF, 2) == 32767 and signed(0xFFFFFFFE, 4) == -2
     with Emulator() as emu:
-        port = PortHandler(emu.port)
-        port.openPort()
-        port.setBaudRate(1_000_000)
-        ph = PacketHandler(2.0)
+        port, ph = connect(emu)
         emu.set_state((-0.5, 0.0))
         value, result, _ = ph.read4ByteTxRx(port, 1, 132)
         assert result == COMM_SUCCESS
@@ -132,10 +120,7 @@ def test_control_table_widths_and_signedness():
 
 def test_emulator_device_rules():
     with Emulator() as emu:
-        port = PortHandler(emu.port)
-        port.openPort()
-        port.setBaudRate(1_000_000)
-        ph = PacketHandler(2.0)
+        port, ph = connect(emu)
         assert ph.ping(port, 1)[0] == 1020
         assert ph.ping(port, 3)[1] != COMM_SUCCESS  # nobody has ID 3
         assert ph.write1ByteTxRx(port, 1, 11, 0) == (COMM_SUCCESS, 0)
@@ -172,10 +157,7 @@ def test_emulator_device_rules():
 
 def test_emulator_current_control_physics():
     with Emulator() as emu:
-        port = PortHandler(emu.port)
-        port.openPort()
-        port.setBaudRate(1_000_000)
-        ph = PacketHandler(2.0)
+        port, ph = connect(emu)
         ph.write1ByteTxRx(port, 1, 11, 0)
         ph.write1ByteTxRx(port, 1, 64, 1)
         units = 20
@@ -190,23 +172,8 @@ def test_emulator_current_control_physics():
 
 
 # ---------------------------------------------------------------------------- the env
-@pytest.fixture
-def emulator():
-    emu = Emulator()
-    emu.start()
-    yield emu
-    emu.stop()
-
-
 def _env(emu, tmp_path, **kwargs):
-    # A generous bus watchdog: a loaded CI machine may pause a test for longer than 100 ms.
-    kwargs = {
-        "calibration": Calibration(),
-        "control_hz": 0,
-        "log": tmp_path / "log.csv",
-        "watchdog_ms": 1000,
-    } | kwargs
-    return gym.make("softrigid/TestbedHardware-v0", port=emu.port, **kwargs)
+    return open_env(emu, **({"log": tmp_path / "log.csv"} | kwargs))
 
 
 def _rows(path):
@@ -545,25 +512,19 @@ def test_reward_weights_are_the_step_contracts(emulator, tmp_path):
     env = _env(emulator, tmp_path, reward_weights=weights)
     assert env.unwrapped.reward_weights == weights
     obs, _ = env.reset(seed=0)
+
+    def terms(obs, info, weights):
+        error = np.array([[obs[0] - obs[4]]])
+        limit = np.array([env.unwrapped.torque_limit])
+        return reward_terms(error, obs[None, 2:4], info["tau"][None], limit, weights)
+
     for k in range(30):
         obs, reward, _, _, info = env.step(np.array([0.05 * np.sin(0.3 * k)]))
-        expected = reward_terms(
-            np.array([[obs[0] - obs[4]]]),
-            obs[None, 2:4],
-            info["tau"][None],
-            np.array([env.unwrapped.torque_limit]),
-            weights,
-        )
+        expected = terms(obs, info, weights)
         got = (info["reward_error"], info["reward_velocity"], info["reward_torque"])
         assert got == tuple(float(r[0]) for r in expected)
         assert reward == sum(got)
-    default = reward_terms(
-        np.array([[obs[0] - obs[4]]]),
-        obs[None, 2:4],
-        info["tau"][None],
-        np.array([env.unwrapped.torque_limit]),
-        REWARD_WEIGHTS,
-    )
+    default = terms(obs, info, REWARD_WEIGHTS)
     assert info["reward_torque"] == pytest.approx(3000 * float(default[2][0]))
     env.close()
     env = _env(emulator, tmp_path, reward_weights={"torque": 0.0})
@@ -614,10 +575,7 @@ def test_emulator_reports_its_physics_through_its_calibration(tmp_path):
     )
     with Emulator(calibration=device.save(tmp_path / "device.toml")) as emu:
         assert emu.calibration == device
-        port = PortHandler(emu.port)
-        port.openPort()
-        port.setBaudRate(1_000_000)
-        ph = PacketHandler(2.0)
+        port, ph = connect(emu)
         emu.set_state((0.5, -0.25), (1.0, -2.0))
         reader = GroupSyncRead(port, ph, 128, 8)  # Present Velocity and Position
         reader.addParam(1)

@@ -17,11 +17,11 @@ import textwrap
 import threading
 import time
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401
-from softrigid.hardware import Calibration, Emulator, safety
+from hardware_envs import open_env
+from softrigid.hardware import Emulator, safety
 from softrigid.hardware.trial_log import load_trials
 
 CHILD = textwrap.dedent(
@@ -48,16 +48,6 @@ CHILD = textwrap.dedent(
             print("running", flush=True)
     """
 )
-
-
-@pytest.fixture(autouse=True)
-def _patient_sdk(sdk_patience, monkeypatch):
-    # More patient still than conftest's 102 ms: on a loaded 2-CPU machine the in-process
-    # emulator's thread can be kept off the CPU for longer than that. Delay faults exceed it.
-    import dynamixel_sdk.port_handler as sdk_port
-
-    monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 100)  # reply timeout 2 * 100 + 2 = 202 ms
-    return 202
 
 
 def _start(emu: Emulator, log) -> subprocess.Popen:
@@ -105,14 +95,7 @@ def test_a_signal_to_a_driving_program_turns_torque_off_and_keeps_the_log(tmp_pa
 
 
 def _env(emu, tmp_path):
-    return gym.make(
-        "softrigid/TestbedHardware-v0",
-        port=emu.port,
-        calibration=Calibration(),
-        control_hz=0,
-        log=tmp_path,
-        watchdog_ms=1000,
-    )
+    return open_env(emu, log=tmp_path)
 
 
 def test_a_host_programs_handler_is_chained_to_and_restored(tmp_path):
