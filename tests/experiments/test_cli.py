@@ -89,22 +89,14 @@ def test_version_and_module_entry_point():
     import importlib.metadata
 
     version = importlib.metadata.version("softrigid")
-    out = subprocess.run(["softrigid", "--version"], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == f"softrigid {version}"
-    out = subprocess.run(
-        [sys.executable, "-m", "softrigid.experiments", "--version"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert out.stdout.strip() == f"softrigid {version}"
-    out = subprocess.run(
-        [sys.executable, "-m", "softrigid.experiments", "list"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert "softrigid/TestbedHardware-v0" in out.stdout
+    module = [sys.executable, "-m", "softrigid.experiments"]
+
+    def stdout(argv: list[str]) -> str:
+        return subprocess.run(argv, capture_output=True, text=True, check=True).stdout
+
+    assert stdout(["softrigid", "--version"]).strip() == f"softrigid {version}"
+    assert stdout([*module, "--version"]).strip() == f"softrigid {version}"
+    assert "softrigid/TestbedHardware-v0" in stdout([*module, "list"])
 
 
 SUBCOMMANDS = (
