@@ -326,22 +326,28 @@ def test_trial_log_reader_errors_name_the_row(tmp_path):
         load_trials(tmp_path / "nope.csv")
 
 
+def _with_column(source, path, name, change) -> object:
+    """A copy of the trial log ``source`` at ``path`` with each cell of column ``name`` replaced by
+    ``change(cell)`` (text to text)."""
+    lines = source.read_text().splitlines()
+    col = lines[0].split(",").index(name)
+
+    def changed(line: str) -> str:
+        cells = line.split(",")
+        cells[col] = change(cells[col])
+        return ",".join(cells)
+
+    path.write_text("\n".join([lines[0], *map(changed, lines[1:])]) + "\n")
+    return path
+
+
 @pytest.mark.filterwarnings(NEGATIVE_SPRING)
 def test_trial_ids_are_read_as_integers(trial_logs, tmp_path):
     """Ids above 2**53 (written as integers) were read as floats, and neighbours merged into
     one trial (refused as "a single trial"); they are int64 now, and the fit is the same as
     with small ids. A float id beyond 2**53, inexact, is refused."""
     source = trial_logs["linear", 1.0]
-    lines = source.read_text().splitlines()
-    col = lines[0].split(",").index("trial")
-    big = tmp_path / "big.csv"
-
-    def shifted(line: str) -> str:
-        cells = line.split(",")
-        cells[col] = str(2**60 + int(cells[col]))
-        return ",".join(cells)
-
-    big.write_text("\n".join([lines[0], *map(shifted, lines[1:])]) + "\n")
+    big = _with_column(source, tmp_path / "big.csv", "trial", lambda v: str(2**60 + int(v)))
     data = load_trials(big)
     assert data.trial.dtype == np.int64
     assert len(np.unique(data.trial)) == len(np.unique(load_trials(source).trial)) == 30
@@ -356,16 +362,7 @@ def test_a_fit_of_absurd_magnitude_names_what_overflowed(trial_logs, tmp_path):
     """tau x 1e200: the sums of squares overflow. Was: 2 numpy RuntimeWarnings with their source
     lines, and "the fit is not finite (k = 2.5e+199, ...)" showing finite numbers."""
     source = trial_logs["linear", 1.0]
-    lines = source.read_text().splitlines()
-    col = lines[0].split(",").index("tau")
-    huge = tmp_path / "huge.csv"
-
-    def scaled(line: str) -> str:
-        cells = line.split(",")
-        cells[col] = repr(float(cells[col]) * 1e200)
-        return ",".join(cells)
-
-    huge.write_text("\n".join([lines[0], *map(scaled, lines[1:])]) + "\n")
+    huge = _with_column(source, tmp_path / "huge.csv", "tau", lambda v: repr(float(v) * 1e200))
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)  # numpy's overflow warnings: none
         warnings.simplefilter("ignore", IdentificationWarning)
