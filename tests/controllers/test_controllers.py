@@ -15,6 +15,7 @@ from softrigid.controllers import (
 )
 from softrigid.controllers.stability import check_stability
 from softrigid.experiments.evaluate import episode_metrics, evaluate, rollout
+from softrigid.experiments.sweep.spec import EPISODE_METRICS
 
 
 def _run(env, policy, seed=0, options=None):
@@ -289,16 +290,11 @@ def test_evaluate_uses_the_same_seeds_and_writes_metrics(tmp_path):
         out=tmp_path,
         progress=False,
     )
+    # every episode metric a sweep can name, but the timing and the force and per-joint ones
+    regulation = set(EPISODE_METRICS[: EPISODE_METRICS.index("return") + 1])
+    assert len(regulation) == 7
     for spec in ("pd:feedforward", "zero"):
-        assert {
-            "steady_state_error",
-            "settling_time",
-            "overshoot",
-            "rms_tracking_error",
-            "control_effort",
-            "max_torque",
-            "return",
-        } <= set(results[spec])
+        assert regulation <= set(results[spec])
     # same seeds: both policies start from the same states and targets
     for i in range(2):
         np.testing.assert_array_equal(trajs["pd:feedforward"][i].q[0], trajs["zero"][i].q[0])
