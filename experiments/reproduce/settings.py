@@ -45,29 +45,30 @@ class Settings:
 # ----------------------------------------------------------------------------------- settings
 # One function per part returns the arguments it passes to the project's functions, so that a test
 # (or a reader) can call those functions with the very same settings.
-def finger_settings(s: Settings) -> dict[str, Any]:
-    """``evaluate`` arguments of the finger part: paper parameters, gains and reference, 20 s."""
+def _pd_episode(
+    env_id: str, s: Settings, env_kwargs: dict[str, Any], gains: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """``evaluate`` arguments of one episode of every PD variant on ``env_id`` (``gains`` None:
+    the env's defaults, ``config/gains.yml``)."""
     return {
-        "env_id": FINGER,
+        "env_id": env_id,
         "specs": list(PD_SPECS),
         "episodes": 1,
         "seed": s.seed,
-        "env_kwargs": {"target": list(PAPER_REFERENCE)},
-        "gains": dict(PAPER_FINGER_GAINS),
+        "env_kwargs": env_kwargs,
+        "gains": gains,
     }
+
+
+def finger_settings(s: Settings) -> dict[str, Any]:
+    """``evaluate`` arguments of the finger part: paper parameters, gains and reference, 20 s."""
+    return _pd_episode(FINGER, s, {"target": list(PAPER_REFERENCE)}, dict(PAPER_FINGER_GAINS))
 
 
 def flipper_settings(s: Settings, task: str) -> dict[str, Any]:
     """``evaluate`` arguments of the flipper's ``task`` (``"regulate"`` or ``"track"``); the gains
     are the env's defaults (``config/gains.yml``)."""
-    return {
-        "env_id": FLIPPER,
-        "specs": list(PD_SPECS),
-        "episodes": 1,
-        "seed": s.seed,
-        "env_kwargs": {"task": task},
-        "gains": None,
-    }
+    return _pd_episode(FLIPPER, s, {"task": task})
 
 
 def flipper_grid_settings(s: Settings) -> dict[str, Any]:
@@ -179,14 +180,7 @@ def disturbance_settings(s: Settings) -> dict[str, Any]:
         {"joint": 1, "start": 3.0, "duration": 1.0, "torque": 0.05},
         {"joint": 1, "start": 6.0, "duration": 1.0, "torque": -0.05},
     ]
-    return {
-        "env_id": TESTBED,
-        "specs": list(PD_SPECS),
-        "episodes": 1,
-        "seed": s.seed,
-        "env_kwargs": {"disturbance": pulses},
-        "gains": None,
-    }
+    return _pd_episode(TESTBED, s, {"disturbance": pulses})
 
 
 def stability_settings(s: Settings) -> dict[str, Any]:
