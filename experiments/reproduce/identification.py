@@ -32,25 +32,24 @@ def _static(data: Any, static_velocity: float) -> Any:
     return data.select((np.abs(data.dq1) < static_velocity) & (np.abs(data.dq2) < static_velocity))
 
 
+def collect_trials(c: dict[str, Any], out: pathlib.Path, **overrides: Any) -> Any:
+    """``collect`` with the settings ``c`` (``identification_settings(s)["collect"]`` or
+    ``["ideal"]``), no progress bar, into the trial log ``out``; ``overrides``: other ``collect``
+    arguments (``force``, ``argv``, a narrower ``angle_range``, ...). Returns its report."""
+    from ..collect import collect
+
+    options = {k: v for k, v in c.items() if k != "env_id"} | overrides
+    return collect(c["env_id"], out=out, progress=False, **options)
+
+
 def _ideal(kw: dict[str, Any], s: Settings) -> dict[str, Any]:
     """The consistency check: the same protocol on the ideal plant, R^2 of every model."""
-    from ..collect import collect
     from ..identify import identify
 
     c = kw["ideal"]
     with tempfile.TemporaryDirectory() as tmp:
         path = pathlib.Path(tmp) / "ideal.csv"
-        collect(
-            c["env_id"],
-            trials=c["trials"],
-            out=path,
-            env_kwargs=c["env_kwargs"],
-            noise_q=c["noise_q"],
-            noise_tau=c["noise_tau"],
-            seed=c["seed"],
-            progress=False,
-            argv=list(s.argv),
-        )
+        collect_trials(c, path, argv=list(s.argv))
         fits, _ = identify(path, **kw["identify"])
     return {
         "plant": c["env_kwargs"]["coupling"],
@@ -62,25 +61,12 @@ def _ideal(kw: dict[str, Any], s: Settings) -> dict[str, Any]:
 
 def part_identification(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """Fig. 5 and the R^2 ranking: ``collect`` then ``identify`` on a neo-Hookean testbed."""
-    from ..collect import collect
     from ..identify import identify, load_trials
 
     kw = identification_settings(s)
     c, fit_kw = kw["collect"], kw["identify"]
     trials_csv = out / "trials.csv"
-    report = collect(
-        c["env_id"],
-        trials=c["trials"],
-        out=trials_csv,
-        force=True,
-        env_kwargs=c["env_kwargs"],
-        angle_range=c["angle_range"],
-        noise_q=c["noise_q"],
-        noise_tau=c["noise_tau"],
-        seed=c["seed"],
-        progress=False,
-        argv=list(s.argv),
-    )
+    report = collect_trials(c, trials_csv, force=True, argv=list(s.argv))
     bar.update("collect")
     fits, summary = identify(
         trials_csv, out=out / "identify", force=True, argv=list(s.argv), **fit_kw

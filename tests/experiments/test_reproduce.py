@@ -159,24 +159,14 @@ def test_flipper_numbers_are_evaluates(quick_run):
 
 
 def test_identification_numbers_are_identifys(quick_run, tmp_path):
-    from softrigid.experiments.collect import collect
     from softrigid.experiments.identify import identify
+    from softrigid.experiments.reproduce.identification import collect_trials
 
     _, summary = quick_run
     kw = rp.identification_settings(QUICK)
     c = kw["collect"]
     path = tmp_path / "trials.csv"
-    collect(
-        c["env_id"],
-        trials=c["trials"],
-        out=path,
-        env_kwargs=c["env_kwargs"],
-        angle_range=c["angle_range"],
-        noise_q=c["noise_q"],
-        noise_tau=c["noise_tau"],
-        seed=c["seed"],
-        progress=False,
-    )
+    collect_trials(c, path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fits, _ = identify(path, **kw["identify"])
@@ -705,21 +695,13 @@ def test_identification_ranking_disagrees_over_a_range_the_motor_curve_does_not_
     """The ranking claims see the protocol's range: set points within +-0.6 rad (a held trial
     needs at most ~0.5 N m there) leave the twin's motor offset and friction dominant, and the
     neo-Hookean law is no longer best."""
-    from softrigid.experiments.collect import collect
     from softrigid.experiments.identify import identify
+    from softrigid.experiments.reproduce.identification import collect_trials
 
     kw = rp.identification_settings(QUICK)
     c = kw["collect"]
     path = tmp_path / "trials.csv"
-    collect(
-        c["env_id"],
-        trials=c["trials"],
-        out=path,
-        env_kwargs=c["env_kwargs"],
-        angle_range=(-0.6, 0.6),
-        seed=c["seed"],
-        progress=False,
-    )
+    collect_trials(c, path, angle_range=(-0.6, 0.6))  # the noise is 0, collect's default
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fits, _ = identify(path, **kw["identify"])
