@@ -128,14 +128,18 @@ def _finger_pd_error(spec: str) -> Callable[[Mapping[str, Any]], Judgement]:
 
 
 # ------------------------------------------------------------------------------------ flipper
+def _both_compensated_within(
+    m: Mapping[str, Any], metric: str, bound: float, note: str
+) -> Judgement:
+    """Both compensated PDs (``pd:feedforward``, ``pd:feedback``) keep ``metric`` (rad) of their
+    metrics ``m`` within ``bound``."""
+    ff, fb = m["pd:feedforward"][metric], m["pd:feedback"][metric]
+    return {"feedforward_error_rad": ff, "feedback_error_rad": fb}, max(ff, fb) <= bound, note
+
+
 def _flipper_regulates(r: Mapping[str, Any]) -> Judgement:
-    m = r["regulate"]["metrics"]
-    ff, fb = m["pd:feedforward"]["steady_state_error"], m["pd:feedback"]["steady_state_error"]
-    return (
-        {"feedforward_error_rad": ff, "feedback_error_rad": fb},
-        max(ff, fb) <= CONVERGED,
-        f"target {r['regulate']['target']:g} rad, {r['episode_s']:g} s",
-    )
+    note = f"target {r['regulate']['target']:g} rad, {r['episode_s']:g} s"
+    return _both_compensated_within(r["regulate"]["metrics"], "steady_state_error", CONVERGED, note)
 
 
 def _flipper_regulation_naive(r: Mapping[str, Any]) -> Judgement:
@@ -317,12 +321,11 @@ def _force_demo(r: Mapping[str, Any]) -> Judgement:
 # ------------------------------------------------------------------------------------ disturbance
 def _dist_reach(r: Mapping[str, Any]) -> Judgement:
     m = r["metrics"]
-    ff, fb = m["pd:feedforward"]["error_before_pulses"], m["pd:feedback"]["error_before_pulses"]
-    return (
-        {"feedforward_error_rad": ff, "feedback_error_rad": fb},
-        max(ff, fb) <= DISTURBANCE_BAND,
-        f"mean |e| over the 0.5 s before the first pulse; pd:none {m['pd:none']['error_before_pulses']:.3g} rad",
+    note = (
+        "mean |e| over the 0.5 s before the first pulse; "
+        f"pd:none {m['pd:none']['error_before_pulses']:.3g} rad"
     )
+    return _both_compensated_within(m, "error_before_pulses", DISTURBANCE_BAND, note)
 
 
 def _dist_none_fails(r: Mapping[str, Any]) -> Judgement:
