@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import softrigid.envs as se
+from accel_check import assert_accel_equals_forward_dynamics
 from scipy.integrate import solve_ivp
-from softrigid.envs import _kernels
 from tolerances import ACCURACY, ENERGY_DRIFT, FINITE_DIFFERENCE, SAME_FORMULA
 
 
@@ -90,13 +90,7 @@ def test_compiled_kernel_equals_numpy_dynamics(robot_params, coupling):
     model = robot_params.build(coupling, walls=())
     q, qd = _random_states(model, seed=5)
     u = np.random.default_rng(5).normal(size=q.shape)
-    expected = model.forward_dynamics(q, qd, u)
-    P = _kernels.unpack(*model.kernel_params[:2])
-    n = model.n
-    out, th, om, W, r = np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n)
-    for b in range(q.shape[0]):
-        _kernels.accel(q[b], qd[b], u[b], P, out, th, om, W, r)
-        np.testing.assert_allclose(out, expected[b], rtol=SAME_FORMULA, atol=SAME_FORMULA)
+    assert_accel_equals_forward_dynamics(model, q, qd, u)
 
 
 def test_compiled_integrator_equals_numpy_integrator_with_walls_and_locks():

@@ -9,6 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 import softrigid.envs as se
+from accel_check import assert_accel_equals_forward_dynamics
 from conftest import COUPLINGS, ROBOTS
 from softrigid.envs import _kernels, dispatch
 from softrigid.envs.step_contract import (
@@ -68,13 +69,7 @@ def model(request):
 def test_accel_kernel_equals_forward_dynamics(model):
     q, qd = _states(model)
     u = np.random.default_rng(1).normal(size=q.shape)
-    expected = model.forward_dynamics(q, qd, u)
-    P = _kernels.unpack(*model.kernel_params[:2])
-    n = model.n
-    out, th, om, W, r = np.empty(n), np.empty(n), np.empty(n), np.empty((n, n)), np.empty(n)
-    for b in range(q.shape[0]):
-        _kernels.accel(q[b], qd[b], u[b], P, out, th, om, W, r)
-        np.testing.assert_allclose(out, expected[b], rtol=SAME_FORMULA, atol=SAME_FORMULA)
+    assert_accel_equals_forward_dynamics(model, q, qd, u)
 
 
 def test_rk4_serial_parallel_and_numpy_agree(model):
