@@ -43,6 +43,7 @@ import os
 import subprocess
 import sys
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -360,65 +361,65 @@ def _vector_measure(env_id: str, num_envs: int, env_steps: int, **kwargs):
     return run
 
 
-def bench_flipper(steps: int, num_envs: int, env_steps: int, rounds: int) -> tuple[float, float]:
-    env_id = "softrigid/Flipper-v0"
+def _variant_ratios(
+    robot: str,
+    env_id: str,
+    base: tuple[str, dict[str, Any]],
+    variant: tuple[str, dict[str, Any]],
+    sizes: tuple[int, int, int, int],
+) -> tuple[float, float]:
+    """Steps/s of ``env_id`` made with ``variant``'s keyword arguments over those with ``base``'s,
+    one env and ``num_envs`` batched (``sizes``: steps, num_envs, env_steps, rounds); printed as
+    ``robot``'s two lines, each with its verdict (>= 0.5)."""
+    steps, num_envs, env_steps, rounds = sizes
+    (b, b_kwargs), (v, v_kwargs) = base, variant
     single = _best_rates(
         {
-            "regulate": _single_measure(env_id, steps),
-            "track": _single_measure(env_id, steps, task="track"),
+            b: _single_measure(env_id, steps, **b_kwargs),
+            v: _single_measure(env_id, steps, **v_kwargs),
         },
         rounds,
     )
-    ratio_single = single["track"] / single["regulate"]
+    ratio_single = single[v] / single[b]
     print(
-        f"flipper      track {single['track']:9.0f} steps/s   regulate {single['regulate']:9.0f}"
+        f"{robot}      {v} {single[v]:9.0f} steps/s   {b} {single[b]:9.0f}"
         f" steps/s   ratio {ratio_single:5.2f}  {_verdict(ratio_single >= 0.5, '>= 0.5')}"
     )
     batched = _best_rates(
         {
-            "regulate": _vector_measure(env_id, num_envs, env_steps),
-            "track": _vector_measure(env_id, num_envs, env_steps, task="track"),
+            b: _vector_measure(env_id, num_envs, env_steps, **b_kwargs),
+            v: _vector_measure(env_id, num_envs, env_steps, **v_kwargs),
         },
         rounds,
     )
-    ratio_batched = batched["track"] / batched["regulate"]
+    ratio_batched = batched[v] / batched[b]
     print(
-        f"flipper x{num_envs} track {batched['track']:9.0f} env steps/s   regulate"
-        f" {batched['regulate']:9.0f} env steps/s   ratio {ratio_batched:5.2f}"
+        f"{robot} x{num_envs} {v} {batched[v]:9.0f} env steps/s   {b}"
+        f" {batched[b]:9.0f} env steps/s   ratio {ratio_batched:5.2f}"
         f"  {_verdict(ratio_batched >= 0.5, '>= 0.5')}"
     )
     return ratio_single, ratio_batched
+
+
+def bench_flipper(steps: int, num_envs: int, env_steps: int, rounds: int) -> tuple[float, float]:
+    return _variant_ratios(
+        "flipper",
+        "softrigid/Flipper-v0",
+        ("regulate", {}),
+        ("track", {"task": "track"}),
+        (steps, num_envs, env_steps, rounds),
+    )
 
 
 # ------------------------------------------------------------------------ testbed effects
 def bench_effects(steps: int, num_envs: int, env_steps: int, rounds: int) -> tuple[float, float]:
-    env_id = "softrigid/Testbed-v0"
-    single = _best_rates(
-        {
-            "ideal": _single_measure(env_id, steps),
-            "effects": _single_measure(env_id, steps, effects="testbed"),
-        },
-        rounds,
+    return _variant_ratios(
+        "testbed",
+        "softrigid/Testbed-v0",
+        ("ideal", {}),
+        ("effects", {"effects": "testbed"}),
+        (steps, num_envs, env_steps, rounds),
     )
-    ratio_single = single["effects"] / single["ideal"]
-    print(
-        f"testbed      effects {single['effects']:9.0f} steps/s   ideal {single['ideal']:9.0f}"
-        f" steps/s   ratio {ratio_single:5.2f}  {_verdict(ratio_single >= 0.5, '>= 0.5')}"
-    )
-    batched = _best_rates(
-        {
-            "ideal": _vector_measure(env_id, num_envs, env_steps),
-            "effects": _vector_measure(env_id, num_envs, env_steps, effects="testbed"),
-        },
-        rounds,
-    )
-    ratio_batched = batched["effects"] / batched["ideal"]
-    print(
-        f"testbed x{num_envs} effects {batched['effects']:9.0f} env steps/s   ideal"
-        f" {batched['ideal']:9.0f} env steps/s   ratio {ratio_batched:5.2f}"
-        f"  {_verdict(ratio_batched >= 0.5, '>= 0.5')}"
-    )
-    return ratio_single, ratio_batched
 
 
 # ------------------------------------------------------------------ cold start, accuracy
