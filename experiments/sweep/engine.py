@@ -7,6 +7,7 @@ only, and only when a sweep runs. Why tasks and not Ray Tune, resources, attempt
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import pathlib
@@ -263,17 +264,19 @@ def run_sweep(
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "trials").mkdir(exist_ok=True)
     status = "running"
-    _record(
+    # sweep.yml, written now and again at the end (done and info are filled in between)
+    record = functools.partial(
+        _record,
         out_dir,
         sweep,
         trials,
         done,
         argv=argv,
         started=started,
-        status=status,
         address=address,
         extra=info,
     )
+    record(status=status)
     say(
         f"sweep {sweep['name']}: {len(todo)} of {len(trials)} trials on Ray "
         f"({info['address']}, {info['cluster_cpus']:g} CPUs) -> {out_dir}"
@@ -328,18 +331,8 @@ def run_sweep(
                 say(f"sweep {sweep['name']}: no plots: {err}")
         if status != "finished" and status != "interrupted":
             status = "failed"
-        _record(
-            out_dir,
-            sweep,
-            trials,
-            done,
-            argv=argv,
-            started=started,
-            status=status,
-            address=address,
-            outputs=[out_dir / "results.csv", out_dir / "results.jsonl", *plots],
-            extra=info,
-        )
+        outputs = [out_dir / "results.csv", out_dir / "results.jsonl", *plots]
+        record(status=status, outputs=outputs)
         if ours:
             ray.shutdown()
         if status == "interrupted":
