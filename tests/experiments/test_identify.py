@@ -33,6 +33,20 @@ MODELS = ("linear", "distance", "rejection", "neo_hookean")
 NEGATIVE_SPRING = "ignore:.*negative spring:softrigid.experiments.identify.IdentificationWarning"
 
 
+def _on_emulator(emu) -> dict:
+    """``collect``'s env_kwargs for the hardware env on ``emu``: ideal calibration, no pacing, no
+    log, a generous bus watchdog (a loaded machine may pause the test)."""
+    from softrigid.hardware import Calibration
+
+    return {
+        "port": emu.port,
+        "calibration": Calibration(),
+        "control_hz": 0,
+        "log": None,
+        "watchdog_ms": 1000,
+    }
+
+
 @pytest.fixture(scope="module")
 def trial_logs(tmp_path_factory):
     """Simulated trials of every plant model, without and with measurement noise."""
@@ -119,7 +133,7 @@ def test_round_trip_collect_identify_make(trial_logs, tmp_path):
 
 def test_collect_on_the_hardware_env_over_the_emulator(tmp_path, sdk_patience):
     """The same protocol on TestbedHardware-v0: a 'person' holds link 2 when asked."""
-    from softrigid.hardware import Calibration, Emulator
+    from softrigid.hardware import Emulator
 
     with Emulator() as emu:
 
@@ -130,13 +144,7 @@ def test_collect_on_the_hardware_env_over_the_emulator(tmp_path, sdk_patience):
             "softrigid/TestbedHardware-v0",
             trials=6,
             out=tmp_path / "hw.csv",
-            env_kwargs={
-                "port": emu.port,
-                "calibration": Calibration(),
-                "control_hz": 0,
-                "log": None,
-                "watchdog_ms": 1000,
-            },
+            env_kwargs=_on_emulator(emu),
             angle_range=(-0.6, 0.6),
             prompt=prompt,
             progress=False,
@@ -696,7 +704,7 @@ def test_a_failed_hardware_session_keeps_its_samples_aside(
 ):
     """The prompt of trial 3 fails: k.csv is not written, the samples of trials 1-2 are kept in
     the partial log, whose record names the error."""
-    from softrigid.hardware import Calibration, Emulator
+    from softrigid.hardware import Emulator
 
     out = tmp_path / "k.csv"
     with Emulator() as emu:
@@ -713,13 +721,7 @@ def test_a_failed_hardware_session_keeps_its_samples_aside(
                 "softrigid/TestbedHardware-v0",
                 trials=4,
                 out=out,
-                env_kwargs={
-                    "port": emu.port,
-                    "calibration": Calibration(),
-                    "control_hz": 0,
-                    "log": None,
-                    "watchdog_ms": 1000,
-                },
+                env_kwargs=_on_emulator(emu),
                 angle_range=(-0.4, 0.4),
                 max_time=2.0,
                 prompt=prompt,
