@@ -102,6 +102,14 @@ def _run(env, n: int) -> int:
     return n
 
 
+def _started(emu, tmp_path, n: int, **kwargs):
+    """A hardware env on ``emu`` logging into ``tmp_path``, reset (seed 0) and run ``n`` steps:
+    ``(env, n)``."""
+    env = _env(emu, tmp_path, **kwargs)
+    env.reset(seed=0)
+    return env, _run(env, n)
+
+
 # ---------------------------------------------------------------------------- retriable faults
 RETRIABLE = {
     "dropped": ("drop_next", "drop"),
@@ -112,9 +120,7 @@ RETRIABLE = {
 
 @pytest.mark.parametrize("fault", list(RETRIABLE))
 def test_retriable_fault_with_recovery(emulator, tmp_path, fault):
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 10)
+    env, done = _started(emulator, tmp_path, 10)
     getattr(emulator, RETRIABLE[fault][0])(1)
     _, _, _, _, info = env.step(np.array([0.02]))
     assert info["retries"] == 1
@@ -133,9 +139,7 @@ def test_retriable_fault_with_recovery(emulator, tmp_path, fault):
 def test_retriable_fault_without_recovery_says_loudly_torque_is_unconfirmed(
     emulator, tmp_path, fault
 ):
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 10)
+    env, done = _started(emulator, tmp_path, 10)
     before = _snapshot(tmp_path)
     getattr(emulator, RETRIABLE[fault][0])(10**6)  # every status packet from now on
     with warnings.catch_warnings(record=True) as seen:
@@ -163,9 +167,7 @@ def test_retriable_fault_without_recovery_says_loudly_torque_is_unconfirmed(
 
 
 def test_delay_below_the_timeout_is_absorbed(emulator, tmp_path):
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 5)
+    env, done = _started(emulator, tmp_path, 5)
     emulator.set_delay(0.01)
     for _ in range(5):
         assert env.step(np.array([0.02]))[4]["retries"] == 0
@@ -183,9 +185,7 @@ def test_a_40ms_reply_delay_raises_only_with_torque_confirmed_off(emulator, tmp_
     import dynamixel_sdk.port_handler as sdk_port
 
     monkeypatch.setattr(sdk_port, "LATENCY_TIMER", 16)
-    env = _env(emulator, tmp_path, watchdog_ms=0)
-    env.reset(seed=0)
-    done = _run(env, 10)
+    env, done = _started(emulator, tmp_path, 10, watchdog_ms=0)
     before = _snapshot(tmp_path)
     emulator.set_delay(0.04)
     with warnings.catch_warnings():
@@ -228,9 +228,7 @@ STOPPING = {
 @pytest.mark.parametrize("fault", list(STOPPING))
 def test_stopping_fault(emulator, tmp_path, fault, recover):
     inject, message, fix = STOPPING[fault]
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 10)
+    env, done = _started(emulator, tmp_path, 10)
     before = _snapshot(tmp_path)
     inject(emulator)
     with warnings.catch_warnings():
@@ -260,9 +258,7 @@ def test_stopping_fault(emulator, tmp_path, fault, recover):
 
 
 def test_silent_servo_cannot_confirm_and_says_so(emulator, tmp_path):
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 5)
+    env, done = _started(emulator, tmp_path, 5)
     emulator.silence(1)
     with pytest.warns(TorqueNotConfirmedWarning), pytest.raises(HardwareError) as caught:
         env.step(np.array([0.02]))
@@ -306,9 +302,7 @@ def test_logs_opened_in_the_same_second_get_plain_suffixes(emulator, tmp_path, m
 
 
 def test_a_nan_action_turns_torque_off(emulator, tmp_path):
-    env = _env(emulator, tmp_path)
-    env.reset(seed=0)
-    done = _run(env, 5)
+    env, done = _started(emulator, tmp_path, 5)
     assert emulator.torque_enabled
     for bad in (np.array([np.nan]), np.array([np.inf]), np.array([0.1, 0.2]), "up"):
         with pytest.raises(ValueError, match="torque is off"):
