@@ -1,4 +1,5 @@
 # softrigid run record (format 1): what made this run
+# (trained into a temporary folder, then copied to experiments/agents/finger-ppo and exported here)
 format: 1
 command: train
 argv:
@@ -10,7 +11,7 @@ argv:
 - --seed
 - '0'
 - --out
-- /tmp/finger-ppo-new
+- experiments/agents/finger-ppo
 - --no-progress
 cwd: .
 time: '2026-12-18T08:36:19+00:00'
