@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import check_output_file, number_type
-from .common import add_force
+from ..checks import check_output_file
+from .common import add_force, add_number
 
 HELP = "walk through the testbed's calibration and write the TOML file"
 DESCRIPTION = None
@@ -18,17 +18,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", default="calibration.toml", help="the calibration file, a .toml name"
     )
     add_force(parser, "replace an existing --out")
-    parser.add_argument(
-        "--baudrate", type=number_type(1, integer=True), default=1_000_000, help="bit/s of the bus"
-    )
-    parser.add_argument(
-        "--motor-id", type=number_type(0, 252, integer=True), default=1, help="the XM430's bus ID"
-    )
-    parser.add_argument(
-        "--encoder-id",
-        type=number_type(0, 252, integer=True),
-        default=2,
-        help="the encoder board's bus ID",
+    add_number(parser, "--baudrate", 1, integer=True, default=1_000_000, help="bit/s of the bus")
+    add_number(parser, "--motor-id", 0, 252, integer=True, default=1, help="the XM430's bus ID")
+    add_number(
+        parser, "--encoder-id", 0, 252, integer=True, default=2, help="the encoder board's bus ID"
     )
 
 

@@ -9,8 +9,16 @@ from datetime import datetime, timezone
 
 from softrigid.controllers.stability import MAX_Q_RANGE, MAX_SAMPLES
 
-from ..checks import atomic_write_text, check_env_id, check_output_file, number_type
-from .common import add_env_kwargs, add_force, argv_of, gain, options_of, parse_env_kwargs
+from ..checks import atomic_write_text, check_env_id, check_output_file
+from .common import (
+    add_env_kwargs,
+    add_force,
+    add_number,
+    argv_of,
+    gain,
+    options_of,
+    parse_env_kwargs,
+)
 
 #: the envs `certify` serves: the PD regulator's conditions on a simulated model
 CERTIFY_ENV_IDS = ("softrigid/Finger-v0", "softrigid/Flipper-v0", "softrigid/Testbed-v0")
@@ -31,16 +39,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--kp", type=gain, help="K_P (default: the env's, config/gains.yml)")
     parser.add_argument("--kd", type=gain, help="K_D (default: the env's, config/gains.yml)")
     add_env_kwargs(parser)
-    parser.add_argument(
+    add_number(
+        parser,
         "--q-range",
-        type=number_type(0, MAX_Q_RANGE, low_open=True),
+        0,
+        MAX_Q_RANGE,
+        low_open=True,
         default=math.pi,
         help="half-width of the configuration range around the rest pose, rad, at most 2 pi "
         "(default: pi)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--samples",
-        type=number_type(1, MAX_SAMPLES, integer=True),
+        1,
+        MAX_SAMPLES,
+        integer=True,
         default=20000,
         help=f"configurations sampled for the bounds, at most {MAX_SAMPLES:,}",
     )

@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import UsageError, number_type
-from .common import WarningLines, add_env_kwargs, add_force, argv_of, parse_env_kwargs
+from ..checks import UsageError
+from .common import (
+    WarningLines,
+    add_env_kwargs,
+    add_force,
+    add_number,
+    add_seed,
+    argv_of,
+    parse_env_kwargs,
+)
 
 HELP = "run the paper's model-validation protocol and write a trial log"
 DESCRIPTION = (
@@ -21,9 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "env_id", metavar="ENV_ID", help="softrigid/Testbed-v0 or softrigid/TestbedHardware-v0"
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--trials",
-        type=number_type(2, integer=True),
+        2,
+        integer=True,
         default=90,
         help="trials, half with link 2 free and half held",
     )
@@ -34,38 +44,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_force(parser, "replace an existing --out and its run record")
     add_env_kwargs(parser)
-    parser.add_argument(
+    add_number(
+        parser,
         "--range",
-        type=number_type(),
         nargs=2,
         default=(-1.2, 1.2),
         metavar=("LOW", "HIGH"),
         help="set points, rad, LOW < HIGH",
     )
-    parser.add_argument(
-        "--held-angle",
-        type=number_type(),
-        default=0.0,
-        help="where link 2 is held (simulation), rad",
+    add_number(parser, "--held-angle", default=0.0, help="where link 2 is held (simulation), rad")
+    add_number(
+        parser, "--noise-q", 0, default=0.0, help="measurement noise on q1, q2 (simulation), rad"
     )
-    parser.add_argument(
-        "--noise-q",
-        type=number_type(0),
-        default=0.0,
-        help="measurement noise on q1, q2 (simulation), rad",
+    add_number(
+        parser, "--noise-tau", 0, default=0.0, help="measurement noise on tau (simulation), N m"
     )
-    parser.add_argument(
-        "--noise-tau",
-        type=number_type(0),
-        default=0.0,
-        help="measurement noise on tau (simulation), N m",
-    )
-    parser.add_argument(
-        "--seed",
-        type=number_type(0, integer=True),
-        default=0,
-        help="trial order and noise; trial i is reset with S + i",
-    )
+    add_seed(parser, "trial order and noise; trial i is reset with S + i")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -12,12 +12,16 @@ import warnings
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from ..checks import UsageError, check_output_dir
+from ..checks import UsageError, check_output_dir, number_type
 
 __all__ = [
+    "FOLDER_FORCE",
     "WarningLines",
     "add_env_kwargs",
     "add_force",
+    "add_number",
+    "add_out_folder",
+    "add_seed",
     "any_gain",
     "argv_of",
     "default_out",
@@ -181,10 +185,48 @@ def add_env_kwargs(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_force(parser: argparse.ArgumentParser, what: str) -> None:
-    """``--force``: ``what`` it allows (without it an existing output is refused)."""
+#: what ``--force`` allows for a command that writes into an output folder
+FOLDER_FORCE = "write into an --out folder that holds files, replacing those of the same names"
+
+
+def add_force(
+    parser: argparse.ArgumentParser,
+    what: str,
+    note: str = "(without it an existing output is refused)",
+) -> None:
+    """``--force``: ``what`` it allows, then ``note`` (by default: without it an existing output
+    is refused)."""
+    parser.add_argument("--force", action="store_true", help=f"{what} {note}".rstrip())
+
+
+def add_out_folder(
+    parser: argparse.ArgumentParser, default: str, numbered: str = "numbered -2, -3, ... when taken"
+) -> None:
+    """``--out DIR``: the output folder (:func:`out_dir`); ``default`` names the folder used
+    without it, ``numbered`` how a taken one is numbered (the help)."""
     parser.add_argument(
-        "--force",
-        action="store_true",
-        help=f"{what} (without it an existing output is refused)",
+        "--out", default=None, help=f"output folder, new or empty (default: {default}, {numbered})"
     )
+
+
+def add_number(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    integer: bool = False,
+    low_open: bool = False,
+    **options: Any,
+) -> None:
+    """A number option: ``flag`` takes a finite number (``integer``: a whole one) from ``low`` to
+    ``high`` (``low_open``: above ``low``), refused in one line otherwise
+    (:func:`~..checks.number_type`); ``options``: the rest of ``add_argument``'s (``default``,
+    ``help``, ``nargs``, ...)."""
+    kind = number_type(low, high, integer=integer, low_open=low_open)
+    parser.add_argument(flag, type=kind, **options)
+
+
+def add_seed(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--seed S``: a whole number >= 0, default 0; ``what`` it seeds (the help)."""
+    parser.add_argument("--seed", type=number_type(0, integer=True), default=0, help=what)

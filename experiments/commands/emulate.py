@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from ..checks import number_type
+from .common import add_number
 
 if TYPE_CHECKING:
     from softrigid.hardware.emulator import Emulator
@@ -63,21 +63,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="lockstep",
         help="physics advanced per goal write, or with the wall clock",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--lockstep-dt",
-        type=number_type(0, low_open=True),
+        0,
+        low_open=True,
         default=0.005,
         help="s of physics per goal write (lockstep)",
     )
-    parser.add_argument(
-        "--baudrate", type=number_type(1, integer=True), default=1_000_000, help="bit/s of the bus"
-    )
+    add_number(parser, "--baudrate", 1, integer=True, default=1_000_000, help="bit/s of the bus")
     parser.add_argument(
         "--coupling", default="linear", help="the emulated silicone's coupling model"
     )
-    parser.add_argument(
-        "--motor-id", type=number_type(0, 252, integer=True), default=1, help="the XM430's bus ID"
-    )
+    add_number(parser, "--motor-id", 0, 252, integer=True, default=1, help="the XM430's bus ID")
     parser.add_argument(
         "--motor-ids",
         type=_bus_ids,
@@ -107,14 +105,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "ideal plant), testbed (motor curve, friction, backlash, viscoelastic silicone, encoder, "
         "latency), or effect names separated by commas, e.g. motor,friction",
     )
-    parser.add_argument(
-        "--delay", type=number_type(0), default=0.0, help="s before every reply (a fault)"
-    )
-    parser.add_argument(
-        "--drop",
-        type=number_type(0, integer=True),
-        default=0,
-        help="drop this many replies first (a fault)",
+    add_number(parser, "--delay", 0, default=0.0, help="s before every reply (a fault)")
+    add_number(
+        parser, "--drop", 0, integer=True, default=0, help="drop this many replies first (a fault)"
     )
 
 

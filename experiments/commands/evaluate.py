@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 from datetime import datetime, timezone
 
-from ..checks import check_env_id, number_type
+from ..checks import check_env_id
 from ..evaluate import POLICY_SPECS
 from .common import (
+    FOLDER_FORCE,
     WarningLines,
     add_env_kwargs,
     add_force,
+    add_number,
+    add_out_folder,
+    add_seed,
     any_gain,
     argv_of,
     default_out,
@@ -39,15 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "to compare (force-pid: the force task, TestbedForce-v0 or TestbedHardware-v0 with "
         "task=force; pd:*: the others). Required, no default",
     )
-    parser.add_argument(
-        "--episodes", type=number_type(1, integer=True), default=1, help="episodes per policy"
-    )
-    parser.add_argument(
-        "--seed",
-        type=number_type(0, integer=True),
-        default=0,
-        help="episode i is reset with seed S + i",
-    )
+    add_number(parser, "--episodes", 1, integer=True, default=1, help="episodes per policy")
+    add_seed(parser, "episode i is reset with seed S + i")
     add_env_kwargs(parser)
     parser.add_argument(
         "--kp",
@@ -60,19 +57,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=any_gain,
         help="K_D of pd:* and force-pid, as --kp (default: the env's, config/gains.yml)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--ki",
-        type=number_type(0),
+        0,
         help="K_I of force-pid, >= 0 (default: TestbedForce-v0's, config/gains.yml)",
     )
-    parser.add_argument(
-        "--out",
-        help="output folder, new or empty (default: runs/evaluate-ENV, numbered -2, -3, ... when "
-        "taken)",
-    )
-    add_force(
-        parser, "write into an --out folder that holds files, replacing those of the same names"
-    )
+    add_out_folder(parser, "runs/evaluate-ENV")
+    add_force(parser, FOLDER_FORCE)
 
 
 def run(args: argparse.Namespace) -> int:

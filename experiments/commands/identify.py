@@ -7,8 +7,16 @@ import pathlib
 import sys
 import warnings
 
-from ..checks import number_type
-from .common import WarningLines, add_force, argv_of, default_out, out_dir
+from .common import (
+    FOLDER_FORCE,
+    WarningLines,
+    add_force,
+    add_number,
+    add_out_folder,
+    argv_of,
+    default_out,
+    out_dir,
+)
 
 HELP = "fit the coupling models to a trial log by least squares (table, JSON, plot)"
 DESCRIPTION = (
@@ -30,46 +38,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="coupling models to fit (default: linear distance rejection neo_hookean)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--joint-stiffness",
-        type=number_type(0),
+        0,
         default=None,
         help="fix k_d1 (N m/rad, >= 0) instead of fitting it (default: fitted)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--static-velocity",
-        type=number_type(0, low_open=True),
+        0,
+        low_open=True,
         default=0.01,
         help="rad/s below which a sample is static",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--link-lengths",
-        type=number_type(0, low_open=True),
+        0,
+        low_open=True,
         nargs=2,
         default=(0.08, 0.08),
         metavar=("L1", "L2"),
         help="m, for the geometric models",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--folds",
-        type=number_type(2, integer=True),
+        2,
+        integer=True,
         default=5,
         help="cross-validation folds (by trial), >= 2",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--delta-max",
-        type=number_type(0, low_open=True),
+        0,
+        low_open=True,
         default=None,
         help="fit only |q1 - q2| <= this, rad (default: every static sample)",
     )
-    parser.add_argument(
-        "--out",
-        help="output folder, new or empty (default: runs/identify-<name>, numbered -2, -3, ... "
-        "when taken)",
-    )
-    add_force(
-        parser, "write into an --out folder that holds files, replacing those of the same names"
-    )
+    add_out_folder(parser, "runs/identify-<name>")
+    add_force(parser, FOLDER_FORCE)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..checks import number_type
 from ..reproduce import PARTS, reproduce
 from ..reproduce.summary import format_ours
-from .common import argv_of
+from .common import FOLDER_FORCE, add_force, add_number, add_out_folder, add_seed, argv_of
 
 HELP = "the paper's results on the simulated robots, and where we differ (summary.md)"
 DESCRIPTION = (
@@ -23,11 +22,7 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``softrigid reproduce``."""
-    parser.add_argument(
-        "--out",
-        default=None,
-        help="output folder, new or empty (default: runs/reproduce, numbered -2, -3, ... when taken)",
-    )
+    add_out_folder(parser, "runs/reproduce")
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -39,24 +34,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME[,NAME...]",
         help=f"run only these parts, of {', '.join(PARTS)} (default: all)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--jobs",
-        type=number_type(1, integer=True),
+        1,
+        integer=True,
         default=1,
         help="parts run in this many processes (default: 1)",
     )
-    parser.add_argument(
-        "--seed",
-        type=number_type(0, integer=True),
-        default=0,
-        help="base seed of every episode, trial order, noise and sample (default: 0)",
-    )
-    parser.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files, replacing those of the same names "
-        "(default: off; without it such a folder is refused)",
-    )
+    add_seed(parser, "base seed of every episode, trial order, noise and sample (default: 0)")
+    add_force(parser, FOLDER_FORCE, note="(default: off; without it such a folder is refused)")
 
 
 def run(args: argparse.Namespace) -> int:

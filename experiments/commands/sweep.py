@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import UsageError, number_type
+from ..checks import UsageError
 from ..sweep import read_results, run_sweep, shipped_sweeps
-from .common import argv_of
+from .common import add_force, add_number, add_out_folder, argv_of
 
 HELP = "a grid of evaluation or training trials on Ray (results.csv, plots)"
 DESCRIPTION = (
@@ -35,24 +35,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a Ray cluster to run on: auto, or HOST:PORT of its head (default: a local Ray "
         "instance started here)",
     )
-    parser.add_argument(
-        "--out",
-        default=None,
-        help="output folder, new or empty (default: runs/sweep-<name>, numbered when taken)",
-    )
+    add_out_folder(parser, "runs/sweep-<name>", numbered="numbered when taken")
     parser.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
         help="continue the sweep in DIR: run only the trials not finished there (default: off)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--num-cpus",
-        type=number_type(1, integer=True),
+        1,
+        integer=True,
         default=None,
         help="CPUs of the local Ray instance (default: all of this machine's)",
     )
-    parser.add_argument("--force", action="store_true", help="write into a folder that holds files")
+    add_force(parser, "write into a folder that holds files", note="")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
