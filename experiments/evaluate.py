@@ -173,14 +173,19 @@ def make_policy(
 
 
 def parse_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
-    """``sb3:PATH`` or ``sb3:ALGO:PATH`` as ``(algo or None, path)``."""
-    from softrigid.controllers.sb3_agent import ALGORITHMS
+    """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` (a committed agent, e.g. ``finger-ppo``,
+    found in the installed package) as ``(algo or None, path)``; a PATH that exists wins over a
+    name, and one that is neither comes back as given (the check refuses it)."""
+    from softrigid.controllers.sb3_agent import ALGORITHMS, agent_path
 
     rest = spec[len("sb3:") :]
     algo, sep, path = rest.partition(":")
-    if sep and algo.lower().replace("-", "").replace("_", "") in ALGORITHMS:
+    if not (sep and algo.lower().replace("-", "").replace("_", "") in ALGORITHMS):
+        algo, path = None, rest
+    try:
+        return algo, agent_path(path)
+    except ValueError:
         return algo, pathlib.Path(path)
-    return None, pathlib.Path(rest)
 
 
 def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Policy:
@@ -551,9 +556,12 @@ def _check_policies(policies: Any, env_id: str, env_kwargs: Any) -> tuple[str, .
                     f"policy {spec!r} needs stable-baselines3: pip install 'softrigid[rl]'"
                 )
             if not path.exists():
+                from softrigid.controllers.sb3_agent import committed_agents
+
+                names = ", ".join(committed_agents()) or "(none installed)"
                 raise UsageError(
-                    f"policy {spec!r}: {path} does not exist; expected a softrigid train run folder "
-                    "or a .zip model file (sb3:PATH or sb3:ALGO:PATH)"
+                    f"policy {spec!r}: {path} does not exist; expected a softrigid train run folder, "
+                    f"a .zip model file (sb3:PATH or sb3:ALGO:PATH) or a committed agent: {names}"
                 )
             continue
         if spec not in POLICY_SPECS:

@@ -273,3 +273,25 @@ def test_actuated_count_is_the_envs_without_making_one(env_id, count):
     assert actuated_count(env_id) == count
     if env_id != "softrigid/TestbedHardware-v0":  # its make opens a port
         assert ObservationLayout.from_env(gym.make(env_id)).m == count
+
+
+def test_an_sb3_spec_can_name_a_committed_agent(tmp_path, monkeypatch):
+    """Issue 19: `sb3:finger-ppo` is the committed agent of that name, found in the installed
+    package from any folder; an unknown name is refused with the names there are."""
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.evaluate import check_evaluation, evaluate, parse_agent_spec
+
+    monkeypatch.chdir(tmp_path)
+    algo, path = parse_agent_spec("sb3:finger-ppo")
+    assert algo is None and path.is_dir() and path.name == "finger-ppo"
+    results, _ = evaluate(
+        "softrigid/Finger-v0",
+        ["sb3:finger-ppo"],
+        env_kwargs={"max_episode_steps": 20},
+        progress=False,
+    )
+    assert np.isfinite(results["sb3:finger-ppo"]["return"])
+    with pytest.raises(UsageError, match=r"sb3:nope.*or a committed agent: .*finger-ppo"):
+        check_evaluation(
+            "softrigid/Finger-v0", ["sb3:nope"], episodes=1, seed=0, env_kwargs={}, gains={}
+        )
