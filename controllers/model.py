@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Any
 
 from softrigid.envs.multibody import MultibodyModel
-from softrigid.envs.robot_params import RobotParams, params_from
+from softrigid.envs.robot_params import RobotParams, check_overrides, params_from
 
 __all__ = ["controller_model"]
 
@@ -31,13 +31,7 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
     if model is None:
         params = plant_params
     elif isinstance(model, dict):
-        names = {f.name for f in fields(plant_params)}
-        unknown = sorted(set(model) - names)
-        if unknown:
-            raise ValueError(
-                f"model={{...}} has unknown field(s) {', '.join(map(repr, unknown))} for "
-                f"{type(plant_params).__name__}; accepted: {', '.join(sorted(names))}"
-            )
+        check_overrides(type(plant_params), model)
         params = replace(plant_params, **model)
     else:
         params = params_from(type(plant_params), model)

@@ -30,7 +30,14 @@ import numpy as np
 from .coupling import CouplingSpec, make_coupling
 from .multibody import CouplingElement, MultibodyModel, Wall, path_matrix
 
-__all__ = ["RobotParams", "FingerParams", "FlipperParams", "TestbedParams", "params_from"]
+__all__ = [
+    "RobotParams",
+    "FingerParams",
+    "FlipperParams",
+    "TestbedParams",
+    "check_overrides",
+    "params_from",
+]
 
 
 def _fail(owner: str, name: str, value: Any, expected: str) -> None:
@@ -533,6 +540,18 @@ class TestbedParams(RobotParams):
         )
 
 
+def check_overrides(cls: type[RobotParams], model: dict[str, Any]) -> None:
+    """Refuse a ``model={...}`` dict with a key that is not a field of ``cls`` (a ValueError that
+    names the unknown keys and the accepted ones)."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(model) - names)
+    if unknown:
+        raise ValueError(
+            f"model={{...}} has unknown field(s) {', '.join(map(repr, unknown))} for "
+            f"{cls.__name__}; accepted: {', '.join(sorted(names))}"
+        )
+
+
 def params_from(cls: type[RobotParams], model: Any) -> RobotParams:
     """A ``cls`` instance from ``model``: None (defaults), an instance, a dict of overrides, or the
     path of a TOML or JSON file of overrides (what ``softrigid identify`` writes)."""
@@ -543,13 +562,7 @@ def params_from(cls: type[RobotParams], model: Any) -> RobotParams:
     if isinstance(model, (str, os.PathLike)):
         model = _read_overrides(pathlib.Path(model))
     if isinstance(model, dict):
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(model) - names)
-        if unknown:
-            raise ValueError(
-                f"model={{...}} has unknown field(s) {', '.join(map(repr, unknown))} for "
-                f"{cls.__name__}; accepted: {', '.join(sorted(names))}"
-            )
+        check_overrides(cls, model)
         return cls(**model)
     raise TypeError(
         f"model={model!r} must be None, a {cls.__name__}, a dict of {cls.__name__} fields, or the "
