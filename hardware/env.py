@@ -72,6 +72,25 @@ __all__ = ["TestbedHardwareEnv", "HardwareError", "HardwareConnectionError"]
 
 #: s between two writes after which a step with the bus watchdog off warns (the default watchdog).
 PAUSE_WARNING_S = 0.1
+#: the config's fields the env shows as attributes of the same name (``env.control_hz``, ...)
+_CONFIG_VIEWS = (
+    "angle_limits",
+    "control_hz",
+    "period",
+    "current_limit",
+    "watchdog_ms",
+    "retries",
+    "encoder_velocity",
+    "velocity_cutoff_hz",
+    "start",
+    "compensate_friction",
+    "target",
+    "motor_id",
+    "encoder_id",
+    "baudrate",
+)
+#: the bus's options, each the env's attribute of that name
+_BUS_OPTIONS = ("baudrate", "motor_id", "encoder_id", "current_limit", "watchdog_ms", "retries")
 _LOG_COLUMNS = ("step", "goal_current", "present_current", "overrun", "retries", "target")
 
 
@@ -203,20 +222,10 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         self._coupling = config.coupling
         self._model = self._params.build(config.coupling)
         limit = self.torque_limit = config.torque_limit
-        self.angle_limits = config.angle_limits
-        self.control_hz = config.control_hz
-        self.period = config.period
-        self.current_limit = config.current_limit
-        self.watchdog_ms = config.watchdog_ms
-        self.retries = config.retries
-        self.encoder_velocity = config.encoder_velocity
-        self.velocity_cutoff_hz = config.velocity_cutoff_hz
-        self.start = config.start
-        self.compensate_friction = config.compensate_friction
+        for name in _CONFIG_VIEWS:
+            setattr(self, name, getattr(config, name))
         self.task = config.task_spec
-        self.target = config.target
-        self.motor_id, self.encoder_id = config.motor_id, config.encoder_id
-        self.port_name, self.baudrate = config.port, config.baudrate
+        self.port_name = config.port
         self._log_target = config.log
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float64)
         self.action_space = spaces.Box(-limit, limit, shape=(1,), dtype=np.float64)
@@ -296,15 +305,8 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     # ------------------------------------------------------------------ the bus
     def _connect(self) -> None:
-        self._bus = TestbedBus(
-            self.port_name,
-            baudrate=self.baudrate,
-            motor_id=self.motor_id,
-            encoder_id=self.encoder_id,
-            current_limit=self.current_limit,
-            watchdog_ms=self.watchdog_ms,
-            retries=self.retries,
-        )
+        options = {name: getattr(self, name) for name in _BUS_OPTIONS}
+        self._bus = TestbedBus(self.port_name, **options)
 
     def disable_torque(self) -> bool:
         """Goal current 0 and torque off, trying a few times; True when the servo confirmed."""
@@ -496,17 +498,11 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             self._fail(err)
             raise
 
-    def _go_to(
-        self,
-        angle: float,
-        kp: float = 0.5,
-        kd: float = 0.03,
-        tol: float = 0.02,
-        still: float = 0.05,
-        settle_s: float = 0.3,
-        timeout_s: float = 10.0,
-    ) -> None:
-        """A PD in current mode to ``angle`` until both links are still for ``settle_s``."""
+    def _go_to(self, angle: float) -> None:
+        """A PD in current mode to ``angle`` (rad) until both links are still for ``settle_s``."""
+        kp, kd = 0.5, 0.03  # N m/rad, N m s/rad: soft, the move need not be fast
+        tol, still = 0.02, 0.05  # rad from angle, rad/s on both links: "there"
+        settle_s, timeout_s = 0.3, 10.0  # s there and still; s before the reset gives up
         period = self.dt
         quiet, steps = 0, int(timeout_s / period)
         for _ in range(steps):
