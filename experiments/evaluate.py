@@ -26,7 +26,7 @@ import json
 import math
 import pathlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
@@ -591,17 +591,26 @@ def _check_env_kwargs(env_kwargs: Any) -> dict[str, Any]:
     return _copied(env_kwargs)
 
 
+def _entries(
+    name: str, value: Any, keys: Sequence[str], expected: str, kind: str, hint: str = ""
+) -> Iterator[tuple[str, Any]]:
+    """The items of the mapping ``value`` (the argument ``name``), each key checked to be one of
+    ``keys`` as it comes: a :class:`~.checks.UsageError` for a value that is no mapping
+    (``expected`` says what is) or an unknown key (a ``kind``, ``hint`` after the accepted ones)."""
+    if not isinstance(value, dict):
+        raise UsageError(f"{name}={value!r}: expected {expected}")
+    for key, item in value.items():
+        if key not in keys:
+            raise UsageError(f"{name}: unknown {kind} {key!r}; expected {', '.join(keys)}{hint}")
+        yield key, item
+
+
 def _check_gains(gains: Any) -> dict[str, Any] | None:
     if gains is None:
         return None
-    if not isinstance(gains, dict):
-        raise UsageError(f"gains={gains!r}: expected a mapping of {', '.join(GAIN_NAMES)}")
-    for name, value in gains.items():
-        if name not in GAIN_NAMES:
-            raise UsageError(
-                f"gains: unknown gain {name!r}; expected {', '.join(GAIN_NAMES)} (None for the "
-                "env's default)"
-            )
+    expected = f"a mapping of {', '.join(GAIN_NAMES)}"
+    hint = " (None for the env's default)"
+    for name, value in _entries("gains", gains, GAIN_NAMES, expected, "gain", hint):
         if value is None:
             continue
         for v in value if isinstance(value, (list, tuple)) else [value]:
@@ -735,13 +744,8 @@ def check_controller(controller: Any) -> None:
     ``CONTROLLER_KEYS`` (``coupling``: a coupling name; ``model``: a mapping of parameters)."""
     if controller is None:
         return
-    if not isinstance(controller, dict):
-        raise UsageError(f"controller={controller!r}: expected a mapping with keys coupling, model")
-    for key, value in controller.items():
-        if key not in CONTROLLER_KEYS:
-            raise UsageError(
-                f"controller: unknown key {key!r}; expected {', '.join(CONTROLLER_KEYS)}"
-            )
+    expected = "a mapping with keys coupling, model"
+    for key, value in _entries("controller", controller, CONTROLLER_KEYS, expected, "key"):
         if key == "coupling" and value is not None:
             from softrigid.envs import coupling_names
 
