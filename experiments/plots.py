@@ -10,9 +10,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["plot_evaluation"]
+__all__ = ["plot_evaluation", "time_axes"]
 
 _STYLES = ["-", "-.", "--", ":"]
+
+
+def time_axes(ax: Any, ylabel: str) -> None:
+    """Label a plot over time: x ``t (s)``, y ``ylabel``, a light grid and a small legend."""
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
 
 
 def plot_evaluation(
@@ -78,30 +86,15 @@ def plot_evaluation(
     if force_task:
         fig, ax = plt.subplots(figsize=(7, 3.2))
         for k, (spec, tr) in enumerate(first.items()):
-            ax.plot(
-                tr.t,
-                tr.contact_force,
-                _STYLES[k % 4],
-                color=colors[0],
-                lw=1.4,
-                label=f"{spec}: sensor",
-            )
+            lines = [(tr.contact_force, colors[0], 1.4, "sensor")]
             if tr.force_estimate is not None:
-                ax.plot(
-                    tr.t,
-                    tr.force_estimate,
-                    _STYLES[k % 4],
-                    color=colors[1],
-                    lw=1.2,
-                    label=f"{spec}: estimate",
-                )
+                lines.append((tr.force_estimate, colors[1], 1.2, "estimate"))
+            for force, color, lw, what in lines:
+                ax.plot(tr.t, force, _STYLES[k % 4], color=color, lw=lw, label=f"{spec}: {what}")
         ax.plot(
             any_traj.t, any_traj.qbar_a[:, 0], color="0.3", lw=0.9, ls=(0, (1, 2)), label=r"$F_d$"
         )
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("contact force (N)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        time_axes(ax, "contact force (N)")
         fig.suptitle(f"{name}: sensorless force control")
         fig.tight_layout()
         path = out / "force.png"
