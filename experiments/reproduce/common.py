@@ -35,6 +35,16 @@ class Progress:
             self._bar.close()
 
 
+def evaluated(kw: dict[str, Any], bar: Progress, step: str = "evaluate") -> tuple[Any, Any]:
+    """``evaluate(**kw)`` (a part's ``*_settings``) without its own progress bar, then ``step``
+    on the part's ``bar``: ``(metrics, trajectories)``."""
+    from ..evaluate import evaluate
+
+    metrics, trajs = evaluate(**kw, progress=False)
+    bar.update(step)
+    return metrics, trajs
+
+
 def pyplot() -> Any:
     import matplotlib
 

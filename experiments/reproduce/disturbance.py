@@ -8,21 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from .common import Progress, pyplot, save_figure, window, write_json
-from .settings import (
-    TESTBED,
-    Settings,
-    disturbance_settings,
-)
+from .common import Progress, evaluated, pyplot, save_figure, window, write_json
+from .settings import TESTBED, Settings, disturbance_settings
 
 
 def part_disturbance(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """Fig. 7: feedforward, feedback and no compensation with pulses on the unactuated link."""
-    from ..evaluate import evaluate
-
     kw = disturbance_settings(s)
-    metrics, trajs = evaluate(**kw, progress=False)
-    bar.update("evaluate")
+    metrics, trajs = evaluated(kw, bar)
     pulses = kw["env_kwargs"]["disturbance"]
     first = min(p["start"] for p in pulses)
     for spec, (tr,) in trajs.items():

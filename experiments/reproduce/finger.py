@@ -9,7 +9,7 @@ from typing import Any
 
 from softrigid.controllers import CollocatedPD
 
-from .common import Progress, episode_metrics_of, pyplot, save_figure, write_json
+from .common import Progress, episode_metrics_of, evaluated, pyplot, save_figure, write_json
 from .settings import (
     FINGER,
     PAPER_REFERENCE,
@@ -23,11 +23,10 @@ def part_finger(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]
     """Fig. 3: trajectories and torques of the compensated regulator and both uncompensated PDs."""
     import gymnasium as gym
 
-    from ..evaluate import evaluate, rollout
+    from ..evaluate import rollout
 
     kw = finger_settings(s)
-    metrics, trajs = evaluate(**kw, progress=False)
-    bar.update("evaluate")
+    metrics, trajs = evaluated(kw, bar)
     env = gym.make(FINGER, **kw["env_kwargs"])
     try:
         policy = CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")

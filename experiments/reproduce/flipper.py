@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .common import Progress, layout_of, pyplot, save_figure, write_json
+from ..plots import time_axes
+from .common import Progress, evaluated, layout_of, pyplot, save_figure, write_json
 from .settings import (
     FLIPPER,
     STYLES,
@@ -26,15 +27,13 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any
     """Fig. 4: regulation and tracking, ours against ``pd:none``, and rendered snapshots."""
     import gymnasium as gym
 
-    from ..evaluate import evaluate, make_policy, policy_gains
+    from ..evaluate import make_policy, policy_gains
 
     result: dict[str, Any] = {"env_id": FLIPPER, "gains": policy_gains("pd:feedforward", FLIPPER)}
     trajs: dict[str, Any] = {}
     for task in ("regulate", "track"):
-        kw = flipper_settings(s, task)
-        metrics, trajs[task] = evaluate(**kw, progress=False)
+        metrics, trajs[task] = evaluated(flipper_settings(s, task), bar, task)
         result[task] = {"metrics": metrics}
-        bar.update(task)
     first = trajs["regulate"]["pd:feedforward"][0]
     result["episode_s"] = float(first.t[-1])
     result["regulate"]["target"] = float(first.qbar_a[0, 0])
@@ -66,10 +65,7 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any
         for spec, (tr,) in trajs[task].items():
             ax.plot(tr.t, tr.q[:, 0], STYLES[spec], lw=1.4, label=spec)
         ax.plot(tr.t, tr.qbar_a[:, 0], color="0.3", lw=0.9, ls=(0, (1, 2)), label=r"$\bar q_a$")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("$q_a$ (rad)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        time_axes(ax, "$q_a$ (rad)")
         ax.set_title(f"Flipper (paper Fig. 4a): {title}")
         fig.tight_layout()
         save_figure(fig, out / f"flipper-{task}.png")
