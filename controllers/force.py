@@ -106,7 +106,7 @@ class SensorlessForcePID(Policy):
         r_c = contact_radius if contact_radius is not None else base.params.contact_radius
         return cls(
             controller_model(env, model=model, coupling=coupling),
-            ObservationLayout.from_env(env),
+            layout,
             r_c,
             K_P,
             K_I,
