@@ -18,14 +18,8 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 for _sig in (signal.SIGHUP, signal.SIGTERM):
     signal.signal(_sig, signal.SIG_DFL)
 
-import softrigid.envs as se  # noqa: E402
 
-COUPLINGS = ("linear", "distance", "rejection", "neo_hookean")
-ROBOTS = {
-    "finger": se.FingerParams,
-    "flipper": se.FlipperParams,
-    "testbed": se.TestbedParams,
-}
+from robots_under_test import COUPLINGS, ROBOTS  # noqa: E402
 
 
 @pytest.fixture(params=COUPLINGS)

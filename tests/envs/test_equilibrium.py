@@ -16,7 +16,7 @@ TARGETS = {
 
 @pytest.mark.parametrize("robot", list(TARGETS))
 def test_equilibrium_residual_is_zero(robot, coupling):
-    from conftest import ROBOTS
+    from robots_under_test import ROBOTS
 
     model = ROBOTS[robot]().build(coupling)
     qbar = TARGETS[robot]
@@ -39,7 +39,7 @@ def test_equilibrium_residual_is_zero(robot, coupling):
 @pytest.mark.parametrize("robot", ["finger", "flipper", "testbed"])
 def test_theorem_1_zero_dynamics_converge_to_the_equilibrium(robot, coupling):
     """With q_a held at qbar_a, the unactuated state converges to q_u,eq."""
-    from conftest import ROBOTS
+    from robots_under_test import ROBOTS
 
     params = ROBOTS[robot]()
     model = params.build(coupling)

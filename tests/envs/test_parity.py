@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import softrigid.envs as se
 from accel_check import assert_accel_equals_forward_dynamics
-from conftest import COUPLINGS, ROBOTS
+from robots_under_test import COUPLINGS, ROBOTS
 from softrigid.envs import _kernels, dispatch
 from softrigid.envs.step_contract import (
     REWARD_WEIGHTS,
