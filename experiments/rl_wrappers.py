@@ -55,7 +55,30 @@ def _base_policy(spec: str, env: Any, gains: dict[str, Any] | None) -> Any:
     return make_policy(spec, env, gains)
 
 
-class ResidualAction(gym.Wrapper):
+class _Residual:
+    """What the single and the vector residual wrapper share: the base policy and the last
+    observation it acts on (``tau = action + base(obs)``)."""
+
+    env: Any
+
+    def _init_base(self, env: Any, base: str, gains: dict[str, Any] | None) -> None:
+        self.base_spec = base
+        self.base = _base_policy(base, env, gains)
+        self._obs: NDArray[np.float64] | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.base.reset()
+        self._obs = np.asarray(obs, dtype=np.float64)
+        return obs, info
+
+    def _with_base(self, action: Any) -> NDArray[np.float64]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        return np.asarray(action, dtype=np.float64) + self.base(self._obs)
+
+
+class ResidualAction(_Residual, gym.Wrapper):
     """``tau = action + base(obs)``: the agent's torque on top of the controller ``base`` (a policy
     spec such as ``"pd:none"``, with optional ``gains``). The action space is the env's, or
     ``±scale`` N m with ``scale`` (a residual whose range is its own: the base does the large
@@ -69,29 +92,19 @@ class ResidualAction(gym.Wrapper):
         scale: float | None = None,
     ):
         super().__init__(env)
-        self.base_spec = base
-        self.base = _base_policy(base, env, gains)
-        self._obs: NDArray[np.float64] | None = None
+        self._init_base(env, base, gains)
         if scale is not None:
             self.action_space = _scaled_space(env.action_space, scale)
 
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self.base.reset()
-        self._obs = np.asarray(obs, dtype=np.float64)
-        return obs, info
-
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        if self._obs is None:
-            raise RuntimeError("call reset() before step()")
-        tau = np.asarray(action, dtype=np.float64) + self.base(self._obs)
+        tau = self._with_base(action)
         obs, reward, terminated, truncated, info = self.env.step(tau)
         self._obs = np.asarray(obs, dtype=np.float64)
         info["base_tau"] = tau - np.asarray(action, dtype=np.float64)
         return obs, reward, terminated, truncated, info
 
 
-class VectorResidualAction(VectorActionWrapper):
+class VectorResidualAction(_Residual, VectorActionWrapper):
     """:class:`ResidualAction` for a native vector env: ``tau = actions + base(obs)`` per copy.
     After an autoreset step (NEXT_STEP) the env ignores the action, so the base's state of those
     copies starts afresh."""
@@ -104,23 +117,13 @@ class VectorResidualAction(VectorActionWrapper):
         scale: float | None = None,
     ):
         super().__init__(env)
-        self.base_spec = base
-        self.base = _base_policy(base, env, gains)
-        self._obs: NDArray[np.float64] | None = None
+        self._init_base(env, base, gains)
         if scale is not None:
             self.single_action_space = _scaled_space(env.single_action_space, scale)
             self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
 
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self.base.reset()
-        self._obs = np.asarray(obs, dtype=np.float64)
-        return obs, info
-
     def actions(self, actions: Any) -> Any:
-        if self._obs is None:
-            raise RuntimeError("call reset() before step()")
-        return np.asarray(actions, dtype=np.float64) + self.base(self._obs)
+        return self._with_base(actions)
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(self.actions(actions))
