@@ -3,9 +3,7 @@ and `softrigid train` run for a few hundred steps (a subprocess, as a user runs 
 
 from __future__ import annotations
 
-import signal
 import subprocess
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -292,34 +290,6 @@ def test_train_residual_and_resume(tmp_path):
         "--env-kwargs", "max_episode_steps=20", "--out", str(tmp_path / "ev"),
     )  # fmt: skip
     assert ev.returncode == 0, ev.stderr
-
-
-def test_ctrl_c_leaves_a_loadable_model(tmp_path):
-    out = tmp_path / "int"
-    proc = subprocess.Popen(
-        ["softrigid", "train", "softrigid/Finger-v0", "--out", str(out), "--timesteps", "1000000",
-         "--n-envs", "2", "--set", "n_steps=64", "--set", "batch_size=64", "--no-progress",
-         "--eval-episodes", "1", "--env-kwargs", "max_episode_steps=40"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    deadline = time.monotonic() + 240
-
-    def rows() -> int:  # logged PPO iterations: training is under way, past any compile
-        path = out / "progress.csv"
-        return len(path.read_text().splitlines()) - 1 if path.exists() else 0
-
-    while rows() < 2:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=240)
-    assert proc.returncode != 0 and "interrupted" in err
-    from stable_baselines3 import PPO
-
-    model = PPO.load(out / "model.zip")
-    assert 0 < model.num_timesteps < 1_000_000
-    assert (out / "vecnormalize.pkl").exists()
 
 
 def test_train_refuses_bad_options(tmp_path):

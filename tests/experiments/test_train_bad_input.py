@@ -181,8 +181,11 @@ def test_run_length_counts_whole_rollouts():
 
 
 # ------------------------------------------------------------------------- signals
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
-def test_sigterm_and_sighup_save_like_ctrl_c(tmp_path, sig):
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
+)
+def test_a_stop_signal_saves_a_loadable_model(tmp_path, sig):
+    """Ctrl-C, and SIGTERM and SIGHUP as Ctrl-C is: the model, its statistics and run.yml kept."""
     out = tmp_path / "sig"
     proc = subprocess.Popen(
         ["softrigid", "train", "softrigid/Finger-v0", "--out", str(out), "--timesteps", "1000000",
