@@ -61,10 +61,22 @@ class _Residual:
 
     env: Any
 
-    def _init_base(self, env: Any, base: str, gains: dict[str, Any] | None) -> None:
+    def __init__(
+        self,
+        env: Any,
+        base: str = "pd:none",
+        gains: dict[str, Any] | None = None,
+        scale: float | None = None,
+    ):
+        super().__init__(env)  # the Gymnasium wrapper's
         self.base_spec = base
         self.base = _base_policy(base, env, gains)
         self._obs: NDArray[np.float64] | None = None
+        if scale is not None:
+            self._scale_actions(scale)
+
+    def _scale_actions(self, scale: float) -> None:
+        raise NotImplementedError
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -84,17 +96,8 @@ class ResidualAction(_Residual, gym.Wrapper):
     ``±scale`` N m with ``scale`` (a residual whose range is its own: the base does the large
     moves, the agent corrects within ``scale``); the env clips the sum to its torque limit."""
 
-    def __init__(
-        self,
-        env: gym.Env,
-        base: str = "pd:none",
-        gains: dict[str, Any] | None = None,
-        scale: float | None = None,
-    ):
-        super().__init__(env)
-        self._init_base(env, base, gains)
-        if scale is not None:
-            self.action_space = _scaled_space(env.action_space, scale)
+    def _scale_actions(self, scale: float) -> None:
+        self.action_space = _scaled_space(self.env.action_space, scale)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         tau = self._with_base(action)
@@ -109,18 +112,11 @@ class VectorResidualAction(_Residual, VectorActionWrapper):
     After an autoreset step (NEXT_STEP) the env ignores the action, so the base's state of those
     copies starts afresh."""
 
-    def __init__(
-        self,
-        env: VectorEnv,
-        base: str = "pd:none",
-        gains: dict[str, Any] | None = None,
-        scale: float | None = None,
-    ):
-        super().__init__(env)
-        self._init_base(env, base, gains)
-        if scale is not None:
-            self.single_action_space = _scaled_space(env.single_action_space, scale)
-            self.action_space = gym.vector.utils.batch_space(self.single_action_space, env.num_envs)
+    def _scale_actions(self, scale: float) -> None:
+        self.single_action_space = _scaled_space(self.env.single_action_space, scale)
+        self.action_space = gym.vector.utils.batch_space(
+            self.single_action_space, self.env.num_envs
+        )
 
     def actions(self, actions: Any) -> Any:
         return self._with_base(actions)
