@@ -176,12 +176,50 @@ def _wrapper_entries(value: Any) -> list[tuple[str, dict[str, Any]]]:
     return out
 
 
+#: The packages whose wrappers an ``env_wrapper`` entry may name: a hyperparameter file is data, and
+#: naming ``os.system`` (or any module, which importing runs) must not run it.
+WRAPPER_PACKAGES = (
+    "gymnasium.wrappers.",
+    "softrigid.",
+    "stable_baselines3.common.",
+    "sb3_contrib.common.wrappers.",
+    "rl_zoo3.wrappers.",
+)
+
+
 def _import(name: str) -> Any:
+    if not name.startswith(WRAPPER_PACKAGES):
+        raise TrainError(
+            f"env_wrapper {name!r} is not allowed: a hyperparameter file names wrappers of "
+            f"{', '.join(p + '*' for p in WRAPPER_PACKAGES)} (nothing else is imported)"
+        )
     module, _, attr = name.rpartition(".")
     try:
         return getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError, ValueError) as err:
         raise TrainError(f"env_wrapper {name!r} cannot be imported: {err}") from err
+
+
+def _normalize(value: Any) -> bool | dict[str, Any]:
+    """The zoo's ``normalize``: a bool, a mapping of ``VecNormalize`` arguments, or the zoo's
+    string of one (``"dict(norm_obs=True, norm_reward=False)"``, read as data; ``"true"`` and
+    ``"false"`` as bools); anything else refused (a non-empty string is not ``True``)."""
+    if isinstance(value, str):
+        text = value.strip()
+        if text.lower() in ("true", "false"):
+            return text.lower() == "true"
+        try:
+            value = parse_expression(text, "normalize")
+        except ExpressionError as err:
+            raise TrainError(str(err)) from None
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, dict):
+        return dict(value)
+    raise TrainError(
+        f"normalize={value!r}: expected true/false or VecNormalize's arguments (a mapping or "
+        "'dict(norm_obs=..., norm_reward=...)')"
+    )
 
 
 def resolve_hyperparams(
@@ -216,7 +254,7 @@ def resolve_hyperparams(
     out: dict[str, Any] = {
         "n_envs": int(n_envs_),
         "n_timesteps": int(steps_),
-        "normalize": h.get("normalize", False),
+        "normalize": _normalize(h.get("normalize", False)),
         "env_kwargs": {**dict(h.get("env_kwargs") or {}), **dict(env_kwargs or {})},
         "env_wrapper": _wrapper_entries(h.get("env_wrapper")),
     }

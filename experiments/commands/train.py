@@ -119,16 +119,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_force(parser, "write into an --out folder that holds files")
 
 
+#: ``--seeds``: at most this many runs in one command (each is a whole training run)
+MAX_SEEDS = 1000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``--seeds``: ``0-4`` (inclusive) or ``0,3,7``; each seed >= 0, none twice."""
     try:
         if "-" in text and "," not in text:
             lo, hi = (int(v) for v in text.split("-"))
-            seeds = list(range(lo, hi + 1))
+            # refused before a list of that size exists (the message is given below)
+            seeds = list(range(lo, hi + 1)) if hi - lo < MAX_SEEDS else range(lo, hi + 1)
         else:
             seeds = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
         seeds = []
+    if len(seeds) > MAX_SEEDS:
+        raise UsageError(
+            f"--seeds {text!r} asks for {len(seeds):,} runs; at most {MAX_SEEDS} (each seed is a "
+            "whole training run)"
+        )
     if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
         raise UsageError(
             f"--seeds {text!r}: expected A-B (A <= B) or A,B,... of distinct integers >= 0"

@@ -114,3 +114,69 @@ def test_train_refuses_code_before_writing(tmp_path: pathlib.Path) -> None:
     with pytest.raises(TrainError, match="policy_kwargs="):
         train("softrigid/Finger-v0", "ppo", out=out, hyperparams=hp, progress=False)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["os.system", "this.nothing", "subprocess.run", "builtins.eval"])
+def test_an_env_wrapper_outside_the_allowed_packages_is_refused_before_import(name):
+    """Issue 20's probe: `env_wrapper: this.nothing` imported `this` (which prints) and
+    `env_wrapper: os.system` called os.system with the env."""
+    import sys
+
+    from softrigid.experiments.train import _import
+
+    module = name.rpartition(".")[0]
+    was_imported = module in sys.modules
+    with pytest.raises(TrainError, match=rf"env_wrapper '{name}' is not allowed"):
+        _import(name)
+    assert (module in sys.modules) == was_imported  # nothing was imported to refuse it
+
+
+def test_allowed_wrappers_still_import():
+    import gymnasium
+    from softrigid.experiments.train import _import
+
+    assert _import("gymnasium.wrappers.RescaleAction") is gymnasium.wrappers.RescaleAction
+    _import("softrigid.experiments.rl_wrappers.ResidualAction")
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (True, True),
+        (False, False),
+        ("false", False),
+        ("True", True),
+        ({"norm_obs": False}, {"norm_obs": False}),
+        ("dict(norm_obs=False, norm_reward=False)", {"norm_obs": False, "norm_reward": False}),
+    ],
+)
+def test_normalize_is_read_as_data(value, expected):
+    """Issue 20's probe: the zoo's string form of `normalize` was taken as True."""
+    from softrigid.experiments.train import _normalize
+
+    assert _normalize(value) == expected
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ('{"norm_obs": __import__("os")}', r"normalize=.*the call"),
+        ("yes", r"normalize=.*not allowed|normalize='yes'"),
+        (1, r"normalize=1: expected true/false"),
+    ],
+)
+def test_normalize_refuses_what_is_not_a_bool_or_arguments(value, message):
+    from softrigid.experiments.train import _normalize
+
+    with pytest.raises(TrainError, match=message):
+        _normalize(value)
+
+
+def test_seeds_are_capped_before_a_list_is_made():
+    """Issue 20's probe: --seeds 0-100000000 took 10 GB before anything was said."""
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.commands.train import MAX_SEEDS, parse_seeds
+
+    with pytest.raises(UsageError, match=r"asks for 100,000,001 runs; at most 1000"):
+        parse_seeds("0-100000000")
+    assert len(parse_seeds(f"0-{MAX_SEEDS - 1}")) == MAX_SEEDS
