@@ -104,6 +104,11 @@ TRAIN_METRICS = ("train_time_s", "trained_steps")
 STATUSES = ("ok", "failed")
 
 
+#: The most trials one sweep may hold: each is checked (its env made) before Ray starts, and a grid
+#: past this is more likely a typo (n: 100000000) than a plan.
+MAX_TRIALS = 10_000
+
+
 class SweepError(UsageError):
     """A sweep file that cannot be run: the message names the key."""
 
@@ -304,6 +309,11 @@ def validate_sweep(
                 raise SweepError(f"{where}: {at}.random ({field}): low, high and n are required")
             if n < 1:
                 raise SweepError(f"{where}: {at}.random.n ({field}): the axis is empty (n={n})")
+            if n > MAX_TRIALS:  # refused before the draws are made
+                raise SweepError(
+                    f"{where}: {at}.random.n ({field}): n={n:,} draws; a sweep runs at most "
+                    f"{MAX_TRIALS:,} trials"
+                )
             if not low <= high or (spec.get("log") and low <= 0):
                 raise SweepError(
                     f"{where}: {at}.random ({field}): expected low <= high (> 0 with log)"
@@ -336,6 +346,12 @@ def validate_sweep(
             drawn="random" in axis,
         )
         axes.append({"field": field, "name": name_, "values": values})
+        total = math.prod(len(a["values"]) for a in axes)
+        if total > MAX_TRIALS:  # every trial is checked (an env made) before Ray starts
+            raise SweepError(
+                f"{where}: the axes make {total:,} trials; a sweep runs at most {MAX_TRIALS:,} "
+                "(split it, or use random axes with fewer draws)"
+            )
 
     # converged, certified, ...: computed by evaluation trials only
     allowed = EPISODE_METRICS + (TRAIN_METRICS if kind == "train" else DERIVED_METRICS)

@@ -92,6 +92,22 @@ def test_vectorized_evaluate_equals_sequential(env_id, specs, kw):
     "change, words",
     [
         (lambda s: s.update(axis=[]), ["unknown key 'axis'"]),
+        # issue 20's probe: n: 100000000 checked silently for minutes (10 GB with --seeds alike)
+        (
+            lambda s: s["axes"].append(
+                {"field": "gains.K_D", "random": {"low": 1, "high": 2, "n": 100_000_000}}
+            ),
+            ["n=100,000,000 draws", "at most 10,000 trials"],
+        ),
+        (
+            lambda s: s["axes"].extend(
+                [
+                    {"field": "gains.K_D", "random": {"low": 0.1, "high": 2, "n": 100}},
+                    {"field": "seed", "random": {"low": 0, "high": 1e6, "n": 30, "integer": True}},
+                ]
+            ),
+            ["trials; a sweep runs at most 10,000"],
+        ),
         (lambda s: s["job"]["evaluate"].update(episode=3), ["unknown field 'episode'"]),
         (lambda s: s["axes"][0].update(values=[]), ["axes[0].values", "policy", "empty"]),
         (lambda s: s["job"]["evaluate"].update(episodes="ten"), ["episodes='ten'", "integer"]),
