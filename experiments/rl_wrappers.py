@@ -242,6 +242,8 @@ def parse_randomize(items: Sequence[str]) -> dict[str, Any]:
         key, sep, value = item.partition("=")
         if not sep:
             raise ValueError(f"--randomize {item!r}: expected NAME=VALUE")
+        if key in out:  # the last would silently win
+            raise ValueError(f"--randomize {key}= is given twice; give each name once")
         if key in ("coupling_stiffness", "link_mass"):
             lo, sep, hi = value.partition(":")
             try:

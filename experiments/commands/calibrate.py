@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import check_output_file
+from ..checks import UsageError, check_output_file
 from .common import add_force, add_number
 
 HELP = "walk through the testbed's calibration and write the TOML file"
@@ -28,6 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from softrigid.hardware.calibration_procedure import calibrate
 
+    if args.motor_id == args.encoder_id:  # the env and emulate refuse this too
+        raise UsageError(
+            f"--motor-id and --encoder-id are both {args.motor_id}: the servo and the encoder board "
+            "each need their own bus id (defaults 1 and 2)"
+        )
     out = check_output_file(args.out, force=args.force, suffixes=(".toml",), record=False)
     calibrate(
         args.port,

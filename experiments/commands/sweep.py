@@ -62,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--list takes no sweep file and no --resume")
         _list_shipped()
         return 0
+    if args.resume is not None and args.out is not None:  # --resume writes into its own folder
+        raise UsageError("--resume DIR continues in DIR: --out and --resume exclude each other")
     if args.sweep_file is None and args.resume is None:
         raise UsageError("give a sweep file or a shipped sweep's name (--list), or --resume DIR")
     folder = run_sweep(

@@ -157,6 +157,14 @@ def run(args: argparse.Namespace) -> int:
     from ..train import parse_set, train
 
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    given_seed = any(a == "--seed" or a.startswith("--seed=") for a in argv_of(args))
+    if seeds is not None and given_seed:  # one of them would be ignored
+        raise UsageError("--seed and --seeds: give one (--seeds runs each seed of its list)")
+    if args.randomize is not None and not args.randomize:
+        raise UsageError(
+            "--randomize without values randomizes nothing; give NAME=RANGE items, e.g. "
+            "coupling_stiffness=1:3, or leave --randomize out"
+        )
     if seeds and args.resume:
         raise UsageError("--seeds and --resume: resume each seed's folder on its own")
     if args.resume:

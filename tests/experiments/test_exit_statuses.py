@@ -59,10 +59,34 @@ def test_a_bad_option_is_one_line_and_status_2(argv, says, capsys, tmp_path, mon
     assert list(tmp_path.iterdir()) == []
 
 
+# issue 20's second probe: options that were accepted and then silently ignored or overridden
+REFUSED_AFTER_PARSING = [
+    (["train", "--seeds", "0-1", "--seed", "3"], "train", "--seed and --seeds: give one"),
+    (["train", "--randomize"], "train", "--randomize without values"),
+    (
+        ["train", "--randomize", "coupling_stiffness=1:2", "coupling_stiffness=3:4"],
+        "train",
+        "coupling_stiffness= is given twice",
+    ),
+    (["sweep", "--resume", "some-dir", "--out", "other"], "sweep", "exclude each other"),
+    (["calibrate", "--port", "/dev/null", "--encoder-id", "1"], "calibrate", "both 1"),
+]
+
+
+@pytest.mark.parametrize(("argv", "command", "says"), REFUSED_AFTER_PARSING)
+def test_options_that_would_be_ignored_are_refused(
+    argv, command, says, capsys, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert says in _one_error_line(capsys.readouterr().err, command)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_refused_input_after_parsing_is_one_line_and_status_2(capsys, tmp_path):
+    """Refusals a command makes itself (UsageError / ValueError): the same line, status 2."""
     assert main(["certify", "softrigid/Finger-v0", "--kp", "1,2,3"]) == 2
     assert "--kp" in _one_error_line(capsys.readouterr().err, "certify")
-    """Refusals a command makes itself (UsageError / ValueError): the same line, status 2."""
     assert main(["evaluate", "softrigid/NoSuchEnv-v0", "--policy", "pd:none"]) == 2
     _one_error_line(capsys.readouterr().err, "evaluate")
     assert main(["sweep"]) == 2
