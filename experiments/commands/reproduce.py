@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..reproduce import PARTS, reproduce
@@ -39,11 +40,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--jobs",
         1,
         integer=True,
-        default=1,
-        help="parts run in this many processes (default: 1)",
+        default=None,
+        help="parts run in this many processes (default: the cores this process may use, at "
+        "most one per part; the claims do not depend on it)",
     )
     add_seed(parser, "base seed of every episode, trial order, noise and sample (default: 0)")
     add_force(parser, FOLDER_FORCE, note="(default: off; without it such a folder is refused)")
+
+
+def default_jobs() -> int:
+    """The cores this process may use (its CPU affinity): the parts are independent and seeded, so
+    running them side by side changes no number, only the wall time."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         quick=args.quick,
         only=args.only,
-        jobs=args.jobs,
+        jobs=args.jobs if args.jobs is not None else default_jobs(),
         seed=args.seed,
         force=args.force,
         argv=argv,

@@ -57,6 +57,12 @@ def _claim(summary, claim_id):
     return row
 
 
+def command_jobs() -> int:
+    from softrigid.experiments.commands.reproduce import default_jobs
+
+    return default_jobs()
+
+
 def test_quick_run_writes_every_file_and_every_claim(quick_run):
     out, summary = quick_run
     for part in rp.PARTS:
@@ -390,7 +396,8 @@ def test_the_command_line_has_help_and_defaults():
     for action in options:
         assert "default" in action.help, action.option_strings
     args = parser.parse_args(["reproduce"])
-    assert (args.out, args.quick, args.only, args.jobs, args.seed) == (None, False, None, 1, 0)
+    assert (args.out, args.quick, args.only, args.jobs, args.seed) == (None, False, None, None, 0)
+    assert command_jobs() >= 1  # None: the cores this process may use
     from softrigid.experiments.commands import reproduce as command
 
     assert args.func is command.run
