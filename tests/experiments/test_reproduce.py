@@ -340,7 +340,8 @@ def test_a_part_that_raises_is_reported_and_the_others_run(tmp_path, monkeypatch
     monkeypatch.setitem(rp.PART_FUNCTIONS, "finger", broken)
     out = tmp_path / "out"
     args = _parser().parse_args(
-        ["reproduce", "--out", str(out), "--quick", "--only", "finger,disturbance"]
+        # one process: the monkeypatched part lives in this one (spawned workers import afresh)
+        ["reproduce", "--out", str(out), "--quick", "--only", "finger,disturbance", "--jobs", "1"]
     )
     assert args.func(args) == 1
     summary = json.loads((out / "summary.json").read_text())
