@@ -215,3 +215,36 @@ def test_certify_refuses_arguments_it_cannot_answer_for(kwargs, error, message):
     args = {"env": "softrigid/Finger-v0", "K_P": K_P, "K_D": K_D} | kwargs
     with pytest.raises(error, match=message):
         certify(args.pop("env"), args.pop("K_P"), args.pop("K_D"), **args)
+
+
+def test_stability_check_finger_paper_gains_are_not_covered_but_converge():
+    model = se.FingerParams().build()
+    report = check_stability(model, 1.0, 0.5, q_low=-np.pi, q_high=np.pi, samples=4000)
+    assert not report.satisfied and not report.elastic_dominance
+    assert report.lambda_min_KP_Kaa == pytest.approx(2.5)
+
+
+def test_stability_check_bounds_and_verdict():
+    model = se.TestbedParams().build("linear")
+    report = check_stability(model, 0.5, 0.02, q_low=-1.0, q_high=1.0)
+    # planar links on the base, no gravity: no Coriolis and no gravity terms
+    assert report.gamma_C == pytest.approx(0.0, abs=1e-12)
+    assert report.alpha_G == 0.0 and report.alpha_dG == 0.0
+    assert report.lambda_max_M == pytest.approx(model.mass_matrix(np.zeros(2))[0, 0])
+    assert report.lambda_min_Dhat == pytest.approx(0.002)  # D = diag(0.02 + K_D, 0.002)
+    assert report.K_au_norm == pytest.approx(0.25)
+    c = 4 * report.lambda_max_M
+    assert report.gamma_1_lower_bound == pytest.approx(c / 0.002)
+    expected_kp = (2 * report.gamma_1 * report.alpha_GK + report.sigma_max_Dhat_a) ** 2 / (
+        2 * (report.gamma_1 * 0.002 - c)
+    )
+    assert report.kp_lower_bound == pytest.approx(expected_kp)
+    assert not report.satisfied  # sufficient, not necessary: these gains work in simulation
+    K_aa = 0.05 + 0.25
+    enough = check_stability(model, report.kp_lower_bound * 1.01, 0.02, q_low=-1.0, q_high=1.0)
+    assert enough.satisfied and enough.lambda_min_KP_Kaa == pytest.approx(
+        report.kp_lower_bound * 1.01 + K_aa
+    )
+    assert report.elastic_dominance and report.elastic_dominance_min_eig == pytest.approx(
+        0.05, rel=1e-6
+    )

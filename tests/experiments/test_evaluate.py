@@ -9,7 +9,8 @@ import pytest
 import softrigid.envs  # noqa: F401  (registers the ids)
 from softrigid.controllers import CollocatedPD, Policy, SensorlessForcePID
 from softrigid.envs.equilibrium import unactuated_equilibrium
-from softrigid.experiments.evaluate import _BatchRecord, rollout, rollout_vector
+from softrigid.experiments.evaluate import _BatchRecord, evaluate, rollout, rollout_vector
+from softrigid.experiments.sweep.spec import EPISODE_METRICS
 from tolerances import BATCHED, SAME_FORMULA
 
 FIELDS = ("t", "q", "qd", "qbar_a", "tau", "reward", "contact_force", "force_estimate")
@@ -295,3 +296,33 @@ def test_an_sb3_spec_can_name_a_committed_agent(tmp_path, monkeypatch):
         check_evaluation(
             "softrigid/Finger-v0", ["sb3:nope"], episodes=1, seed=0, env_kwargs={}, gains={}
         )
+
+
+def test_evaluate_uses_the_same_seeds_and_writes_metrics(tmp_path):
+    results, trajs = evaluate(
+        "softrigid/Testbed-v0",
+        ["pd:feedforward", "zero"],
+        episodes=2,
+        seed=4,
+        env_kwargs={"random_start": True, "random_target": True, "max_episode_steps": 50},
+        out=tmp_path,
+        progress=False,
+    )
+    # every episode metric a sweep can name, but the timing and the force and per-joint ones
+    regulation = set(EPISODE_METRICS[: EPISODE_METRICS.index("return") + 1])
+    assert len(regulation) == 7
+    for spec in ("pd:feedforward", "zero"):
+        assert regulation <= set(results[spec])
+    # same seeds: both policies start from the same states and targets
+    for i in range(2):
+        np.testing.assert_array_equal(trajs["pd:feedforward"][i].q[0], trajs["zero"][i].q[0])
+        np.testing.assert_array_equal(
+            trajs["pd:feedforward"][i].qbar_a[0], trajs["zero"][i].qbar_a[0]
+        )
+    assert not np.array_equal(trajs["zero"][0].q[0], trajs["zero"][1].q[0])
+    import json
+
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(data) == {"pd:feedforward", "zero"}
+    assert (tmp_path / "trajectories.png").stat().st_size > 10_000
+    assert (tmp_path / "torques.png").stat().st_size > 10_000
