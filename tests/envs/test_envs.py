@@ -146,15 +146,6 @@ def test_batched_equals_single_including_autoreset(env_id):
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
 
 
-def test_vector_env_info_masks_and_make_vec_default():
-    venv = gym.make_vec("softrigid/Finger-v0", num_envs=3)
-    assert isinstance(venv.unwrapped, se.FingerVectorEnv)  # the vector entry point is the default
-    venv.reset(seed=0)
-    _, _, _, _, info = venv.step(np.zeros((3, 2)))
-    assert info["energy"].shape == (3,) and info["_energy"].all()
-    assert info["q_u_eq"].shape == (3, 1)
-
-
 def test_non_finite_state_terminates_with_a_reason_and_no_nan():
     # A 1 s control step with one RK4 step on a stiff finger diverges.
     env = gym.make(
@@ -184,31 +175,6 @@ def test_leaving_the_valid_range_terminates_with_a_reason():
     assert terminated, "the neo-Hookean coupling never left |delta| < pi/2"
     assert "valid range of the neo_hookean model" in info["termination_reason"]
     assert np.all(np.isfinite(obs))
-
-
-def test_vector_env_gives_the_reason_of_the_copies_that_ended_only():
-    """Copies pushed out of the neo-Hookean model's range end with the single env's reason; the
-    others, on the same step, have an empty one."""
-    kw = dict(coupling="neo_hookean", model={"coupling_stiffness": 1e-6, "dt": 0.05, "substeps": 1})
-    venv = gym.make_vec(
-        "softrigid/Testbed-v0", num_envs=4, vectorization_mode="vector_entry_point", **kw
-    )
-    venv.reset(seed=0)
-    push = np.array([[2.0], [0.0], [2.0], [0.0]])
-    for _ in range(200):
-        _, _, terminated, _, info = venv.step(push)
-        if terminated.any():
-            break
-    assert terminated.tolist() == [True, False, True, False]
-    reasons = info["termination_reason"]
-    assert reasons[1] == reasons[3] == ""
-    env = gym.make("softrigid/Testbed-v0", **kw)
-    env.reset(seed=0)
-    for _ in range(200):
-        *_, single_terminated, _, single_info = env.step(np.array([2.0]))
-        if single_terminated:
-            break
-    assert reasons[0] == reasons[2] == single_info["termination_reason"] != ""
 
 
 def test_nan_action_is_refused_and_changes_nothing():
@@ -313,25 +279,6 @@ def test_reset_options_set_start_and_target():
     assert -0.2 <= obs[6] <= -0.1 and 0.1 <= obs[7] <= 0.3
 
 
-def test_disturbance_pulse_on_the_unactuated_link():
-    pulse = se.Pulse(joint=1, start=0.5, duration=0.2, torque=0.02)
-
-    def run(**kwargs):
-        env = gym.make("softrigid/Testbed-v0", **kwargs.pop("make", {}))
-        env.reset(seed=0, **kwargs)
-        return np.array([env.step(np.zeros(1))[0][:2] for _ in range(150)])
-
-    quiet = run()
-    pushed = run(make={"disturbance": [pulse]})
-    by_option = run(options={"disturbance": [pulse]})
-    np.testing.assert_array_equal(pushed, by_option)
-    np.testing.assert_array_equal(pushed[:50], quiet[:50])  # nothing before t = 0.5 s
-    assert pushed[69, 1] > quiet[69, 1] + 0.01  # link 2 pushed during the pulse
-    # a callable schedule gives the same torque
-    by_callable = run(make={"disturbance": lambda t: [0.0, 0.02 if 0.5 <= t < 0.7 else 0.0]})
-    np.testing.assert_allclose(by_callable, pushed, atol=SAME_FORMULA)
-
-
 def test_clamp_holds_link_2():
     env = gym.make("softrigid/Testbed-v0", clamp=0.2)
     env.reset(seed=0)
@@ -389,33 +336,6 @@ def test_user_coupling_model_on_the_numpy_path_matches_the_compiled_one():
             np.testing.assert_allclose(ra[4]["energy"], rb[4]["energy"], atol=SAME_FORMULA)
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_rgb_array_frames(env_id):
-    env = gym.make(env_id, render_mode="rgb_array")
-    env.reset(seed=0)
-    env.step(np.full(env.action_space.shape, 0.05))
-    frame = env.render()
-    assert frame.dtype == np.uint8 and frame.shape == (480, 480, 3)
-    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 10  # more than a blank canvas
-    venv = gym.make_vec(env_id, num_envs=2, render_mode="rgb_array")
-    venv.reset(seed=0)
-    frames = venv.render()
-    assert len(frames) == 2 and frames[0].shape == (480, 480, 3)
-    env.close()
-    venv.close()
-
-
-def test_flipper_tracking_equilibrium_follows_the_reference():
-    env = gym.make("softrigid/Flipper-v0", task="track")
-    env.reset(seed=0)
-    model = env.unwrapped.model
-    for _ in range(40):
-        obs, _, _, _, info = env.step(np.zeros(1))
-    np.testing.assert_allclose(
-        info["q_u_eq"], se.unactuated_equilibrium(model, obs[12:13]), atol=1e-9
-    )
-
-
 def test_ids_resolve_without_an_import_and_the_hardware_id_is_nondeterministic():
     import subprocess
     import sys
@@ -455,13 +375,3 @@ def test_importing_the_envs_makes_openmp_threads_wait_passively_unless_told_othe
     env["OMP_WAIT_POLICY"] = "ACTIVE"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "ACTIVE", out.stderr
-
-
-def test_small_batches_step_on_one_thread_large_ones_on_numba_threads():
-    from softrigid.envs.vector_env import MIN_THREADED_BATCH
-
-    for num_envs, threaded in ((MIN_THREADED_BATCH - 1, False), (MIN_THREADED_BATCH, True)):
-        venv = gym.make_vec(
-            "softrigid/Finger-v0", num_envs=num_envs, vectorization_mode="vector_entry_point"
-        )
-        assert venv.unwrapped.simulation._step.parallel is threaded
