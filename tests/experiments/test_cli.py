@@ -4,60 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import pathlib
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 import yaml
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-
-# DEFAULT_GAINS of softrigid.experiments.evaluate before it became config/gains.yml
-GAINS_BEFORE = {
-    "softrigid/Finger-v0": {"K_P": 1.0, "K_D": 0.5},
-    "softrigid/Flipper-v0": {"K_P": 2.0, "K_D": 0.3},
-    "softrigid/Testbed-v0": {"K_P": 0.5, "K_D": 0.02},
-    "softrigid/TestbedHardware-v0": {"K_P": 0.5, "K_D": 0.02},
-    "softrigid/TestbedForce-v0": {"K_P": 0.02, "K_I": 0.2, "K_D": 0.01},
-}
-FALLBACK_BEFORE = {"K_P": 1.0, "K_D": 0.5}
-
-
-def _head_commit() -> str | None:
-    """HEAD of this checkout, computed independently of run_record; None when not a checkout."""
-    if not (ROOT / ".git").exists():
-        return None
-    out = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
-    )
-    return out.stdout.strip() if out.returncode == 0 else None
-
-
-def _assert_describes_this_install(record: dict) -> None:
-    import gymnasium
-    import numba
-    import scipy
-
-    versions = record["versions"]
-    assert versions["numpy"] == np.__version__
-    assert versions["gymnasium"] == gymnasium.__version__
-    assert versions["scipy"] == scipy.__version__
-    assert versions["numba"] == numba.__version__
-    assert versions["pyyaml"] == yaml.__version__
-    assert versions["softrigid"] == "0.1.0"
-    assert versions["python"] == ".".join(map(str, sys.version_info[:3]))
-    for optional, module in (("stable-baselines3", "stable_baselines3"), ("torch", "torch")):
-        try:
-            mod = __import__(module)
-        except ImportError:
-            assert optional not in versions
-        else:
-            assert versions[optional] == mod.__version__
-    assert record["git_commit"] == _head_commit()
-    assert record["format"] == 1
-    assert isinstance(record["duration_s"], float) and record["duration_s"] >= 0
+from run_record_checks import _assert_describes_this_install
 
 
 def test_help():
@@ -408,124 +360,6 @@ def test_emulate_command_serves_the_sdk_and_evaluate_runs_on_it(tmp_path):
     finally:
         emu.send_signal(signal.SIGINT)
         emu.wait(timeout=10)
-
-
-def test_default_gains_are_the_same_as_before_for_every_env_id():
-    import softrigid.envs as se
-    from softrigid.experiments.evaluate import default_gains
-
-    assert set(se.ENV_IDS) <= set(GAINS_BEFORE)
-    for env_id, gains in GAINS_BEFORE.items():
-        assert default_gains(env_id) == gains, env_id
-        assert all(type(v) is float for v in default_gains(env_id).values())
-    for unknown in ("softrigid/Nope-v0", "", "CartPole-v1"):
-        assert default_gains(unknown) == FALLBACK_BEFORE
-    changed = default_gains("softrigid/Finger-v0")
-    changed["K_P"] = 99.0  # a fresh copy each call
-    assert default_gains("softrigid/Finger-v0")["K_P"] == 1.0
-
-
-def test_gains_file_is_package_data_and_the_policies_use_it():
-    import importlib.resources
-
-    import gymnasium as gym
-    from softrigid.experiments.evaluate import make_policy
-
-    source = importlib.resources.files("softrigid.experiments").joinpath("config/gains.yml")
-    assert source.is_file()
-    assert {k: v for k, v in yaml.safe_load(source.read_text()).items() if k != "default"} == (
-        GAINS_BEFORE
-    )
-    env = gym.make("softrigid/Flipper-v0")
-    policy = make_policy("pd:feedback", env)
-    np.testing.assert_allclose(policy.K_P, [[2.0]])
-    np.testing.assert_allclose(policy.K_D, [[0.3]])
-    policy = make_policy("pd:feedback", env, {"K_P": 5.0, "K_D": None})
-    np.testing.assert_allclose(policy.K_P, [[5.0]])
-    np.testing.assert_allclose(policy.K_D, [[0.3]])
-    env.close()
-
-
-def test_run_record_round_trips(tmp_path):
-    from datetime import datetime, timedelta, timezone
-
-    from softrigid.experiments.run_record import read_run_record, write_run_record
-
-    started = datetime.now(timezone.utc) - timedelta(seconds=2)
-    (tmp_path / "a.json").write_text("{}")
-    path = write_run_record(
-        tmp_path,
-        "sweep",
-        argv=["softrigid", "sweep", "x"],
-        env_id="softrigid/Finger-v0",
-        env_kwargs={"coupling": "linear", "model": {"link_mass": np.float64(0.2)}, "t": (1, 2)},
-        gains={"K_P": np.array([1.0, 2.0]), "K_D": 0.5},
-        seed=np.int64(3),
-        seeds=range(3, 6),
-        args={"path": tmp_path / "a.json", "nan": math.nan, "yes": "yes", "obj": object},
-        outputs=[tmp_path / "a.json", "/elsewhere/b.png"],
-        started=started,
-        note="a key of the command's own",
-    )
-    assert path == tmp_path / "run.yml"
-    record = read_run_record(tmp_path)
-    assert list(record)[:3] == ["format", "command", "argv"]
-    assert record["command"] == "sweep" and record["argv"] == ["softrigid", "sweep", "x"]
-    assert record["env_kwargs"] == {"coupling": "linear", "model": {"link_mass": 0.2}, "t": [1, 2]}
-    assert record["gains"] == {"K_P": [1.0, 2.0], "K_D": 0.5}
-    assert record["seed"] == 3 and type(record["seed"]) is int and record["seeds"] == [3, 4, 5]
-    assert record["args"]["path"] == str(tmp_path / "a.json")
-    assert math.isnan(record["args"]["nan"]) and record["args"]["yes"] == "yes"
-    assert record["args"]["obj"] == repr(object)
-    assert record["outputs"] == ["a.json", "/elsewhere/b.png"]
-    assert record["note"] == "a key of the command's own"
-    assert datetime.fromisoformat(record["time"]) == started.replace(microsecond=0)
-    assert 2.0 <= record["duration_s"] < 60.0
-    assert record["cwd"] == str(pathlib.Path.cwd())
-    _assert_describes_this_install(record)
-    # written again from what was read, it reads back the same (apart from the time)
-    again = write_run_record(tmp_path / "again", **{k: record[k] for k in ("command", "argv")})
-    assert read_run_record(again)["argv"] == record["argv"]
-    assert read_run_record(again)["duration_s"] == pytest.approx(0.0, abs=1.0)
-
-
-def test_run_record_places_and_refusals(tmp_path):
-    from softrigid.experiments.run_record import (
-        RunRecordError,
-        read_run_record,
-        record_path,
-        write_run_record,
-    )
-
-    assert record_path(tmp_path) == tmp_path / "run.yml"
-    assert record_path(tmp_path / "new-folder") == tmp_path / "new-folder" / "run.yml"
-    assert record_path(tmp_path / "k.csv") == tmp_path / "k.run.yml"
-    assert record_path(tmp_path / "config.yml") == tmp_path / "config.run.yml"  # never overwritten
-    assert record_path(tmp_path / "k.run.yml") == tmp_path / "k.run.yml"
-    start = write_run_record(tmp_path / "k.csv", "collect", finished=False)
-    assert start == tmp_path / "k.run.yml" and read_run_record(start)["duration_s"] is None
-    assert read_run_record(tmp_path / "k.csv")["command"] == "collect"
-    with pytest.raises(ValueError, match="versions"):
-        write_run_record(tmp_path, "x", versions={})
-    with pytest.raises(FileNotFoundError, match="no run record at"):
-        read_run_record(tmp_path / "missing")
-    (tmp_path / "other.run.yml").write_text("just: text\n")
-    with pytest.raises(RunRecordError, match="not a softrigid run record"):
-        read_run_record(tmp_path / "other.run.yml")
-    (tmp_path / "new.run.yml").write_text("format: 2\ncommand: evaluate\n")
-    with pytest.raises(RunRecordError, match="format 2; this softrigid reads up to 1"):
-        read_run_record(tmp_path / "new.run.yml")
-
-
-def test_git_commit_outside_a_checkout_is_none(tmp_path):
-    from softrigid.experiments.run_record import git_commit
-
-    assert git_commit(tmp_path) == (None, None)
-    (tmp_path / ".git").mkdir()  # looks like a checkout but is not one: still no error
-    assert git_commit(tmp_path) == (None, None)
-    commit, dirty = git_commit()
-    assert commit == _head_commit()
-    assert (dirty is None) == (commit is None)
 
 
 def test_emulate_serves_the_bus_the_user_describes():

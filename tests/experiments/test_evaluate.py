@@ -7,11 +7,22 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401  (registers the ids)
+import yaml
 from softrigid.controllers import CollocatedPD, Policy, SensorlessForcePID
 from softrigid.envs.equilibrium import unactuated_equilibrium
 from softrigid.experiments.evaluate import _BatchRecord, evaluate, rollout, rollout_vector
 from softrigid.experiments.sweep.spec import EPISODE_METRICS
 from tolerances import BATCHED, SAME_FORMULA
+
+# DEFAULT_GAINS of softrigid.experiments.evaluate before it became config/gains.yml
+GAINS_BEFORE = {
+    "softrigid/Finger-v0": {"K_P": 1.0, "K_D": 0.5},
+    "softrigid/Flipper-v0": {"K_P": 2.0, "K_D": 0.3},
+    "softrigid/Testbed-v0": {"K_P": 0.5, "K_D": 0.02},
+    "softrigid/TestbedHardware-v0": {"K_P": 0.5, "K_D": 0.02},
+    "softrigid/TestbedForce-v0": {"K_P": 0.02, "K_I": 0.2, "K_D": 0.01},
+}
+FALLBACK_BEFORE = {"K_P": 1.0, "K_D": 0.5}
 
 FIELDS = ("t", "q", "qd", "qbar_a", "tau", "reward", "contact_force", "force_estimate")
 
@@ -326,3 +337,39 @@ def test_evaluate_uses_the_same_seeds_and_writes_metrics(tmp_path):
     assert set(data) == {"pd:feedforward", "zero"}
     assert (tmp_path / "trajectories.png").stat().st_size > 10_000
     assert (tmp_path / "torques.png").stat().st_size > 10_000
+
+
+def test_default_gains_are_the_same_as_before_for_every_env_id():
+    import softrigid.envs as se
+    from softrigid.experiments.evaluate import default_gains
+
+    assert set(se.ENV_IDS) <= set(GAINS_BEFORE)
+    for env_id, gains in GAINS_BEFORE.items():
+        assert default_gains(env_id) == gains, env_id
+        assert all(type(v) is float for v in default_gains(env_id).values())
+    for unknown in ("softrigid/Nope-v0", "", "CartPole-v1"):
+        assert default_gains(unknown) == FALLBACK_BEFORE
+    changed = default_gains("softrigid/Finger-v0")
+    changed["K_P"] = 99.0  # a fresh copy each call
+    assert default_gains("softrigid/Finger-v0")["K_P"] == 1.0
+
+
+def test_gains_file_is_package_data_and_the_policies_use_it():
+    import importlib.resources
+
+    import gymnasium as gym
+    from softrigid.experiments.evaluate import make_policy
+
+    source = importlib.resources.files("softrigid.experiments").joinpath("config/gains.yml")
+    assert source.is_file()
+    assert {k: v for k, v in yaml.safe_load(source.read_text()).items() if k != "default"} == (
+        GAINS_BEFORE
+    )
+    env = gym.make("softrigid/Flipper-v0")
+    policy = make_policy("pd:feedback", env)
+    np.testing.assert_allclose(policy.K_P, [[2.0]])
+    np.testing.assert_allclose(policy.K_D, [[0.3]])
+    policy = make_policy("pd:feedback", env, {"K_P": 5.0, "K_D": None})
+    np.testing.assert_allclose(policy.K_P, [[5.0]])
+    np.testing.assert_allclose(policy.K_D, [[0.3]])
+    env.close()
