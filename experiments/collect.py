@@ -78,9 +78,9 @@ def collect(
     force: bool = False,
     env_kwargs: dict[str, Any] | None = None,
     angle_range: tuple[float, float] = (-1.2, 1.2),
-    held_angle: float = 0.0,
-    noise_q: float = 0.0,
-    noise_tau: float = 0.0,
+    held_angle: float | None = None,
+    noise_q: float | None = None,
+    noise_tau: float | None = None,
     seed: int = 0,
     settle_velocity: float = 0.03,
     settle_time: float = 0.3,
@@ -98,7 +98,9 @@ def collect(
     until ``|q'| < settle_velocity`` (rad/s; the default 0.03 is about one unit of the XM430's
     velocity reading, below which a servo's quantization dithers) for ``settle_time`` s, or
     ``max_time`` s; simulated measurements get Gaussian noise ``noise_q`` (rad) and
-    ``noise_tau`` (N m).
+    ``noise_tau`` (N m), and the held trials hold link 2 at ``held_angle`` (rad); each defaults
+    to 0 in simulation and is refused on the hardware env, where the log holds what the sensors
+    measured and a hand holds link 2 wherever it is.
 
     ``prompt(message)`` is called before each trial on a hardware env (default: ``input``); it is
     where a person holds or releases link 2. Beside the log goes its run record (``k.csv`` ->
@@ -121,6 +123,8 @@ def collect(
         why="the protocol holds link 2 of the testbed: the simulator's clamp, or a hand",
     )
     hardware = env_id == softrigid.envs.HARDWARE_ENV_ID
+    if hardware:
+        _refuse_simulation_options(held_angle=held_angle, noise_q=noise_q, noise_tau=noise_tau)
     trials = check_number("trials", trials, low=2, integer=True)
     try:
         lo, hi = angle_range
@@ -133,9 +137,9 @@ def collect(
         raise UsageError(
             f"angle_range={angle_range!r}: expected (low, high) in rad with low < high"
         )
-    held_angle = check_number("held_angle", held_angle)
-    noise_q = check_number("noise_q", noise_q, low=0)
-    noise_tau = check_number("noise_tau", noise_tau, low=0)
+    held_angle = check_number("held_angle", 0.0 if held_angle is None else held_angle)
+    noise_q = check_number("noise_q", 0.0 if noise_q is None else noise_q, low=0)
+    noise_tau = check_number("noise_tau", 0.0 if noise_tau is None else noise_tau, low=0)
     seed = check_number("seed", seed, low=0, integer=True)
     settle_velocity = check_number("settle_velocity", settle_velocity, low=0, low_open=True)
     settle_time = check_number("settle_time", settle_time, low=0, low_open=True)
@@ -310,6 +314,29 @@ def collect(
         record=record_out,
         ended_early=tuple(ended),
     )
+
+
+#: the options of the simulated protocol only: (name, option, what it does in simulation)
+_SIMULATION_ONLY = (
+    ("held_angle", "--held-angle", "where the simulator's clamp holds link 2"),
+    ("noise_q", "--noise-q", "noise added to the simulated q1, q2"),
+    ("noise_tau", "--noise-tau", "noise added to the simulated tau"),
+)
+
+
+def _refuse_simulation_options(**given: Any) -> None:
+    """A :class:`~.checks.UsageError` naming the first of ``given`` (``held_angle``,
+    ``noise_q``, ``noise_tau``) that is not None: on the hardware env the log holds what the
+    sensors measured (noise added there would be written as if measured) and a hand holds link 2
+    wherever it is."""
+    for name, option, what in _SIMULATION_ONLY:
+        value = given[name]
+        if value is not None:
+            raise UsageError(
+                f"{option} {value!r} ({name}): {what}, is for softrigid/Testbed-v0 only; on "
+                f"{softrigid.envs.HARDWARE_ENV_ID} the log holds what the sensors measured and a "
+                "hand holds link 2; leave --held-angle, --noise-q and --noise-tau out"
+            )
 
 
 def _check_reach(env: Any, hardware: bool, lo: float, hi: float, held_angle: float) -> None:

@@ -52,12 +52,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("LOW", "HIGH"),
         help="set points, rad, LOW < HIGH",
     )
-    add_number(parser, "--held-angle", default=0.0, help="where link 2 is held (simulation), rad")
+    # simulation only (default 0 there): refused on the hardware env, whose log holds what the
+    # sensors measured
     add_number(
-        parser, "--noise-q", 0, default=0.0, help="measurement noise on q1, q2 (simulation), rad"
+        parser,
+        "--held-angle",
+        default=None,
+        help="where link 2 is held, rad (softrigid/Testbed-v0 only; default 0)",
     )
     add_number(
-        parser, "--noise-tau", 0, default=0.0, help="measurement noise on tau (simulation), N m"
+        parser,
+        "--noise-q",
+        0,
+        default=None,
+        help="measurement noise on q1, q2, rad (softrigid/Testbed-v0 only; default 0)",
+    )
+    add_number(
+        parser,
+        "--noise-tau",
+        0,
+        default=None,
+        help="measurement noise on tau, N m (softrigid/Testbed-v0 only; default 0)",
     )
     add_seed(parser, "trial order and noise; trial i is reset with S + i")
 

@@ -650,6 +650,35 @@ CASES = [
         {"t.csv": GOOD_LOG},
         "model 'hookean' is not a coupling model",
     ),
+    # collect on the hardware env: the simulation's options (issue 20, probe 2 S2: noise was
+    # added to the measured angles in the log, --held-angle taken and ignored); refused before
+    # the port is opened
+    *(
+        (
+            f"collect-hardware{option}",
+            ["collect", HW, option, value, "--env-kwargs", "port='/dev/softrigid-nonexistent'"],
+            {},
+            f"{option} {value} ({name}): {what}, is for softrigid/Testbed-v0 only; on "
+            "softrigid/TestbedHardware-v0 the log holds what the sensors measured",
+        )
+        for option, value, name, what in (
+            ("--noise-q", "0.1", "noise_q", "noise added to the simulated q1, q2"),
+            ("--noise-tau", "0.05", "noise_tau", "noise added to the simulated tau"),
+            ("--held-angle", "9.0", "held_angle", "where the simulator's clamp holds link 2"),
+            ("--held-angle", "0.0", "held_angle", "where the simulator's clamp holds link 2"),
+        )
+    ),
+    # reproduce --only with no part (probe 2 M11: "--only : no part is not a part")
+    *(
+        (
+            f"reproduce-only-{label}",
+            ["reproduce", "--only", only, "--out", "r"],
+            {},
+            f"argument --only {only!r}: expected at least one part of finger, flipper, "
+            "identification, force, disturbance, stability, hil, rl",
+        )
+        for label, only in (("empty", ""), ("comma", ","), ("blanks", " , "))
+    ),
 ]
 
 
