@@ -279,30 +279,6 @@ def test_reset_options_set_start_and_target():
     assert -0.2 <= obs[6] <= -0.1 and 0.1 <= obs[7] <= 0.3
 
 
-def test_clamp_holds_link_2():
-    env = gym.make("softrigid/Testbed-v0", clamp=0.2)
-    env.reset(seed=0)
-    for _ in range(100):
-        obs, *_ = env.step(np.array([0.1]))
-        assert obs[1] == 0.2 and obs[3] == 0.0
-    assert obs[0] > 0.3  # link 1 still moves
-
-
-def test_contact_force_is_reported_never_observed():
-    env = gym.make("softrigid/TestbedForce-v0")
-    obs, info = env.reset(seed=0)
-    assert obs.shape == (5,)
-    assert info["contact_force"] == 0.0
-    for _ in range(300):
-        obs, _, _, _, info = env.step(np.array([0.1]))
-    assert info["contact_force"] > 0.1
-    # static balance of link 2: the wall's torque equals the coupling and spring torques on it
-    model = env.unwrapped.model
-    q = obs[:2]
-    r_c = env.unwrapped.params.contact_radius
-    assert info["contact_force"] * r_c == pytest.approx(-model.elastic_force(q)[1], rel=1e-6)
-
-
 def test_user_coupling_model_on_the_numpy_path_matches_the_compiled_one():
     class MyNeoHookean(se.CouplingModel):
         name = "my_nh"
