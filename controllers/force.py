@@ -15,6 +15,12 @@ harder, so all three gains are >= 0.
   -r_c F_d`` at the measured ``q_u``, and ``tau_ff = dU_K/dq_a(q_a*, q_u)``.
 - Anti-windup: the integral stops growing while the torque saturates in the direction it would
   push, and ``K_I int e_f`` is clamped to ``+-integral_limit`` N m.
+- ``calibration=(gain, offset)``: the paper's calibration of the linear model against a force
+  sensor, ``F_k,cal(q) = gain F_k(q) + offset`` (N) replaces ``F_k`` in ``e_f``; the holding pose is
+  the one where ``F_k,cal = F_d``, i.e. ``F_k = (F_d - offset) / gain``, and ``tau_ff`` is taken
+  with the coupling's torque scaled by ``gain`` (the gain read as the coupling's stiffness the
+  model missed; the actuated joint's own spring is the model's): ``tau_ff = k_d,a (q_a* - r_a) +
+  gain (dU_K/dq_a - k_d,a (q_a* - r_a))``. See docs/force_control.md.
 
 For robots with one actuated and one unactuated joint, the latter touching the contact (the testbed).
 """
@@ -22,6 +28,7 @@ For robots with one actuated and one unactuated joint, the latter touching the c
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -45,6 +52,9 @@ class SensorlessForcePID(Policy):
         layout: the env's observation layout; its goal is ``F_d`` in N.
         contact_radius: m, where on the unactuated link the contact is.
         K_P: N m/N. K_I: N m/(N s). K_D: N m s/rad. integral_limit: N m.
+        calibration: ``(gain, offset)``, ``gain > 0`` and ``offset`` in N, the linear calibration
+            ``F_k,cal = gain F_k + offset`` fitted against a force sensor (module docstring); None:
+            the model's ``F_k`` as it is.
     """
 
     def __init__(
@@ -57,6 +67,7 @@ class SensorlessForcePID(Policy):
         K_D: float = 0.01,
         integral_limit: float = 1.0,
         clip: bool = True,
+        calibration: Sequence[float] | None = None,
     ) -> None:
         if layout.task != "force":
             raise ValueError(
@@ -71,6 +82,8 @@ class SensorlessForcePID(Policy):
         #: m, the contact's radius on the unactuated link
         self.r_c = check_number("contact_radius", contact_radius, low=0, low_open=True)
         self.gains = ForceGains(K_P, K_I, K_D, integral_limit)
+        #: ``(gain, offset N)`` of ``F_k,cal = gain F_k + offset``, or None (uncalibrated)
+        self.calibration = _calibration(calibration)
         self.clip = clip
         self.obs_dim = layout.dim
         self._a, self._u = layout.actuated[0], layout.unactuated[0]
@@ -92,10 +105,12 @@ class SensorlessForcePID(Policy):
         coupling: Any = None,
         contact_radius: float | None = None,
         clip: bool = True,
+        calibration: Sequence[float] | None = None,
     ) -> SensorlessForcePID:
         """The controller for a softrigid force env; ``model``/``coupling`` as in
         ``CollocatedPD.for_env`` (a linear-coupling controller on a neo-Hookean plant is the
-        paper's hardware situation)."""
+        paper's hardware situation), ``calibration=(gain, offset)`` as in the constructor (the
+        paper's procedure: ``softrigid reproduce``'s force part, docs/reproduce.md)."""
         base = getattr(env, "unwrapped", env)
         layout = ObservationLayout.from_env(env)
         if layout.task != "force":  # before reading a contact radius the env may not have
@@ -113,6 +128,7 @@ class SensorlessForcePID(Policy):
             K_D,
             integral_limit=integral_limit,
             clip=clip,
+            calibration=calibration,
         )
 
     K_P = gain_view("K_P", "proportional gain on the force error, N m/N.")
@@ -121,17 +137,32 @@ class SensorlessForcePID(Policy):
     integral_limit = gain_view("integral_limit", "bound on ``|K_I int e_f|``, N m.")
 
     def force_estimate(self, q: ArrayLike) -> NDArray:
-        """``F_k(q)`` (...) in N from the controller's model."""
-        return static_contact_force(self.model, q, self._u, self.r_c)
+        """``F_k(q)`` (...) in N from the controller's model; calibrated, ``gain F_k(q) +
+        offset``."""
+        F_k = static_contact_force(self.model, q, self._u, self.r_c)
+        if self.calibration is None:
+            return F_k
+        gain, offset = self.calibration
+        return gain * F_k + offset
 
     def holding_torque(self, F_d: NDArray, q: NDArray) -> NDArray:
         """``tau_ff`` (B,) in N m: the elastic torque on the actuated link at the pose that holds
         ``F_d`` (B,) with the unactuated link where it is (``q`` (B, n)); the balance is
-        ``softrigid.envs.equilibrium.holding_angle``."""
-        q_a, _ = holding_angle(self.model, q, F_d, self.r_c)
+        ``softrigid.envs.equilibrium.holding_angle``. Calibrated, the pose where ``gain F_k +
+        offset = F_d`` and the coupling's share of the torque times ``gain`` (module docstring)."""
+        if self.calibration is None:
+            q_a, _ = holding_angle(self.model, q, F_d, self.r_c)
+        else:
+            gain, offset = self.calibration
+            q_a, _ = holding_angle(self.model, q, (F_d - offset) / gain, self.r_c)
         pose = np.array(q, dtype=np.float64).reshape(-1, self.model.n).copy()
         pose[:, self._a] = q_a
-        return self.model.elastic_force(pose)[:, self._a]
+        tau = self.model.elastic_force(pose)[:, self._a]
+        if self.calibration is None:
+            return tau
+        a = self._a
+        spring = self.model.joint_stiffness[a] * (q_a - self.model.joint_rest[a])
+        return spring + self.calibration[0] * (tau - spring)
 
     def _act(self, obs: NDArray) -> NDArray:
         q, qd, goal = self.layout.split(obs)
@@ -173,3 +204,17 @@ class SensorlessForcePID(Policy):
             self._integral = None  # all rows, or a new batch size: every episode starts afresh
         else:
             self._integral[rows] = 0.0
+
+
+def _calibration(value: Any) -> tuple[float, float] | None:
+    """``calibration`` checked: None, or ``(gain > 0, offset)`` as two floats."""
+    if value is None:
+        return None
+    if not isinstance(value, (tuple, list, np.ndarray)) or np.ndim(value) != 1 or len(value) != 2:
+        raise ValueError(
+            f"calibration={value!r} is not a (gain, offset) pair; expected two finite numbers, "
+            "gain > 0 and offset in N (F_k,cal = gain F_k + offset), or None"
+        )
+    gain = check_number("calibration gain", value[0], low=0, low_open=True)
+    offset = check_number("calibration offset", value[1])
+    return gain, offset

@@ -78,6 +78,19 @@ def test_bad_force_gains_and_wrong_env():
             r"contact_radius=0.0 is out of range; expected a finite number > 0",
         ),
         ({"contact_radius": np.bool_(True)}, r"contact_radius=.*True.* is not a number"),
+        (
+            {"calibration": (0.0, 0.1)},
+            r"calibration gain=0.0 is out of range; expected a finite number > 0",
+        ),
+        ({"calibration": (-1.5, 0.0)}, r"calibration gain=-1.5 is out of range"),
+        ({"calibration": (float("nan"), 0.0)}, r"calibration gain=nan is not finite"),
+        ({"calibration": (1.0, float("inf"))}, r"calibration offset=inf is not finite"),
+        ({"calibration": (True, 0.0)}, r"calibration gain=True is not a number"),
+        ({"calibration": ("1.2", 0.0)}, r"calibration gain='1.2' is not a number"),
+        ({"calibration": (1.2,)}, r"calibration=\(1.2,\) is not a \(gain, offset\) pair"),
+        ({"calibration": [1.2, 0.0, 0.1]}, r"is not a \(gain, offset\) pair; expected two"),
+        ({"calibration": "1.2,0"}, r"calibration='1.2,0' is not a \(gain, offset\) pair"),
+        ({"calibration": {"gain": 1.2}}, r"is not a \(gain, offset\) pair"),
     ],
 )
 def test_force_pid_refuses_bad_gains_by_name(kwargs, message):
@@ -113,3 +126,75 @@ def test_force_pid_says_so_when_the_batch_size_changes_mid_episode():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         policy(obs)  # after reset(): a new batch size is a new start, no warning
+
+
+# --------------------------------------------------------------------------------- calibration
+def _twin(F: float, steps: int = 300):
+    """The twin reproduce's force part calibrates on (neo-Hookean silicone, the testbed's
+    effects), ``steps`` control steps at ``F_d = F`` N."""
+    return gym.make(
+        "softrigid/TestbedForce-v0",
+        coupling="neo_hookean",
+        effects="testbed",
+        target=F,
+        max_episode_steps=steps,
+    )
+
+
+def test_calibrated_controller_equals_the_old_reproduce_wrapper():
+    """``calibration=(gain, offset)`` gives the numbers reproduce's ``CalibratedForcePID`` gave
+    (the linear model with its coupling and link-2 spring scaled by ``gain``, ``offset`` taken off
+    the observed ``F_d``) on the same episode of the twin, to rounding."""
+    from softrigid.experiments.evaluate import policy_gains
+    from softrigid.experiments.reproduce import force as part
+
+    gains = policy_gains("force-pid", "softrigid/TestbedForce-v0")
+    gain, offset = 1.79, -0.46  # the full run's calibration
+    for F in (0.5, 2.0):
+        env = _twin(F)
+        old = part.CalibratedForcePID(part._linear_controller(env, gains, gain), offset)
+        new = SensorlessForcePID.for_env(
+            env, **gains, coupling="linear", calibration=(gain, offset)
+        )
+        a, _ = run_episode(env, old)
+        b, metrics = run_episode(env, new)
+        np.testing.assert_array_equal(a.q, b.q)  # the twin quantizes: equal bit for bit here
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.force_estimate, b.force_estimate, rtol=1e-12, atol=1e-12)
+        assert np.isfinite(metrics["force_error_rel"])
+
+
+def test_calibration_corrects_a_model_off_by_a_gain():
+    """The linear model at half the plant's stiffness (coupling and link-2 spring) estimates half
+    the force; ``calibration=(2, 0)`` makes it the plant's model: the force is exact, as with the
+    plant's own model, where uncalibrated it presses twice as hard."""
+    env = gym.make("softrigid/TestbedForce-v0", coupling="linear", target=1.0)
+    half = {"coupling_stiffness": 0.125, "joint_stiffness": [0.05, 0.025]}
+    exact = SensorlessForcePID.for_env(env)
+    raw = SensorlessForcePID.for_env(env, model=half)
+    calibrated = SensorlessForcePID.for_env(env, model=half, calibration=(2.0, 0.0))
+    obs, _ = env.reset(seed=0)
+    q = env.unwrapped.state[0][None] + np.array([[0.3, 0.1]])
+    np.testing.assert_allclose(calibrated.force_estimate(q), 2 * raw.force_estimate(q))
+    np.testing.assert_allclose(calibrated.force_estimate(q), exact.force_estimate(q))
+    F_d = np.array([1.0])
+    np.testing.assert_allclose(calibrated.holding_torque(F_d, q), exact.holding_torque(F_d, q))
+    _, m_exact = run_episode(env, exact)
+    _, m_raw = run_episode(env, raw)
+    traj, m_cal = run_episode(env, calibrated)
+    assert m_exact["force_error_rel"] < 1e-6 and m_cal["force_error_rel"] < 1e-6
+    assert m_raw["force_error_rel"] == pytest.approx(1.0, abs=0.05)  # 2 N for 1 N
+    assert m_cal["force_estimate_error_rel"] < 1e-6  # the calibrated estimate is the force
+
+
+def test_calibration_offset_is_taken_off_the_estimate():
+    """``F_k,cal = F_k + offset``: with the plant's own model and an offset of +0.2 N the
+    controller holds ``F_k,cal = F_d``, so the true force settles 0.2 N below ``F_d``."""
+    env = gym.make("softrigid/TestbedForce-v0", coupling="neo_hookean", target=1.0)
+    policy = SensorlessForcePID.for_env(env, calibration=(1.0, 0.2))
+    traj, metrics = run_episode(env, policy)
+    assert np.mean(traj.contact_force[-100:]) == pytest.approx(0.8, abs=1e-3)
+    assert np.mean(traj.force_estimate[-101:-1]) == pytest.approx(1.0, abs=1e-3)  # [-1]: NaN
+    assert metrics["force_error_rel"] == pytest.approx(0.2, abs=1e-3)
+    assert policy.calibration == (1.0, 0.2)
+    assert SensorlessForcePID.for_env(env).calibration is None
