@@ -11,9 +11,7 @@ import pathlib
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from softrigid.controllers import SensorlessForcePID
-from softrigid.controllers.policy import Policy
 
 from .common import Progress, episode_metrics_of, pyplot, save_figure, write_json
 from .settings import (
@@ -23,44 +21,13 @@ from .settings import (
 )
 
 
-class CalibratedForcePID(Policy):
-    """A :class:`SensorlessForcePID` whose force estimate is calibrated, ``F_cal = gain F_k +
-    offset`` (N): the gain is in its model (the link-2 spring and the coupling scaled by ``gain``,
-    which scales ``F_k`` exactly when there is no gravity, as on the testbed), the offset is taken
-    off the desired force it sees, so its error is ``F_d - F_cal``. ``last_force_estimate`` is
-    ``F_cal``."""
-
-    def __init__(self, inner: SensorlessForcePID, offset: float) -> None:
-        self.inner = inner
-        self.offset = float(offset)
-        self.obs_dim = inner.obs_dim
-        self._goal = 2 * inner.layout.n  # the goal's column in [q, q', goal]
-        self.last_force_estimate: NDArray | None = None
-
-    def _act(self, obs: NDArray) -> NDArray:
-        shifted = obs.copy()
-        shifted[:, self._goal] -= self.offset
-        tau = self.inner._act(shifted)
-        self.last_force_estimate = self.inner.last_force_estimate + self.offset
-        return tau
-
-    def _reset_rows(self, rows: NDArray | None, batch_size: int) -> None:
-        self.inner._reset_rows(rows, batch_size)
-
-
-def _linear_controller(env: Any, gains: dict[str, float], gain: float = 1.0) -> SensorlessForcePID:
-    """The controller on the linear law at the plant's small-angle stiffness, its force estimate
-    scaled by ``gain``."""
-    params = env.unwrapped.params
-    k = np.asarray(params.coupling_stiffness, dtype=np.float64) * gain
-    k_d = np.array(params.joint_stiffness, dtype=np.float64).reshape(-1)
-    k_d = np.broadcast_to(k_d, (2,)).copy()
-    k_d[1] *= gain
-    model = {
-        "coupling_stiffness": k.tolist() if k.ndim else float(k),
-        "joint_stiffness": k_d.tolist(),
-    }
-    return SensorlessForcePID.for_env(env, **gains, coupling="linear", model=model)
+def linear_controller(
+    env: Any, gains: dict[str, float], calibration: tuple[float, float] | None = None
+) -> SensorlessForcePID:
+    """The controller on the linear law at the plant's small-angle stiffness (the paper's model on
+    its hardware), calibrated with ``calibration=(gain, offset)`` (``SensorlessForcePID``'s
+    ``F_k,cal = gain F_k + offset``) or not (None)."""
+    return SensorlessForcePID.for_env(env, **gains, coupling="linear", calibration=calibration)
 
 
 def calibrate(kw: dict[str, Any], gains: dict[str, float]) -> dict[str, Any]:
@@ -78,7 +45,7 @@ def calibrate(kw: dict[str, Any], gains: dict[str, float]) -> dict[str, Any]:
     for F in kw["calibration_forces"]:
         env = gym.make(FORCE, **kw["twin"], target=F)
         try:
-            traj = rollout(env, _linear_controller(env, gains), kw["seed"])
+            traj = rollout(env, linear_controller(env, gains), kw["seed"])
         finally:
             env.close()
         tail = slice(int(0.9 * len(traj.contact_force)), -1)
@@ -124,6 +91,19 @@ def _run(env_kwargs: dict[str, Any], F: float, make: Any, seed: int) -> tuple[di
         env.close()
 
 
+def demonstration(kw: dict[str, Any], make: Any, plant: str) -> dict[str, Any]:
+    """Fig. 8: the controller ``make(env)`` pressing with ``kw["demo_force"]`` (2.7 N) on the twin;
+    ``force`` (N) is the sensor's mean over the last 10% of the episode."""
+    m, traj = _run(kw["twin"], kw["demo_force"], make, kw["seed"])
+    return {
+        "F_d": kw["demo_force"],
+        "force": float(np.mean(traj.contact_force[int(0.9 * len(traj.contact_force)) :])),
+        "error": m["force_error_rel"],
+        "estimate_error": m["force_estimate_error_rel"],
+        "plant": plant,
+    }
+
+
 def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """Figs. 6 and 8: calibration on the twin, the calibrated and uncalibrated linear controller on
     it, and the controller on the ideal plant's own model."""
@@ -143,13 +123,13 @@ def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
         "uncalibrated": (
             kw["twin"],
             "linear (small-angle stiffness)",
-            lambda env: _linear_controller(env, gains),
+            lambda env: linear_controller(env, gains),
         ),
         "calibrated": (
             kw["twin"],
             "linear, calibrated",
-            lambda env: CalibratedForcePID(
-                _linear_controller(env, gains, calibration["gain"]), calibration["offset_N"]
+            lambda env: linear_controller(
+                env, gains, (calibration["gain"], calibration["offset_N"])
             ),
         ),
     }
@@ -169,14 +149,7 @@ def part_force(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
             cases[case]["estimate_errors"].append(m["force_estimate_error_rel"])
             trajs[case].append(traj)
         bar.update(case)
-    m, demo_traj = _run(kw["twin"], kw["demo_force"], makers["calibrated"][2], kw["seed"])
-    demo = {
-        "F_d": kw["demo_force"],
-        "force": float(np.mean(demo_traj.contact_force[int(0.9 * len(demo_traj.contact_force)) :])),
-        "error": m["force_error_rel"],
-        "estimate_error": m["force_estimate_error_rel"],
-        "plant": plant,
-    }
+    demo = demonstration(kw, makers["calibrated"][2], plant)
     bar.update("demo 2.7 N")
 
     plt = pyplot()

@@ -11,6 +11,7 @@ from softrigid.controllers import (
     CollocatedPD,
     SensorlessForcePID,
 )
+from softrigid.controllers.policy import Policy
 
 
 def test_force_control_with_the_plants_model_is_exact():
@@ -141,18 +142,44 @@ def _twin(F: float, steps: int = 300):
     )
 
 
+class _ScaledModelShiftedGoal(Policy):
+    """How reproduce calibrated before ``calibration=`` (its ``CalibratedForcePID``, kept here as
+    the reference): the linear model with its coupling and link-2 spring scaled by ``gain`` (which
+    scales ``F_k`` by ``gain`` without gravity), ``offset`` taken off the observed ``F_d``."""
+
+    def __init__(self, env, gains, gain: float, offset: float) -> None:
+        p = env.unwrapped.params
+        scaled = {
+            "coupling_stiffness": float(np.ravel(p.coupling_stiffness)[0]) * gain,
+            "joint_stiffness": [p.joint_stiffness[0], p.joint_stiffness[1] * gain],
+        }
+        self.inner = SensorlessForcePID.for_env(env, **gains, coupling="linear", model=scaled)
+        self.offset, self.obs_dim = offset, self.inner.obs_dim
+        self.last_force_estimate = None
+
+    def _act(self, obs):
+        shifted = obs.copy()
+        shifted[:, 2 * self.inner.layout.n] -= self.offset  # the goal's column in [q, q', F_d]
+        tau = self.inner._act(shifted)
+        self.last_force_estimate = self.inner.last_force_estimate + self.offset
+        return tau
+
+    def _reset_rows(self, rows, batch_size):
+        self.inner._reset_rows(rows, batch_size)
+
+
 def test_calibrated_controller_equals_the_old_reproduce_wrapper():
     """``calibration=(gain, offset)`` gives the numbers reproduce's ``CalibratedForcePID`` gave
     (the linear model with its coupling and link-2 spring scaled by ``gain``, ``offset`` taken off
-    the observed ``F_d``) on the same episode of the twin, to rounding."""
+    the observed ``F_d``) on the same episode of the twin, to rounding (checked against that
+    wrapper itself before it was deleted, commit 1c762d9)."""
     from softrigid.experiments.evaluate import policy_gains
-    from softrigid.experiments.reproduce import force as part
 
     gains = policy_gains("force-pid", "softrigid/TestbedForce-v0")
     gain, offset = 1.79, -0.46  # the full run's calibration
     for F in (0.5, 2.0):
         env = _twin(F)
-        old = part.CalibratedForcePID(part._linear_controller(env, gains, gain), offset)
+        old = _ScaledModelShiftedGoal(env, gains, gain, offset)
         new = SensorlessForcePID.for_env(
             env, **gains, coupling="linear", calibration=(gain, offset)
         )

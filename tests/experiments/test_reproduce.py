@@ -213,9 +213,7 @@ def test_force_numbers_are_evaluates(quick_run):
     cal = part["calibration"]
     gains = policy_gains("force-pid", kw["env_id"])
     env = gym.make(kw["env_id"], **kw["twin"], target=F)
-    policy = rp.force.CalibratedForcePID(
-        rp.force._linear_controller(env, gains, cal["gain"]), cal["offset_N"]
-    )
+    policy = rp.force.linear_controller(env, gains, (cal["gain"], cal["offset_N"]))
     traj = rollout(env, policy, kw["seed"])
     layout = rp.common.layout_of(env)
     env.close()
