@@ -7,10 +7,16 @@ Construction options (every simulated env): ``start`` (rad, default the rest pos
 ``target``, ``random_start``, ``random_target`` and ``disturbance`` for that episode on.
 Every random number comes from the copy's own generator, so copy ``i`` of a vector env reset with
 seed ``s`` draws exactly what the single env reset with seed ``s + i`` draws.
+
+Angles (a start ``q``, a regulation or tracking target, a target range) lie within half a turn
+of zero, ``|angle| <= pi`` (:data:`ANGLE_LIMIT`): every pose of a revolute joint is there, and a
+target of 1e9 rad only winds the link up; rates within :data:`RATE_LIMIT`. A force target is
+``F_d >= 0`` N (the sensor only pushes back).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -20,7 +26,20 @@ from numpy.typing import NDArray
 
 from .task import Task
 
-__all__ = ["EpisodeStarts", "RESET_OPTIONS", "finite_vector", "flag", "check_reset_options"]
+__all__ = [
+    "ANGLE_LIMIT",
+    "RATE_LIMIT",
+    "EpisodeStarts",
+    "RESET_OPTIONS",
+    "finite_vector",
+    "flag",
+    "check_reset_options",
+]
+
+#: |angle| of a start or target, rad: half a turn, where every pose of a revolute joint is
+ANGLE_LIMIT = math.pi
+#: |rate| of a start, rad/s: 16 turns a second, 0.1 rad per RK4 sub-step at the default 1 ms
+RATE_LIMIT = 100.0
 
 RESET_OPTIONS = ("q", "qd", "target", "random_start", "random_target", "disturbance")
 
@@ -97,7 +116,14 @@ class EpisodeStarts:
             raise ValueError(
                 f"start_noise={start_noise!r}: expected (angle in rad, rate in rad/s), both >= 0"
             )
+        if noise[0] > ANGLE_LIMIT or noise[1] > RATE_LIMIT:
+            raise ValueError(
+                f"start_noise={start_noise!r}: expected an angle <= {ANGLE_LIMIT:.4g} rad and a "
+                f"rate <= {RATE_LIMIT:g} rad/s"
+            )
         q0 = finite_vector(joint_rest if start is None else start, n, "start")
+        if start is not None:
+            _angles(q0, "start")
         tdim = task.target_dim(m)
         default = _push_only(
             task,
@@ -117,6 +143,8 @@ class EpisodeStarts:
             if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
                 raise ValueError(f"target_range={target_range!r}: expected finite low <= high")
             _push_only(task, lo, "target_range low")
+            if task.kind != "force":
+                _angles(hi, "target_range high")
         return cls(
             q_start=q0,
             start_noise=noise,
@@ -147,13 +175,15 @@ class EpisodeStarts:
             if random_target:
                 target[k] = rng.uniform(self.target_low, self.target_high)
         if "q" in options:
-            q[:] = finite_vector(options["q"], n, "options['q']")
+            q[:] = _angles(finite_vector(options["q"], n, "options['q']"), "options['q']")
         if "qd" in options:
-            qd[:] = finite_vector(options["qd"], n, "options['qd']")
+            qd[:] = _rates(finite_vector(options["qd"], n, "options['qd']"), "options['qd']")
         if "target" in options:
             target[:] = finite_vector(options["target"], self.target_dim, "options['target']")
             if self.push_only:
                 _push_only_values(target[0], "options['target']")
+            else:
+                _angles(target[0], "options['target']")
         return q, qd, target
 
 
@@ -166,6 +196,31 @@ def _push_only_values(values: NDArray[np.float64], name: str) -> NDArray[np.floa
     return values
 
 
+def _within(
+    values: NDArray[np.float64], name: str, limit: float, unit: str, what: str
+) -> NDArray[np.float64]:
+    """``values`` if every one is within ``+-limit``; else a ValueError naming ``name``."""
+    if np.any(np.abs(values) > limit):
+        raise ValueError(
+            f"{name}={values.tolist()}: expected {what} in [{-limit:.4g}, {limit:.4g}] {unit}"
+            + (
+                " (half a turn either way of 0 holds every pose of a revolute joint)"
+                if unit == "rad"
+                else ""
+            )
+        )
+    return values
+
+
+def _angles(values: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    return _within(values, name, ANGLE_LIMIT, "rad", "angles")
+
+
+def _rates(values: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    return _within(values, name, RATE_LIMIT, "rad/s", "joint rates")
+
+
 def _push_only(task: Any, values: NDArray[np.float64], name: str) -> NDArray[np.float64]:
-    """``values`` if the task can ask for them: the force task's ``F_d`` is >= 0 N."""
-    return _push_only_values(values, name) if task.kind == "force" else values
+    """``values`` if the task can ask for them: the force task's ``F_d`` is >= 0 N, the others'
+    targets are angles (``qbar_a``, or a tracking amplitude) within :data:`ANGLE_LIMIT`."""
+    return _push_only_values(values, name) if task.kind == "force" else _angles(values, name)

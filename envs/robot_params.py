@@ -31,6 +31,7 @@ from .coupling import CouplingSpec, make_coupling
 from .multibody import CouplingElement, MultibodyModel, Wall, path_matrix
 
 __all__ = [
+    "BOUNDS",
     "RobotParams",
     "FingerParams",
     "FlipperParams",
@@ -40,16 +41,62 @@ __all__ = [
 ]
 
 
+#: The physically plausible range of each field, ``(low, high)`` in the field's unit: a robot of
+#: links from 1 mm to 10 m and 1 mg to 1 t, on Earth or any planet (gravity <= 100 m/s^2),
+#: springs up to 1e9 N m/rad (stiffer is a rigid joint: write it rigid), a control step of 10 us
+#: to 1 s. A value outside is refused at construction, naming the field and its range (a mass of
+#: 1e300 kg used to reach the dynamics as numpy overflow messages and an equilibrium error blaming
+#: the target). ``link_inertia``'s low bound is its default's with the smallest mass and length.
+#: Listed in docs/models.md, "The robots".
+BOUNDS: dict[str, tuple[float, float]] = {
+    "gravity": (0.0, 100.0),
+    "link_length": (1e-3, 10.0),
+    "link_mass": (1e-6, 1e3),
+    "link_com": (0.0, 10.0),
+    "link_inertia": (1e-14, 1e4),
+    "joint_stiffness": (0.0, 1e9),
+    "joint_rest": (-math.pi, math.pi),
+    "coupling_stiffness": (0.0, 1e9),
+    "damping": (0.0, 1e6),
+    "torque_limit": (1e-6, 1e4),
+    "dt": (1e-5, 1.0),
+    "substeps": (1, 10_000),
+    "ray_angles": (-math.pi, math.pi),
+    "rotor_inertia": (0.0, 1.0),
+    "wall_angle": (-math.pi, math.pi),
+    "contact_radius": (1e-4, 10.0),
+    "contact_stiffness": (1e-3, 1e9),
+    "contact_damping": (0.0, 1e6),
+}
+
+
+def _range_text(name: str, unit: str) -> str:
+    lo, hi = BOUNDS[name]
+    return f"from {lo:g} to {hi:g}{' ' + unit if unit else ''}"
+
+
+def _plausible(name: str, unit: str, joiner: str) -> str:
+    """The message's clause on ``BOUNDS[name]`` after ``joiner`` ("" for a field without
+    bounds)."""
+    if name not in BOUNDS:
+        return ""
+    return f"{joiner}in the plausible range {_range_text(name, unit)}"
+
+
 def _fail(owner: str, name: str, value: Any, expected: str) -> None:
-    raise ValueError(f"{owner}.{name}={value!r} is invalid: expected {expected}")
+    shown = value.tolist() if isinstance(value, np.ndarray) else value  # one line, not numpy's
+    raise ValueError(f"{owner}.{name}={shown!r} is invalid: expected {expected}")
 
 
 def _vector(
     owner: str, name: str, value: Any, n: int, *, lower: float | None, strict: bool, unit: str
 ) -> tuple[float, ...]:
+    """``value`` as ``n`` floats (one number: every link), each inside ``BOUNDS[name]`` (and
+    ``> lower`` when ``strict``), or a ValueError naming ``owner.name`` and the range."""
     what = f"a number or a sequence of {n} numbers{' in ' + unit if unit else ''}"
     if lower is not None:
         what += f", each {'>' if strict else '>='} {lower:g}"
+    what += _plausible(name, unit, ", each " if lower is None else " and ")
     if _has_text(value) or _has_bool(value):  # np.asarray("0.1"/True, float) would parse it
         _fail(owner, name, value, what)
     try:
@@ -63,6 +110,8 @@ def _vector(
     if not np.all(np.isfinite(arr)):
         _fail(owner, name, value, what + " (finite)")
     if lower is not None and (np.any(arr <= lower) if strict else np.any(arr < lower)):
+        _fail(owner, name, value, what)
+    if name in BOUNDS and (np.any(arr < BOUNDS[name][0]) or np.any(arr > BOUNDS[name][1])):
         _fail(owner, name, value, what)
     return tuple(float(v) for v in arr)
 
@@ -89,15 +138,20 @@ def _has_bool(value: Any) -> bool:
 def _scalar(
     owner: str, name: str, value: Any, *, lower: float | None, strict: bool, unit: str
 ) -> float:
+    """``value`` as a float inside ``BOUNDS[name]`` (and ``> lower`` when ``strict``), or a
+    ValueError naming ``owner.name`` and the range."""
     what = f"a finite number{' in ' + unit if unit else ''}"
     if lower is not None:
         what += f" {'>' if strict else '>='} {lower:g}"
+    what += _plausible(name, unit, ", " if lower is None else " and ")
     if isinstance(value, (bool, np.bool_)) or not isinstance(
         value, (int, float, np.floating, np.integer)
     ):
         _fail(owner, name, value, what)
     v = float(value)
     if not math.isfinite(v) or (lower is not None and (v <= lower if strict else v < lower)):
+        _fail(owner, name, value, what)
+    if name in BOUNDS and not BOUNDS[name][0] <= v <= BOUNDS[name][1]:
         _fail(owner, name, value, what)
     return v
 
@@ -183,12 +237,14 @@ class RobotParams:
                 or not np.all(np.isfinite(D))
                 or not np.allclose(D, D.T)
                 or np.linalg.eigvalsh(D).min() < -1e-12
+                or np.linalg.eigvalsh(D).max() > BOUNDS["damping"][1]
             ):
                 _fail(
                     owner,
                     "damping",
                     self.damping,
-                    f"a symmetric positive semidefinite {n}x{n} matrix in N m s/rad",
+                    f"a symmetric positive semidefinite {n}x{n} matrix in N m s/rad, its "
+                    f"eigenvalues <= {BOUNDS['damping'][1]:g}",
                 )
             s(self, "damping", tuple(tuple(float(v) for v in row) for row in D))
         else:
@@ -216,9 +272,15 @@ class RobotParams:
         if (
             isinstance(self.substeps, bool)
             or not isinstance(self.substeps, (int, np.integer))
-            or self.substeps < 1
+            or not BOUNDS["substeps"][0] <= self.substeps <= BOUNDS["substeps"][1]
         ):
-            _fail(owner, "substeps", self.substeps, "an integer >= 1 (RK4 steps per control step)")
+            _fail(
+                owner,
+                "substeps",
+                self.substeps,
+                f"an integer >= 1 and in the plausible range {_range_text('substeps', '')} (RK4 "
+                "steps per control step)",
+            )
         s(self, "substeps", int(self.substeps))
 
     # ------------------------------------------------------------------ structure (per robot)

@@ -2,6 +2,14 @@
 
 A robot's env subclasses :class:`SoftRigidEnv`, sets ``robot`` (its
 :class:`~softrigid.envs.env_spec.RobotSpec`) and documents itself in its docstring.
+
+A known limitation of Gymnasium 1.4, not of these envs: ``gym.make`` wraps an env in its
+``PassiveEnvChecker``, which marks its first ``reset`` as checked before the env runs it; when
+that first ``reset`` is refused (a bad ``seed`` or ``options``), the checker's first ``step``
+later fails with ``TypeError: cannot unpack non-iterable NoneType object`` however the env is
+reset. An env cannot reach the wrapper around it, so the message of a refused first reset says
+so: make the env again, or make it with ``gym.make(id, disable_env_checker=True)`` (our envs are
+checked by the test suite). A refused later reset leaves the env usable either way.
 """
 
 from __future__ import annotations
@@ -16,6 +24,15 @@ from numpy.typing import NDArray
 from .env_spec import RobotSpec, RobotView
 from .simulation import Simulation
 from .step_contract import STATUS_OK
+from .validation import check_number
+
+#: appended to the message of a refused first reset of an env made by ``gym.make`` (module
+#: docstring: Gymnasium 1.4's env checker does not recover from it)
+FIRST_RESET_NOTE = (
+    " (this was the env's first reset: under gym.make's env checker, Gymnasium's "
+    "PassiveEnvChecker, the env's first step will fail whatever reset follows; make the env "
+    "again, or make it with disable_env_checker=True)"
+)
 
 __all__ = ["SoftRigidEnv", "env_spaces"]
 
@@ -44,6 +61,7 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
         self._d = sim.obs_dim
         self._c_reward = sim.layout.column("reward")
         self._c_status = sim.layout.column("status")
+        self._was_reset = False
 
     @property
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -54,8 +72,16 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-        super().reset(seed=seed)
-        self._sim.reset_rows(self._rows, [self.np_random], options)
+        try:
+            if seed is not None:  # as the vector env: 1.7 or True refused, named, not truncated
+                check_number("seed", seed, low=0, integer=True)
+            super().reset(seed=seed)
+            self._sim.reset_rows(self._rows, [self.np_random], options)
+        except (ValueError, TypeError) as err:
+            if not self._was_reset and self.spec is not None and err.args:  # made by gym.make
+                err.args = (f"{err.args[0]}{FIRST_RESET_NOTE}", *err.args[1:])
+            raise
+        self._was_reset = True
         if self.render_mode == "human":
             self._frame(0, human=True)
         info = {

@@ -4,6 +4,8 @@ call."""
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -232,3 +234,157 @@ def test_a_parameter_file_that_is_not_toml_says_what_is_expected(tmp_path):
     f.write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match=r"is not a valid TOML file .*expected a \.toml or \.json"):
         gym.make("softrigid/Testbed-v0", model=str(f))
+
+
+# issue 20 (probe 1 A9): a target of 1e9 rad was accepted (a steady-state error of 1e9, a return
+# of -5e19); angles of starts and targets now lie within half a turn of 0, rates within 100 rad/s
+PI = r"expected angles in \[-3.142, 3.142\] rad"
+OUT_OF_RANGE_STARTS = [
+    ("softrigid/Finger-v0", {"target": (1e9, 0.0)}, None, r"target=\[1000000000.0, 0.0\]: " + PI),
+    ("softrigid/Finger-v0", {"target": (0.0, -3.2)}, None, r"target=\[0.0, -3.2\]: " + PI),
+    ("softrigid/Flipper-v0", {"task": "track", "target": 4.0}, None, r"target=\[4.0\]: " + PI),
+    ("softrigid/Testbed-v0", {"target": 1e9}, None, r"target=\[1000000000.0\]: " + PI),
+    ("softrigid/Finger-v0", {"start": (7.0, 0.0, 0.0)}, None, r"start=\[7.0, 0.0, 0.0\]: " + PI),
+    (
+        "softrigid/Finger-v0",
+        {"target_range": ((-1e9, -1.0), (0.0, 1.0))},
+        None,
+        r"target_range low=\[-1000000000.0, -1.0\]: " + PI,
+    ),
+    (
+        "softrigid/Flipper-v0",
+        {"target_range": (0.0, 10.0)},
+        None,
+        r"target_range high=\[10.0\]: " + PI,
+    ),
+    ("softrigid/Finger-v0", {"start_noise": (7.0, 0.1)}, None, r"start_noise=\(7.0, 0.1\): "),
+    ("softrigid/Finger-v0", {"start_noise": (0.1, 1e6)}, None, r"rate <= 100 rad/s"),
+    (
+        "softrigid/Finger-v0",
+        {},
+        {"target": [1e9, 0.0]},
+        r"options\[.target.\]=\[1000000000.0, 0.0\]: " + PI,
+    ),
+    ("softrigid/Flipper-v0", {}, {"q": [0, 0, 0, 0, 0, 9]}, r"options\['q'\]=.*: " + PI),
+    ("softrigid/Testbed-v0", {}, {"qd": [1e6, 0]}, r"options\['qd'\]=.* in \[-100, 100\] rad/s"),
+]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "options", "message"), OUT_OF_RANGE_STARTS)
+def test_starts_and_targets_outside_half_a_turn_are_refused(env_id, kwargs, options, message):
+    with pytest.raises(ValueError, match=message):
+        env = gym.make(env_id, **kwargs)
+        env.reset(seed=0, options=options)
+
+
+def test_the_paper_defaults_and_random_targets_stay_accepted():
+    """The bound is no narrower than what the envs draw: random starts and targets, the edges."""
+    for env_id in ("softrigid/Finger-v0", "softrigid/Flipper-v0", "softrigid/Testbed-v0"):
+        env = gym.make(env_id, random_target=True, random_start=True)
+        for seed in range(5):
+            env.reset(seed=seed)
+    env = gym.make("softrigid/Finger-v0", target=(-np.pi, np.pi))
+    assert env.reset(seed=0, options={"q": [np.pi, 0.0, 0.0]})[0][0] == np.pi
+
+
+# issue 20 (probe 1 D6): model={'link_mass': 1e300} reached the dynamics (numpy overflow warnings,
+# then an equilibrium error blaming the target); every field has a plausible range, named
+PARAMETER_BOUNDS = [
+    ("link_mass", 1e300, r"link_mass=1e\+300 is invalid: .* plausible range from 1e-06 to 1000 kg"),
+    ("link_mass", 1e-9, r"from 1e-06 to 1000 kg"),
+    ("link_length", 1e-300, r"link_length=1e-300 .* from 0.001 to 10 m"),
+    ("link_length", 1e6, r"from 0.001 to 10 m"),
+    ("link_com", 100.0, r"link_com=100.0 .* from 0 to 10 m"),
+    ("link_inertia", 1e-300, r"link_inertia=1e-300 .* from 1e-14 to 10000 kg m\^2"),
+    ("joint_stiffness", 1e12, r"joint_stiffness=1000000000000.0 .* from 0 to 1e\+09 N m/rad"),
+    ("coupling_stiffness", 1e10, r"coupling_stiffness=10000000000.0 .* from 0 to 1e\+09 N m/rad"),
+    ("damping", 1e9, r"damping=1000000000.0 .* from 0 to 1e\+06 N m s/rad"),
+    ("damping", np.eye(3) * 1e7, r"damping=\[\[10000000.0, 0.0, 0.0\], .* eigenvalues <= 1e\+06"),
+    ("torque_limit", 1e300, r"torque_limit=1e\+300 .* from 1e-06 to 10000 N m"),
+    ("gravity", 1e5, r"gravity=100000.0 .* from 0 to 100 m/s\^2"),
+    ("dt", 1e-300, r"dt=1e-300 .* from 1e-05 to 1 s"),
+    ("dt", 10.0, r"dt=10.0 .* from 1e-05 to 1 s"),
+    (
+        "substeps",
+        10**9,
+        r"substeps=1000000000 is invalid: expected an integer >= 1 and in the plausible range from 1 to 10000",
+    ),
+    ("joint_rest", 10.0, r"joint_rest=10.0 .* from -3.14159 to 3.14159 rad"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "message"), PARAMETER_BOUNDS)
+def test_robot_parameters_outside_their_plausible_range_are_named(field, value, message):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy overflow on the way
+        with pytest.raises(ValueError, match=message):
+            gym.make("softrigid/Finger-v0", model={field: value})
+
+
+TESTBED_BOUNDS = [
+    ("rotor_inertia", 5.0, r"rotor_inertia=5.0 .* from 0 to 1 kg m\^2"),
+    ("wall_angle", 10.0, r"wall_angle=10.0 .* from -3.14159 to 3.14159 rad"),
+    ("contact_stiffness", 1e12, r"contact_stiffness=1000000000000.0 .* from 0.001 to 1e\+09 N/m"),
+    ("contact_damping", 1e9, r"contact_damping=1000000000.0 .* from 0 to 1e\+06 N s/m"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "message"), TESTBED_BOUNDS)
+def test_testbed_parameters_outside_their_plausible_range_are_named(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("softrigid/TestbedForce-v0", model={field: value})
+
+
+def test_the_bounds_hold_every_robot_default_and_the_stiff_coupling_certify_answers_for():
+    from softrigid.envs.robot_params import FingerParams, FlipperParams, TestbedParams
+
+    for cls in (FingerParams, FlipperParams, TestbedParams):
+        cls()
+    FingerParams(coupling_stiffness=1e9, link_mass=1e3, dt=1.0, substeps=10_000)
+    with pytest.raises(ValueError, match=r"ray_angles=\(0.0, 0.0, 4.0\)"):
+        FlipperParams(ray_angles=(0.0, 0.0, 4.0))
+
+
+# issue 20 (probe 1 D1): Gymnasium 1.4's PassiveEnvChecker marks its first reset checked before
+# the env runs it, so a refused first reset broke every later step with a TypeError from
+# gymnasium/utils/passive_env_checker.py and no word why. The env cannot reach its wrapper: the
+# refusal now says so, and the documented workaround (disable_env_checker=True) works.
+FIRST_RESETS = [
+    ({"seed": 0, "options": {"bogus": 1}}, r"reset options 'bogus' are not understood"),
+    ({"seed": 1.7}, r"seed=1.7 is not an integer; expected an integer >= 0"),
+    ({"seed": 0, "options": {"target": [9.0, 0.0]}}, r"options\['target'\]=\[9.0, 0.0\]"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), FIRST_RESETS)
+def test_a_refused_first_reset_says_what_the_env_checker_does_next(kwargs, message):
+    from softrigid.envs.single_env import FIRST_RESET_NOTE
+
+    env = gym.make("softrigid/Finger-v0")
+    with pytest.raises(ValueError, match=message) as err:
+        env.reset(**kwargs)
+    assert str(err.value).endswith(FIRST_RESET_NOTE)
+    env.reset(seed=0)
+    # Gymnasium's own failure, as the note says (if an upgrade fixes it, drop the note)
+    with pytest.raises(TypeError, match="cannot unpack non-iterable NoneType"):
+        env.step(np.zeros(2))
+    # the workaround: without the checker the same sequence runs
+    env = gym.make("softrigid/Finger-v0", disable_env_checker=True)
+    with pytest.raises(ValueError, match=message):
+        env.reset(**kwargs)
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[0].shape == (8,)
+
+
+def test_a_refused_later_reset_leaves_the_checked_env_usable_and_says_nothing_more():
+    env = gym.make("softrigid/Finger-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.reset(seed=0, options={"bogus": 1})
+    assert "first reset" not in str(err.value)
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[0].shape == (8,)
+    # an env not made by gym.make has no checker around it: no note either
+    with pytest.raises(ValueError) as err:
+        softrigid.envs.FingerEnv().reset(seed=0, options={"bogus": 1})
+    assert "first reset" not in str(err.value)

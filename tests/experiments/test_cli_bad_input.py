@@ -668,6 +668,37 @@ CASES = [
             ("--held-angle", "0.0", "held_angle", "where the simulator's clamp holds link 2"),
         )
     ),
+    # evaluate: a target of 1e9 rad (probe 1 A9: exit 0, an error of 1e9) and a mass of 1e300 kg
+    # (probe 1 D6: numpy overflow lines, then an equilibrium error blaming the target)
+    (
+        "evaluate-target-1e9-rad",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:feedforward"]
+        + ["--env-kwargs", "max_episode_steps=50", "target=(1e9,0)", "--out", "o"],
+        {},
+        "target=[1000000000.0, 0.0]: expected angles in [-3.142, 3.142] rad",
+    ),
+    (
+        "evaluate-mass-1e300-kg",
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:feedforward"]
+        + ["--env-kwargs", "max_episode_steps=50", "model={'link_mass': 1e300}", "--out", "o"],
+        {},
+        "FingerParams.link_mass=1e+300 is invalid: expected a number or a sequence of 3 numbers "
+        "in kg, each > 0 and in the plausible range from 1e-06 to 1000 kg",
+    ),
+    (
+        "collect-substeps-1e9",
+        ["collect", "softrigid/Testbed-v0", "--env-kwargs", "model={'substeps': 1000000000}"],
+        {},
+        "TestbedParams.substeps=1000000000 is invalid: expected an integer >= 1 and in the "
+        "plausible range from 1 to 10000",
+    ),
+    (
+        "collect-dt-1e-300",
+        ["collect", "softrigid/Testbed-v0", "--env-kwargs", "model={'dt': 1e-300}"],
+        {},
+        "TestbedParams.dt=1e-300 is invalid: expected a finite number in s > 0 and in the "
+        "plausible range from 1e-05 to 1 s",
+    ),
     # reproduce --only with no part (probe 2 M11: "--only : no part is not a part")
     *(
         (
