@@ -44,6 +44,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, TypeVar
 
 from .control_table import (
+    BAUD_RATES,
     BUS_WATCHDOG_TRIPPED,
     ENCODER,
     HARDWARE_ERRORS,
@@ -71,6 +72,9 @@ __all__ = [
     "WatchdogOffWarning",
     "READ_START",
     "READ_LENGTH",
+    "STEP_BYTES",
+    "step_wire_ms",
+    "max_control_hz",
     "result_text",
 ]
 
@@ -118,6 +122,36 @@ def step_read_timeout_ms(baudrate: int) -> float:
     """ms one try of the per-step sync read waits for both devices' replies (the SDK's timeout
     for ``GroupSyncRead``: ``(11 + length) * 2`` bytes)."""
     return reply_timeout_ms(baudrate, (11 + READ_LENGTH) * 2)
+
+
+#: Bytes one control step puts on the bus (a Protocol 2.0 packet is 10 bytes around its
+#: parameters): the Goal Current's sync write to the servo (address, length, its id and value),
+#: the sync read of both devices (address, length, two ids) and their two status packets (the
+#: error byte and the block).
+STEP_BYTES = (10 + 4 + 1 + _GOAL.size) + (10 + 4 + 2) + 2 * (10 + 1 + READ_LENGTH)
+
+
+def step_wire_ms(baudrate: int) -> float:
+    """ms one control step's :data:`STEP_BYTES` take on the wire at ``baudrate`` (10 bits a byte:
+    start, 8 data, stop), before any latency: no step can be shorter."""
+    return STEP_BYTES * 10 * 1000.0 / baudrate
+
+
+def max_control_hz(baudrate: int) -> float:
+    """The fastest control rate (Hz) the bus can carry at ``baudrate``: one step's bytes per
+    period (497 Hz at 1 Mbps, 1,990 Hz at 4 Mbps)."""
+    return 1000.0 / step_wire_ms(baudrate)
+
+
+def baud_rate_hint(baudrate: int) -> str:
+    """What to try when the devices do not answer at ``baudrate`` (the rate asked for): the
+    XM430's other rates, its factory rate and this project's."""
+    others = ", ".join(str(b) for b in BAUD_RATES.values() if b != baudrate)
+    return (
+        f"the baud rate asked for is {baudrate}; the devices may be set to another of the XM430's "
+        f"rates ({others}; it leaves the factory at 57600, this project uses 1000000): give that "
+        "one, or set the devices to this one with the DYNAMIXEL Wizard"
+    )
 
 
 class HardwareError(RuntimeError):
@@ -358,6 +392,10 @@ class TestbedBus:
         self.torque_off_confirmed: bool | None = None
         #: True once the port itself failed (:class:`PortLostError`).
         self.port_lost = False
+        #: Set by a caller that has told the user torque off was not confirmed (the hardware env
+        #: puts it in the fault's message): :meth:`close` then does not warn a second time.
+        #: Cleared by :meth:`enable_torque`.
+        self.torque_off_reported = False
         self._port: Any = None
         self._marker = 0
         self._verify = 0
@@ -458,7 +496,7 @@ class TestbedBus:
                 late.append(time.monotonic() - sent)
         where = f"at {self.baudrate} baud on {self.port_name}"
         if late:
-            return_delay = "Return Delay Time (9; this env sets it to 0 once it is reached)"
+            return_delay = "Return Delay Time (9; the env sets it to 0 once it is reached)"
             raise HardwareConnectionError(
                 f"the {what} (ID {dxl_id}) answers {where}, but late: {len(late)} of "
                 f"{PING_TRIES} PING replies came {1000 * min(late):.0f}-{1000 * max(late):.0f} ms "
@@ -469,14 +507,12 @@ class TestbedBus:
         if corrupt:
             raise HardwareConnectionError(
                 f"garbled replies from the {what} (ID {dxl_id}) {where}: {corrupt} packets with a "
-                f"wrong checksum in {PING_TRIES} PINGs. Check the baud rate (this env expects "
-                f"{self.baudrate}; an XM430 leaves the factory at 57600), the cable and the "
-                "ground between the devices"
+                f"wrong checksum in {PING_TRIES} PINGs. Check the baud rate "
+                f"({baud_rate_hint(self.baudrate)}), the cable and the ground between the devices"
             )
         raise HardwareConnectionError(
             f"no answer from the {what} (ID {dxl_id}) {where}: no reply to {PING_TRIES} PINGs. "
-            "Check its power, its ID, and the baud rate (an XM430 leaves the factory at 57600; "
-            f"this env expects {self.baudrate}: set it with the DYNAMIXEL Wizard)"
+            f"Check its power, its ID, and the baud rate: {baud_rate_hint(self.baudrate)}"
         )
 
     def _write(
@@ -561,6 +597,7 @@ class TestbedBus:
     def enable_torque(self) -> None:
         """Clear the bus watchdog, Goal Current 0, torque on, then arm the watchdog
         (``watchdog_ms``, 0: off)."""
+        self.torque_off_reported = False  # a new run: a later unconfirmed torque off is news
         self._write(_WATCHDOG, 0, "Bus Watchdog = 0 (clear) on the servo")
         self._write(_GOAL, 0, "Goal Current = 0 on the servo")
         self._write(_TORQUE, 1, "Torque Enable = 1 on the servo")
@@ -722,7 +759,7 @@ class TestbedBus:
         if self._port is None:
             return bool(self.torque_off_confirmed)
         confirmed = self.disable_torque()
-        if not confirmed:
+        if not confirmed and not self.torque_off_reported:
             warnings.warn(
                 f"TORQUE OFF NOT CONFIRMED on {self.port_name}: the servo (ID {self.motor_id}) did "
                 "not confirm Torque Enable = 0. The motor may still be driving: cut its power",

@@ -21,15 +21,32 @@ from __future__ import annotations
 import math
 import pathlib
 from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING
 
 try:  # Python 3.11+
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from .control_table import CURRENT_UNIT_A, VELOCITY_UNIT_RAD_S, rad_to_ticks, ticks_to_rad
+from .control_table import (
+    CURRENT_UNIT_A,
+    TICKS_PER_REV,
+    VELOCITY_UNIT_RAD_S,
+    rad_to_ticks,
+    ticks_to_rad,
+)
 
-__all__ = ["Calibration", "CalibrationError"]
+if TYPE_CHECKING:
+    from softrigid.envs.effects import MotorCurve
+
+__all__ = ["Calibration", "CalibrationError", "ZERO_TURNS", "ZERO_RANGE"]
+
+#: Turns either way of the first one (0..4095) a zero offset may lie: a Present Position read
+#: after power-up is within one turn, and the links turn less than one turn from their zero pose,
+#: so a zero further away is not this robot's (a typo, another device's file).
+ZERO_TURNS = 4
+#: The zero offsets accepted, ticks (inclusive): -16384..20479.
+ZERO_RANGE = (-ZERO_TURNS * TICKS_PER_REV, (ZERO_TURNS + 1) * TICKS_PER_REV - 1)
 
 
 class CalibrationError(ValueError):
@@ -54,6 +71,13 @@ class Calibration:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int):
                 raise CalibrationError(f"{name}={v!r}: expected an integer number of ticks")
+            lo, hi = ZERO_RANGE
+            if not lo <= v <= hi:
+                raise CalibrationError(
+                    f"{name}={v!r} ticks is not a zero offset of this robot: expected {lo}..{hi} "
+                    f"(a Present Position: 0..{TICKS_PER_REV - 1} within one turn, plus up to "
+                    f"{ZERO_TURNS} turns either way); run `softrigid calibrate` again"
+                )
         for name in ("motor_direction", "encoder_direction"):
             if getattr(self, name) not in (1, -1):
                 raise CalibrationError(f"{name}={getattr(self, name)!r}: expected 1 or -1")
@@ -105,12 +129,22 @@ class Calibration:
         amps = (tau - self.torque_offset) / (self.motor_direction * self.torque_constant)
         return int(round(amps / CURRENT_UNIT_A))
 
-    def torque(self, current_units: int) -> float:
-        """N m on link 1 from a (Goal or Present) Current value (inverse of :meth:`current_units`)."""
-        return (
-            self.motor_direction * self.torque_constant * current_units * CURRENT_UNIT_A
-            + self.torque_offset
-        )
+    def torque(self, current_units: float, curve: MotorCurve | None = None) -> float:
+        """N m on link 1 from a (Goal or Present) Current value. Without ``curve`` the linear law
+        ``direction * torque_constant * current + torque_offset`` (the inverse of
+        :meth:`current_units`); with a :class:`~softrigid.envs.effects.MotorCurve` the XM430's
+        torque-current graph (:func:`softrigid.envs.effects.motor_torque`) in this calibration's
+        direction, its constant and offset unused. The one reading of a current as a torque: the
+        hardware env's applied torque and the emulator's motor both come from here."""
+        if curve is None:
+            return (
+                self.motor_direction * self.torque_constant * current_units * CURRENT_UNIT_A
+                + self.torque_offset
+            )
+        from softrigid.envs.effects import motor_torque
+
+        amps = current_units * curve.current_unit
+        return self.motor_direction * float(motor_torque(amps, curve))
 
     # ------------------------------------------------------------------ files
     @classmethod

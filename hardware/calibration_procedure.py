@@ -40,6 +40,17 @@ def calibrate(
 ) -> Calibration:
     """Interactive calibration; ``ask`` and ``say`` are the prompt and the output (a terminal by
     default). Returns the calibration and writes it to ``out``."""
+    prompt = ask
+
+    def ask(text: str) -> str:
+        try:
+            return prompt(text)
+        except EOFError:
+            raise CalibrationError(
+                "stdin was closed at the prompt: calibrate is interactive (it waits for Enter at "
+                "each of three poses you set by hand); run it at a terminal. Nothing was written"
+            ) from None
+
     # The bus locks the port (not while an env drives the same servo), PINGs both devices with
     # retries and leaves their settings as they are; torque off is confirmed by a fresh read.
     bus = TestbedBus(

@@ -21,9 +21,9 @@ from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.testbed import TESTBED_TASKS, Task
 from softrigid.envs.validation import check_bool, check_number
 
-from .bus import WatchdogOffWarning, step_read_timeout_ms
+from .bus import STEP_BYTES, WatchdogOffWarning, max_control_hz, step_read_timeout_ms
 from .calibration import Calibration
-from .control_table import BAUD_RATES, CURRENT_UNIT_A, WATCHDOG_UNIT_MS, XM430
+from .control_table import CURRENT_UNIT_A, WATCHDOG_UNIT_MS, XM430, check_baudrate
 
 __all__ = ["HardwareConfig"]
 
@@ -38,6 +38,12 @@ def checked_log_target(log: Any) -> pathlib.Path | None:
         return None
     if not isinstance(log, (str, os.PathLike)):
         raise TypeError(f"log={log!r}: expected a folder, a .csv path, or None")
+    if not os.fspath(log).strip():
+        # pathlib reads '' as '.': the log would go into whatever folder the program runs in
+        raise ValueError(
+            f"log={os.fspath(log)!r} is an empty path: expected a folder, a .csv path, or None "
+            "(no log)"
+        )
     target = pathlib.Path(log)
     if target.suffix == ".csv" and target.is_dir():
         raise ValueError(f"log={str(log)!r} is a folder; a log file's name must end in .csv")
@@ -89,6 +95,7 @@ class HardwareConfig:
     coupling: Any = "linear"
     compensate_friction: bool = False
     reward_weights: Mapping[str, float] | None = None
+    motor_curve: Any = False
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -111,11 +118,16 @@ class HardwareConfig:
             raise ValueError(
                 f"encoder_velocity={self.encoder_velocity!r}: expected 'board' or 'filter'"
             )
-        if isinstance(self.baudrate, bool) or self.baudrate not in BAUD_RATES.values():
+        put("baudrate", check_baudrate(self.baudrate))
+        fastest = max_control_hz(self.baudrate)
+        if self.control_hz > fastest:
             raise ValueError(
-                f"baudrate={self.baudrate}: expected one of {sorted(BAUD_RATES.values())}"
+                f"control_hz={self.control_hz:g} is faster than the bus: one step puts "
+                f"{STEP_BYTES} bytes on it (the Goal Current's sync write, the sync read and both "
+                f"replies), {1000 / fastest:.2f} ms at {self.baudrate} baud, so at most "
+                f"{fastest:.0f} Hz; give control_hz <= {fastest:.0f}, 0 (as fast as the bus goes), "
+                "or a faster baudrate"
             )
-        put("baudrate", int(self.baudrate))
         put("motor_id", check_number("motor_id", self.motor_id, low=0, high=252, integer=True))
         put(
             "encoder_id", check_number("encoder_id", self.encoder_id, low=0, high=252, integer=True)
@@ -166,6 +178,11 @@ class HardwareConfig:
         put("reward_weights", step_contract.reward_weights(self.reward_weights))
         if isinstance(self.calibration, Calibration):
             pass
+        elif not isinstance(self.calibration, (str, os.PathLike, type(None))):
+            raise TypeError(
+                f"calibration={self.calibration!r}: expected a Calibration, the path of a TOML "
+                "calibration file (`softrigid calibrate` writes one), or None (datasheet defaults)"
+            )
         elif self.calibration is None:
             warnings.warn(
                 "TestbedHardware-v0 without a calibration: using datasheet defaults (zero at "
@@ -176,6 +193,7 @@ class HardwareConfig:
         else:
             put("calibration", Calibration.load(self.calibration))
         put("model", params_from(TestbedParams, self.model))
+        put("motor_curve", _motor_curve(self.motor_curve))
         capacity = self.torque_capacity
         given = self.torque_limit
         if given is None:
@@ -228,8 +246,11 @@ class HardwareConfig:
     @property
     def torque_capacity(self) -> float:
         """N m the servo can put on link 1 in both directions at its Current Limit, through the
-        calibration: ``torque_constant * current_limit * 2.69 mA - |torque_offset|``."""
+        calibration: ``torque_constant * current_limit * 2.69 mA - |torque_offset|``, or with
+        ``motor_curve`` the curve's torque at that current."""
         c = self.calibration
+        if self.motor_curve is not None:
+            return abs(c.torque(self.current_limit, self.motor_curve))
         return c.torque_constant * self.current_limit * CURRENT_UNIT_A - abs(c.torque_offset)
 
     @property
@@ -273,6 +294,26 @@ class HardwareConfig:
         if force and value < 0:
             raise ValueError(f"target={target!r}: expected a force >= 0 N")
         return value
+
+
+def _motor_curve(value: Any) -> Any:
+    """``motor_curve`` as a :class:`~softrigid.envs.effects.MotorCurve` or None: False/None the
+    calibration's linear law; True the XM430's torque-current graph with the values of
+    ``envs/data/testbed_effects.toml`` (the emulator's ``effects="motor"``); a ``MotorCurve``, or
+    a mapping overriding some of its parameters."""
+    from softrigid.envs.effects import MotorCurve, load_effects
+
+    if value is None or value is False:
+        return None
+    if isinstance(value, MotorCurve):
+        return value
+    if value is True or isinstance(value, Mapping):
+        return load_effects({"motor": None if value is True else dict(value)}).motor
+    raise TypeError(
+        f"motor_curve={value!r}: expected True (the XM430's torque-current graph, "
+        "envs/data/testbed_effects.toml), False (the calibration's linear law), a MotorCurve, or "
+        "a mapping of its parameters"
+    )
 
 
 def _number(

@@ -14,12 +14,15 @@ import math
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = [
     "Item",
     "XM430",
     "ENCODER",
     "BAUD_RATES",
+    "check_baudrate",
+    "baud_rates_text",
     "CURRENT_UNIT_A",
     "VELOCITY_UNIT_RAD_S",
     "TICKS_PER_REV",
@@ -69,6 +72,19 @@ BAUD_RATES = {
     6: 4_000_000,
     7: 4_500_000,
 }
+
+
+def check_baudrate(value: Any, name: str = "baudrate") -> int:
+    """``value`` as one of the XM430's rates (:data:`BAUD_RATES`, bit/s); a ``ValueError`` naming
+    ``name`` and the rates otherwise (the env, the bus's users and the emulator share it)."""
+    if isinstance(value, bool) or value not in BAUD_RATES.values():
+        raise ValueError(f"{name}={value!r}: expected one of {baud_rates_text()} (bit/s)")
+    return int(value)
+
+
+def baud_rates_text() -> str:
+    """``"9600, 57600, ..., 4500000"``: the rates an XM430 takes."""
+    return ", ".join(str(rate) for rate in BAUD_RATES.values())
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,7 @@ import time
 import warnings
 import weakref
 from collections.abc import Mapping
+from dataclasses import fields
 from typing import Any
 
 import gymnasium as gym
@@ -187,9 +188,18 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         coupling: Any = "linear",
         compensate_friction: bool = False,
         reward_weights: Mapping[str, float] | None = None,
+        motor_curve: Any = False,
         render_mode: str | None = None,
+        **unexpected: Any,
     ) -> None:
         # Every argument is checked here, before the first byte goes on the bus.
+        if unexpected:
+            accepted = ("port", *(f.name for f in fields(HardwareConfig) if f.name != "port"))
+            raise TypeError(
+                f"TestbedHardware-v0 got unexpected argument(s) "
+                f"{', '.join(map(repr, sorted(unexpected)))}; accepted: {', '.join(accepted)}, "
+                "render_mode"
+            )
         if render_mode is not None:
             raise ValueError("TestbedHardware-v0 has no render modes (watch the robot)")
         config = HardwareConfig(
@@ -214,6 +224,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             coupling=coupling,
             compensate_friction=compensate_friction,
             reward_weights=reward_weights,
+            motor_curve=motor_curve,
         )
         self.config = config
         self.reward_weights = config.reward_weights
@@ -327,9 +338,9 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     def _send_torque(self, tau: float) -> tuple[float, float, int]:
         """Limit the torque, add the friction compensation, write it: ``(commanded, applied,
         goal current)``. ``commanded`` is the torque after the env's limits; ``applied`` is what
-        the Goal Current actually written gives through the calibration (after the bus's clamp to
-        the Current Limit and the 2.69 mA resolution): the motor's torque on link 1, the friction
-        compensation included when it is on."""
+        the Goal Current actually written gives through the calibration, or the motor curve with
+        ``motor_curve`` (after the bus's clamp to the Current Limit and the 2.69 mA resolution):
+        the motor's torque on link 1, the friction compensation included when it is on."""
         q1, qd1 = self._state[0], self._state[2]
         tau = min(max(tau, -self.torque_limit), self.torque_limit)
         lo, hi = self.angle_limits
@@ -342,7 +353,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             command = min(max(command, -self.torque_limit), self.torque_limit)
         self._last_write = time.perf_counter()
         units = self._bus.write_goal_current(self.calibration.current_units(command))
-        return tau, self.calibration.torque(units), units
+        return tau, self.calibration.torque(units, self.config.motor_curve), units
 
     def _warn_if_paused(self) -> None:
         """With the bus watchdog off nothing stops the motor between steps: say so when a step
@@ -422,11 +433,15 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                 f"TORQUE OFF NOT CONFIRMED: the servo (ID {self.motor_id} on {self.port_name}) did not "
                 "confirm Torque Enable = 0 after the fault; the motor may still be driving: cut its power"
             )
-            warnings.warn(note, TorqueNotConfirmedWarning, stacklevel=3)
+            # Said once: in the message of a HardwareError (the CLI prints it as one line), else
+            # as a warning (a Ctrl-C or a bad action does not carry it); close() says it no more.
             if isinstance(err, HardwareError) and err.args:
                 err.args = (f"{err.args[0]}. {note}", *err.args[1:])
-            elif hasattr(err, "add_note"):
-                err.add_note(note)
+            else:
+                warnings.warn(note, TorqueNotConfirmedWarning, stacklevel=3)
+                if hasattr(err, "add_note"):
+                    err.add_note(note)
+            self._bus.torque_off_reported = True
         return confirmed
 
     # ------------------------------------------------------------------ gymnasium API
@@ -499,13 +514,17 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             raise
 
     def _go_to(self, angle: float) -> None:
-        """A PD in current mode to ``angle`` (rad) until both links are still for ``settle_s``."""
+        """A PD in current mode to ``angle`` (rad) until both links are still for ``settle_s``.
+        Paced (``control_hz > 0``) the times are the wall clock's, so steps that overrun their
+        period cannot stretch the homing; unpaced they are counted in the nominal 5 ms a step (a
+        lock-step emulator's run stays the same bit for bit)."""
         kp, kd = 0.5, 0.03  # N m/rad, N m s/rad: soft, the move need not be fast
         tol, still = 0.02, 0.05  # rad from angle, rad/s on both links: "there"
         settle_s, timeout_s = 0.3, 10.0  # s there and still; s before the reset gives up
-        period = self.dt
-        quiet, steps = 0, int(timeout_s / period)
-        for _ in range(steps):
+        period, paced = self.dt, self.period > 0
+        began = time.perf_counter()
+        quiet, steps, still_since = 0, 0, 0.0
+        while (time.perf_counter() - began if paced else steps * period) < timeout_s:
             q1, q2, dq1, dq2 = self._state
             # the coupling's pull on link 1 is compensated with the measured q2 (the paper's feedback form)
             q = np.array([angle, q2])
@@ -513,13 +532,19 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             self._send_torque(hold + kp * (angle - q1) - kd * dq1)
             self._wait()
             self._observe()
+            steps += 1
             if (
                 abs(self._state[0] - angle) < tol
                 and abs(self._state[2]) < still
                 and abs(self._state[3]) < still
             ):
                 quiet += 1
-                if quiet * period >= settle_s:
+                if paced:
+                    now = time.perf_counter()
+                    still_since = now - period if quiet == 1 else still_since
+                    if now - still_since >= settle_s:
+                        return
+                elif quiet * period >= settle_s:
                     return
             else:
                 quiet = 0

@@ -6,6 +6,7 @@ import argparse
 
 from ..checks import UsageError, check_output_file
 from .common import add_force, add_number
+from .emulate import add_baudrate
 
 HELP = "walk through the testbed's calibration and write the TOML file"
 DESCRIPTION = None
@@ -18,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", default="calibration.toml", help="the calibration file, a .toml name"
     )
     add_force(parser, "replace an existing --out")
-    add_number(parser, "--baudrate", 1, integer=True, default=1_000_000, help="bit/s of the bus")
+    add_baudrate(parser)
     add_number(parser, "--motor-id", 0, 252, integer=True, default=1, help="the XM430's bus ID")
     add_number(
         parser, "--encoder-id", 0, 252, integer=True, default=2, help="the encoder board's bus ID"

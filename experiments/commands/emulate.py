@@ -6,10 +6,30 @@ import argparse
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from ..checks import UsageError
 from .common import add_number
 
 if TYPE_CHECKING:
     from softrigid.hardware.emulator import Emulator
+
+
+def _baudrate(text: str) -> int:
+    """One of the XM430's baud rates (bit/s); the refusal lists them."""
+    from softrigid.hardware.control_table import baud_rates_text, check_baudrate
+
+    try:
+        return check_baudrate(int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected one of {baud_rates_text()} (bit/s), got {text!r}"
+        ) from None
+
+
+def add_baudrate(parser: argparse.ArgumentParser) -> None:
+    """``--baudrate``: the bus's bit/s, one of the XM430's rates (``emulate`` and ``calibrate``)."""
+    parser.add_argument(
+        "--baudrate", type=_baudrate, default=1_000_000, help="bit/s of the bus, an XM430's rate"
+    )
 
 
 def _bus_ids(text: str) -> list[int]:
@@ -71,7 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.005,
         help="s of physics per goal write (lockstep)",
     )
-    add_number(parser, "--baudrate", 1, integer=True, default=1_000_000, help="bit/s of the bus")
+    add_baudrate(parser)
     parser.add_argument(
         "--coupling", default="linear", help="the emulated silicone's coupling model"
     )
@@ -112,10 +132,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def make_emulator(args: argparse.Namespace) -> Emulator:
-    """The emulator of parsed :func:`add_arguments` options, its faults set, not yet open."""
+    """The emulator of parsed :func:`add_arguments` options, its faults set, not yet open; a
+    servo id that is the encoder board's is refused naming both options (and their defaults)."""
     from softrigid.hardware.emulator import Emulator
 
     motor_ids = args.motor_ids
+    board = args.encoder_id
+    if motor_ids and board in motor_ids:
+        raise UsageError(
+            f"--motor-ids {','.join(map(str, motor_ids))} includes {board}, the encoder board's id "
+            "(--encoder-id, default 2): give the board another id with --encoder-id, or "
+            "--encoder-id none for a bus without it"
+        )
+    if not motor_ids and board == args.motor_id:
+        raise UsageError(
+            f"--motor-id and --encoder-id are both {board} (defaults 1 and 2): the servo and the "
+            "encoder board each need their own bus id"
+        )
     emu = Emulator(
         coupling=args.coupling,
         motor_ids=motor_ids,

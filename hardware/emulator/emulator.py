@@ -21,7 +21,13 @@ from softrigid.envs.effects import load_effects
 from softrigid.envs.robot_params import TestbedParams, params_from
 
 from ..calibration import Calibration
-from ..control_table import BAUD_RATES, ENCODER, ENCODER_TABLE_SIZE, XM430_MOTOR
+from ..control_table import (
+    BAUD_RATES,
+    ENCODER,
+    ENCODER_TABLE_SIZE,
+    XM430_MOTOR,
+    check_baudrate,
+)
 from ..protocol import PacketParser
 from .bus_ids import parse_ids
 from .devices import SERVO_PERIOD, Device, Servo
@@ -82,8 +88,7 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode={mode!r}: expected 'lockstep' or 'realtime'")
-        if baudrate not in BAUD_RATES.values():
-            raise ValueError(f"baudrate={baudrate}: expected one of {sorted(BAUD_RATES.values())}")
+        baudrate = check_baudrate(baudrate)
         if not hasattr(termios, f"B{baudrate}"):
             raise ValueError(f"baudrate={baudrate} has no termios constant on this system")
         for name, value in (("lockstep_dt", lockstep_dt), ("physics_dt", physics_dt)):
@@ -99,8 +104,11 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
         for dxl_id in all_ids:
             if isinstance(dxl_id, bool) or not isinstance(dxl_id, int) or not 0 <= dxl_id <= 252:
                 raise ValueError(f"bus id {dxl_id!r}: expected an integer 0..252")
-        if len(set(all_ids)) != len(all_ids):
-            raise ValueError(f"bus ids {all_ids}: every device needs its own id")
+        if encoder_id in ids:
+            raise ValueError(
+                f"encoder_id={encoder_id} is also a servo's id (motor ids {ids}): every device "
+                "needs its own id"
+            )
         self.params = params_from(TestbedParams, params)
         self.effects = load_effects(effects)
         self.model = self.params.build(coupling, effects=self.effects)

@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from softrigid.envs.effects import motor_torque as twin_motor_torque
 from softrigid.envs.effects import quantize
 
 from ..control_table import (
@@ -46,14 +45,12 @@ class TestbedPhysics:
     def _link_torque(self, units: float) -> float:
         """N m on link 1 of a current in Goal Current units. The ideal servo: the calibration's
         linear law (so an env with the same calibration reads the truth). With the twin's motor
-        effect: the e-Manual's torque-current curve of the XM430 (:func:`motor_torque` of
-        ``softrigid.envs.effects``), in the calibration's direction; the calibration is then only
-        the host's linear reading of it."""
+        effect: the e-Manual's torque-current curve of the XM430, in the calibration's direction
+        (the calibration is then only the host's linear reading of it). Both through
+        :meth:`Calibration.torque`, the function the hardware env's ``motor_curve=True`` reads
+        its applied torque with."""
         fx = self.effects
-        if fx is None or fx.motor is None:
-            return self.calibration.torque(units)
-        amps = units * fx.motor.current_unit
-        return self.calibration.motor_direction * float(twin_motor_torque(amps, fx.motor))
+        return self.calibration.torque(units, None if fx is None else fx.motor)
 
     def _shown_state(self) -> np.ndarray:
         """(4,) ``[q1, q2, q1', q2']`` as the two encoders report them: the true state, or with

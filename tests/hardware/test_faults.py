@@ -151,10 +151,11 @@ def test_retriable_fault_without_recovery_says_loudly_torque_is_unconfirmed(
     if fault == "short":
         # cut-short replies still carry Torque Enable first: a half reply to a later read has
         # the length of an earlier one of the same torque-off sequence, a fresh status
-        assert confirmed is (not loud) is (NOT_CONFIRMED not in str(caught.value))
+        assert confirmed is (NOT_CONFIRMED not in str(caught.value))
     else:
-        # no reply can be trusted: the exception and a warning say so, instead of claiming it off
-        assert confirmed is False and loud and NOT_CONFIRMED in str(caught.value)
+        # no reply can be trusted: the exception says so, instead of claiming it off
+        assert confirmed is False and NOT_CONFIRMED in str(caught.value)
+    assert not loud  # said once, in the exception's message: no warning repeats it
     assert not emulator.torque_enabled  # the writes themselves did arrive
     setattr(emulator.faults, RETRIABLE[fault][1], 0)
     with warnings.catch_warnings():
@@ -260,9 +261,12 @@ def test_stopping_fault(emulator, tmp_path, fault, recover):
 def test_silent_servo_cannot_confirm_and_says_so(emulator, tmp_path):
     env, done = _started(emulator, tmp_path, 5)
     emulator.silence(1)
-    with pytest.warns(TorqueNotConfirmedWarning), pytest.raises(HardwareError) as caught:
-        env.step(np.array([0.02]))
-    assert NOT_CONFIRMED in str(caught.value) and "cut its power" in str(caught.value)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with pytest.raises(HardwareError) as caught:
+            env.step(np.array([0.02]))
+    assert str(caught.value).count(NOT_CONFIRMED) == 1 and "cut its power" in str(caught.value)
+    assert not [w for w in seen if issubclass(w.category, TorqueNotConfirmedWarning)]  # once
     emulator.silence(1, False)
     env.close()
     _assert_torque_off(emulator)

@@ -140,7 +140,9 @@ def test_a_dead_port_is_a_port_lost_error_on_every_operation(operation):
         bus.close()
 
 
-def test_the_env_reports_a_dead_port_with_torque_off_attempted(tmp_path):
+def test_the_env_reports_a_dead_port_once_with_torque_off_attempted(tmp_path):
+    """The probe's M14: the lost port is one line, the PortLostError's message with the torque
+    off verdict in it; no warning repeats it, neither at the fault nor at close()."""
     emu = Emulator()
     emu.start()
     env = _env(emu, tmp_path)
@@ -148,13 +150,17 @@ def test_the_env_reports_a_dead_port_with_torque_off_attempted(tmp_path):
     for _ in range(3):
         env.step(np.array([0.05]))
     emu.stop()
-    with pytest.warns(TorqueNotConfirmedWarning):
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
         with pytest.raises(HardwareError, match="stopped working") as caught:
             env.step(np.array([0.05]))
-    assert isinstance(caught.value, PortLostError)  # not pyserial's or termios' own error
-    assert "TORQUE OFF NOT CONFIRMED" in str(caught.value)
-    with pytest.warns(TorqueNotConfirmedWarning):
         env.close()
+    assert isinstance(caught.value, PortLostError)  # not pyserial's or termios' own error
+    assert str(caught.value).count("TORQUE OFF NOT CONFIRMED") == 1
+    assert "\n" not in str(caught.value)
+    assert [w for w in seen if issubclass(w.category, TorqueNotConfirmedWarning)] == []
+    with open(tmp_path / "log.csv") as f:
+        assert len(list(csv.DictReader(f))) == 3  # the log kept, the completed steps
 
 
 # ---------------------------------------------------------------------------- PING at connect
@@ -307,3 +313,192 @@ def test_calibrate_connects_like_the_env_and_checks_its_answers(tmp_path):
             calibrate(emu.port, out=tmp_path / "c.toml", ask=ask, say=lambda _: None)
         assert not emu.torque_enabled
     assert not (tmp_path / "c.toml").exists()
+
+
+# ---------------------------------------------------------------------------- the second probe
+def _calibration_file(tmp_path, **values):
+    path = tmp_path / "calibration.toml"
+    path.write_text("".join(f"{key} = {value}\n" for key, value in values.items()))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        # S11: '' is '.' to pathlib: the log went into the working folder
+        (lambda tmp: {"log": ""}, ValueError, r"log='' is an empty path: .* or None \(no log\)"),
+        (lambda tmp: {"log": "  "}, ValueError, r"log='  ' is an empty path"),
+        # W2: a zero offset no Present Position of this robot can have
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, motor_zero=99999999)},
+            CalibrationError,
+            r"motor_zero=99999999 ticks is not a zero offset .* expected -16384\.\.20479",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, encoder_zero=-20000)},
+            CalibrationError,
+            r"calibration file .*: encoder_zero=-20000 ticks is not a zero offset",
+        ),
+        # U3: faster than the bytes of one step can cross the bus
+        (
+            lambda tmp: {"control_hz": 1e9},
+            ValueError,
+            r"control_hz=1e\+09 is faster than the bus: .*199 bytes.* at most 503 Hz",
+        ),
+        (
+            lambda tmp: {"control_hz": 600, "baudrate": 1_000_000},
+            ValueError,
+            r"control_hz=600 is faster than the bus",
+        ),
+        # M6: the argument named, the accepted ones listed
+        (
+            lambda tmp: {"calibration": 5},
+            TypeError,
+            r"calibration=5: expected a Calibration, the path of a TOML calibration file",
+        ),
+        (
+            lambda tmp: {"bogus": 1},
+            TypeError,
+            r"unexpected argument\(s\) 'bogus'; accepted: port, baudrate, .*calibration, .*log",
+        ),
+        (lambda tmp: {"motor_curve": 3}, TypeError, r"motor_curve=3: expected True"),
+        (lambda tmp: {"baudrate": 12345}, ValueError, r"baudrate=12345: expected one of 9600, "),
+    ],
+    ids=[
+        "S11-log-empty",
+        "S11-log-blank",
+        "W2-motor-zero",
+        "W2-encoder-zero",
+        "U3-1e9-hz",
+        "U3-600-hz",
+        "M6-calibration-int",
+        "M6-unknown-kwarg",
+        "motor-curve-int",
+        "baudrate",
+    ],
+)
+def test_bad_env_arguments_are_refused_before_the_bus_and_any_file(
+    emulator, tmp_path, kwargs, error, message
+):
+    logs = tmp_path / "logs"
+    arguments = {"log": logs} | kwargs(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WatchdogOffWarning)
+        with pytest.raises(error, match=message) as caught:
+            _env(emulator, tmp_path, **arguments)
+    assert "\n" not in str(caught.value)
+    assert emulator.packets == 0
+    assert not logs.exists() and list(tmp_path.rglob("*.csv")) == []
+
+
+def test_the_fastest_control_rate_the_bus_carries_is_accepted(emulator, tmp_path):
+    from softrigid.hardware.bus import max_control_hz
+
+    fastest = max_control_hz(1_000_000)
+    assert 450 < fastest < 550  # 199 bytes of 10 bits at 1 Mbps
+    _env(emulator, tmp_path, control_hz=int(fastest)).close()
+    assert max_control_hz(4_000_000) == pytest.approx(4 * fastest)
+
+
+def test_a_zero_offset_beyond_a_few_turns_is_refused_by_the_emulator_too(tmp_path):
+    """W2: the emulator (and so `softrigid emulate --calibration`) loads the file the same way."""
+    path = _calibration_file(tmp_path, motor_zero=99999999)
+    with pytest.raises(CalibrationError, match="motor_zero=99999999 ticks is not a zero offset"):
+        Emulator(calibration=path)
+    with pytest.raises(CalibrationError, match="encoder_zero=20480 ticks"):
+        Calibration(encoder_zero=20480)
+    assert Calibration(motor_zero=-16384, encoder_zero=20479).motor_zero == -16384  # the ends
+
+
+def test_homing_is_timed_by_the_wall_clock_when_paced(emulator, tmp_path, monkeypatch):
+    """U3's other half: paced, the 0.3 s of stillness and the 10 s timeout are the wall clock's,
+    so steps that overrun their period (here each one takes 10 periods) cannot stretch them."""
+    import time
+
+    env = _env(emulator, tmp_path, control_hz=500)
+    waits = []
+
+    def slow_wait() -> bool:
+        time.sleep(10 / 500)  # every step overruns: 20 ms instead of 2 ms
+        waits.append(1)
+        return True
+
+    monkeypatch.setattr(env.unwrapped, "_wait", slow_wait)
+    env.reset(seed=0)
+    env.close()
+    # counted in periods, stillness would need 0.3 s * 500 Hz = 150 steps (3 s of 20 ms steps)
+    assert len(waits) < 100
+
+
+def test_a_baud_rate_nobody_answers_is_named_with_the_devices_other_rates(emulator, tmp_path):
+    """M7: the rate asked for and the XM430's others, not "this env expects" (calibrate shares
+    the bus's connection, so the same words)."""
+    from softrigid.hardware.calibration_procedure import calibrate
+
+    connects = [
+        lambda: _env(emulator, tmp_path, baudrate=57600),
+        lambda: calibrate(
+            emulator.port, out=tmp_path / "c.toml", baudrate=57600, ask=input, say=print
+        ),
+    ]
+    for connect in connects:
+        with pytest.raises(HardwareConnectionError) as caught:
+            connect()
+        text = str(caught.value)
+        assert "the baud rate asked for is 57600" in text
+        assert "1000000" in text and "4500000" in text and "this env" not in text
+    assert not (tmp_path / "c.toml").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--motor-ids", "1,2"], r"--motor-ids 1,2 includes 2, the encoder board's id "),
+        (["--motor-ids", "3,1", "--encoder-id", "3"], r"--motor-ids 3,1 includes 3"),
+        (["--encoder-id", "1"], r"--motor-id and --encoder-id are both 1 \(defaults 1 and 2\)"),
+        (["--motor-id", "2"], r"--motor-id and --encoder-id are both 2 \(defaults 1 and 2\)"),
+    ],
+    ids=["motor-ids-hold-the-board", "motor-ids-explicit", "encoder-id-1", "motor-id-2"],
+)
+def test_emulates_id_clash_names_both_options_and_their_defaults(argv, message):
+    """M8: the clash with the default of the option not given is named."""
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.cli import build_parser
+    from softrigid.experiments.commands import emulate
+
+    args = build_parser().parse_args(["emulate", *argv])
+    with pytest.raises(UsageError, match=message):
+        emulate.make_emulator(args)
+
+
+@pytest.mark.parametrize("command", ["calibrate", "emulate"])
+def test_a_baud_rate_the_xm430_does_not_take_is_refused_by_its_option(command, tmp_path, capsys):
+    """M9: calibrate checks --baudrate as emulate does, before any port is opened."""
+    from softrigid.experiments.cli import main
+
+    argv = [command, "--baudrate", "12345"]
+    if command == "calibrate":
+        argv += ["--port", "/dev/null", "--out", str(tmp_path / "c.toml")]
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    assert caught.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --baudrate: expected one of 9600, 57600, 115200, 1000000" in err
+    assert "/dev/null" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_calibrate_with_stdin_closed_says_it_is_interactive(tmp_path, capsys, monkeypatch):
+    """M10: the CLI with stdin at EOF: one line, exit 2, torque off, no file."""
+    import io
+
+    from softrigid.experiments.cli import main
+
+    monkeypatch.setattr("sys.stdin", io.StringIO(""))
+    out = tmp_path / "c.toml"
+    with Emulator() as emu:
+        rc = main(["calibrate", "--port", emu.port, "--out", str(out)])
+        assert not emu.torque_enabled
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "stdin was closed at the prompt: calibrate is interactive" in err
+    assert "EOF when reading a line" not in err and not out.exists()
