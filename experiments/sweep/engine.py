@@ -23,9 +23,10 @@ import yaml
 
 from ..checks import UsageError, check_number, check_output_dir
 from ..run_record import json_safe
+from ..strict_yaml import load_unique
 from .plots import plot_sweep
 from .results import _record, _write_csv, _write_result, read_results, repair_results
-from .spec import SweepError, _describe, expand_trials, load_sweep
+from .spec import SweepError, _describe, expand_trials, load_sweep, recheck_sweep
 from .trial import _DELAY_ENV, _PID_DIR_ENV, _trial_cpus, run_trial
 
 
@@ -160,6 +161,28 @@ def _http2_answer(conn: socket.socket) -> bool:
     return head[3] == 4
 
 
+def _recorded_sweep(folder: pathlib.Path) -> dict[str, Any]:
+    """The sweep recorded in ``folder/sweep.yml``, checked as a new sweep file is
+    (:func:`~.spec.recheck_sweep`); a :class:`~.spec.SweepError` naming the file otherwise."""
+    path = folder / "sweep.yml"
+    where = f"--resume {folder}: {path.name}"
+    try:
+        state = load_unique(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise SweepError(
+            f"{where} is not a text file (byte {err.start}); expected the sweep.yml softrigid "
+            "sweep writes"
+        ) from None
+    except yaml.YAMLError as err:
+        raise SweepError(f"{where} is not valid YAML: {' '.join(str(err).split())}") from None
+    if not isinstance(state, dict) or "sweep" not in state:
+        raise SweepError(
+            f"{where}: expected the record softrigid sweep writes (a mapping with a 'sweep' key), "
+            f"got {type(state).__name__}"
+        )
+    return recheck_sweep(state["sweep"], where=f"{where}: sweep")
+
+
 def run_sweep(
     sweep_file: str | os.PathLike[str] | None = None,
     *,
@@ -182,7 +205,7 @@ def run_sweep(
         folder = pathlib.Path(resume)
         if not (folder / "sweep.yml").is_file():
             raise UsageError(f"--resume {folder}: no sweep.yml there; expected a sweep folder")
-        recorded = yaml.safe_load((folder / "sweep.yml").read_text())["sweep"]
+        recorded = _recorded_sweep(folder)
         if sweep_file is not None:
             given = load_sweep(sweep_file)
             if json.dumps(json_safe(given), sort_keys=True) != json.dumps(
@@ -209,7 +232,8 @@ def run_sweep(
     trials = expand_trials(sweep)
     if address is not None:
         check_address(address)  # seconds, not Ray's minutes of retries, when nothing answers
-    for text in repair_results(out_dir):  # before a line is appended to a torn one
+    # before a line is appended to a torn one; records of other trials dropped
+    for text in repair_results(out_dir, [t["id"] for t in trials]):
         print(f"sweep {sweep['name']}: {text}", file=sys.stderr, flush=True)
     done = {k: v for k, v in read_results(out_dir).items() if v["status"] == "ok"}
     todo = [t for t in trials if t["id"] not in done]

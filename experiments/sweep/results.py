@@ -60,12 +60,17 @@ def _record_line(raw: bytes) -> dict[str, Any] | None:
     return row if isinstance(row, dict) and "id" in row and "status" in row else None
 
 
-def repair_results(folder: str | os.PathLike[str]) -> list[str]:
+def repair_results(
+    folder: str | os.PathLike[str], trial_ids: Sequence[str] | None = None
+) -> list[str]:
     """Make ``results.jsonl`` whole before lines are appended to it (``--resume``, or a run into
     a folder that holds one): a line cut short by a crash (the last, or one that an earlier run
     appended a record to) is dropped, its bytes kept in ``results.jsonl.torn``, and its trial
     runs again; a record glued to such a fragment is kept; a last record that lost only its
-    newline gets it back. Returns one sentence a repair (empty: the file was whole)."""
+    newline gets it back. A record ``ok`` without metrics is torn too (its trial runs again),
+    and with ``trial_ids`` (the sweep's trials) a record of another trial is dropped (it would
+    be counted as one of this sweep's). Returns one sentence a repair (empty: the file was
+    whole)."""
     path = pathlib.Path(folder) / "results.jsonl"
     if not path.is_file():
         return []
@@ -82,7 +87,13 @@ def repair_results(folder: str | os.PathLike[str]) -> list[str]:
                 torn.append(raw)
                 said.append(f"line {number}: {len(raw)} bytes of no record, dropped")
             continue
-        if _record_line(raw) is not None:
+        row = _record_line(raw)
+        if row is not None:
+            problem = _record_problem(row, trial_ids)
+            if problem:
+                torn.append(raw)
+                said.append(f"line {number}: {problem}; the line is in results.jsonl.torn")
+                continue
             keep.append(raw)
             if last:
                 said.append(f"line {number}: a whole record without its newline, kept")
@@ -90,6 +101,8 @@ def repair_results(folder: str | os.PathLike[str]) -> list[str]:
         # a fragment, then perhaps a whole record appended to it (before the file was repaired)
         start = raw.rfind(b'{"id": ')
         glued = _record_line(raw[start:]) if start > 0 else None
+        if glued is not None and _record_problem(glued, trial_ids):
+            glued = None
         fragment = raw[:start] if glued is not None else raw
         match = re.search(rb'"id": "([^"]+)"', fragment)
         trial = f"trial {match.group(1).decode('utf-8', 'replace')}" if match else "a trial"
@@ -106,6 +119,23 @@ def repair_results(folder: str | os.PathLike[str]) -> list[str]:
             f.write(b"\n".join(torn) + b"\n")
     atomic_write_text(path, "".join(line.decode("utf-8") + "\n" for line in keep))
     return [f"{path}: {s}" for s in said]
+
+
+def _record_problem(row: Mapping[str, Any], trial_ids: Sequence[str] | None) -> str:
+    """Why a parsed ``results.jsonl`` record cannot stand as a finished trial (``""``: it can)."""
+    if trial_ids is not None and row["id"] not in trial_ids:
+        first, last = (trial_ids[0], trial_ids[-1]) if trial_ids else ("none", "none")
+        return (
+            f"a record of trial {row['id']!r}, which is not a trial of this sweep ({first} .. "
+            f"{last}), dropped"
+        )
+    metrics = row.get("metrics")
+    if row["status"] == "ok" and not (isinstance(metrics, dict) and metrics):
+        return (
+            f"trial {row['id']} is recorded ok but without metrics (metrics: "
+            f"{json.dumps(metrics)}), treated as torn: it runs again"
+        )
+    return ""
 
 
 def _write_csv(out: pathlib.Path, sweep: Mapping[str, Any], trials: list[dict], done: dict) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from ..checks import UsageError, check_number
+from ..strict_yaml import load_unique
 
 SWEEP_KEYS = ("name", "description", "job", "axes", "metrics", "retries", "seed", "plots")
 JOB_KINDS = ("evaluate", "train")
@@ -133,7 +134,13 @@ def find_sweep(sweep: str | os.PathLike[str]) -> tuple[str, str]:
     :class:`SweepError` naming the shipped sweeps when it is neither."""
     path = pathlib.Path(sweep)
     if path.is_file():
-        return path.read_text(encoding="utf-8"), str(path)
+        try:
+            return path.read_text(encoding="utf-8"), str(path)
+        except UnicodeDecodeError as err:
+            raise SweepError(
+                f"sweep file {path} is not a text file (UTF-8 YAML): byte {err.start} is "
+                f"{err.object[err.start : err.start + 1]!r}; expected a sweep file (docs/sweeps.md)"
+            ) from None
     shipped = shipped_sweeps()
     name = str(sweep)
     for suffix in SWEEP_SUFFIXES:
@@ -154,7 +161,7 @@ def load_sweep(sweep: str | os.PathLike[str]) -> dict[str, Any]:
     (:func:`find_sweep`, :func:`validate_sweep`); the resolved mapping."""
     text, where = find_sweep(sweep)
     try:
-        raw = yaml.safe_load(text)
+        raw = load_unique(text)  # a key given twice is refused, not the last one kept
     except yaml.YAMLError as err:
         raise SweepError(
             f"sweep file {where}: not valid YAML: {' '.join(str(err).split())}"
@@ -344,6 +351,7 @@ def validate_sweep(
             values,
             f"{where}: {at}.{'values' if 'values' in axis else 'random'} ({field})",
             drawn="random" in axis,
+            field=field,
         )
         axes.append({"field": field, "name": name_, "values": values})
         total = math.prod(len(a["values"]) for a in axes)
@@ -380,6 +388,34 @@ def validate_sweep(
     return sweep
 
 
+def recheck_sweep(recorded: Any, *, where: str) -> dict[str, Any]:
+    """A resolved sweep as ``sweep.yml`` records it (what ``--resume`` reads) checked exactly as
+    a new sweep file is (:func:`validate_sweep`: every key, value and trial, the envs made),
+    after the file was written, moved to another machine or edited; the resolved sweep again.
+    A :class:`SweepError` (``where``: the record) when it is not one."""
+    keys = ("name", "kind", "job", "axes", "metrics", "retries", "seed", "plots")
+    if not isinstance(recorded, dict) or any(k not in recorded for k in keys):
+        raise SweepError(
+            f"{where}: expected the resolved sweep softrigid sweep writes (keys "
+            f"{', '.join(keys)}), got {type(recorded).__name__}"
+        )
+    axes = recorded["axes"]
+    if not isinstance(axes, list) or not all(isinstance(a, dict) for a in axes):
+        raise SweepError(f"{where}: axes: expected a list of {{field, name, values}} mappings")
+    raw = {
+        "name": recorded["name"],
+        "description": recorded.get("description", ""),
+        # the random axes were drawn when the sweep started: their draws are its values now
+        "job": {recorded["kind"]: recorded["job"]},
+        "axes": [{k: a[k] for k in ("field", "name", "values") if k in a} for a in axes],
+        "metrics": recorded["metrics"],
+        "retries": recorded["retries"],
+        "seed": recorded["seed"],
+        "plots": recorded["plots"],
+    }
+    return validate_sweep(raw, where=where, default_name=str(recorded["name"]))
+
+
 def _overlap(a: str, b: str) -> bool:
     """Whether two axis fields set the same value: equal, one inside the other
     (``env_kwargs`` and ``env_kwargs.coupling``), or ``policy`` and ``policies``."""
@@ -387,19 +423,32 @@ def _overlap(a: str, b: str) -> bool:
     return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
-def _value_key(value: Any) -> str:
-    """A value as the trial sees it: 1 and 1.0 alike, mappings whatever their key order."""
+def _as_trial_sees(value: Any) -> Any:
+    """``value`` with every number a float, at any depth (1 and 1.0 are one value to a trial)."""
+    if isinstance(value, dict):
+        return {str(k): _as_trial_sees(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_as_trial_sees(v) for v in value]
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return repr(float(value))
-    return json.dumps(value, sort_keys=True, default=str)
+        return float(value)
+    return value
 
 
-def _check_distinct(values: Sequence[Any], where: str, *, drawn: bool) -> None:
+def _value_key(value: Any, field: str = "") -> str:
+    """A value as the trial sees it: numbers compared as numbers at any depth (``1`` and
+    ``1.0``, ``{K_P: 1}`` and ``{K_P: 1.0}``), mappings whatever their key order, and the
+    algorithm names of an ``algo`` axis as ``train`` reads them (``PPO`` is ``ppo``)."""
+    if field == "algo" and isinstance(value, str):
+        value = value.lower().replace("-", "").replace("_", "")
+    return json.dumps(_as_trial_sees(value), sort_keys=True, default=str)
+
+
+def _check_distinct(values: Sequence[Any], where: str, *, drawn: bool, field: str = "") -> None:
     """A :class:`SweepError` when an axis holds a value twice: the same trial twice (seeds are
     an axis of their own: ``{field: seed, values: [0, 1, 2]}``)."""
     seen: dict[str, Any] = {}
     for v in values:
-        k = _value_key(v)
+        k = _value_key(v, field)
         if k in seen:
             how = (
                 "the draws repeat a value (integer draws over a range narrower than n); "

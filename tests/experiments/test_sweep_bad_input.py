@@ -1,0 +1,210 @@
+"""`softrigid sweep` refuses a sweep file, or a sweep folder to resume, that would run something
+other than it says (issue 20's second probe, one row each): exit 2, one line naming the file and
+what is accepted, nothing written; and `--resume` keeps only records that belong to the sweep."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime, timezone
+
+import pytest
+import yaml
+from softrigid.experiments.cli import main
+from softrigid.experiments.strict_yaml import load_unique
+from softrigid.experiments.sweep import read_results, validate_sweep
+from softrigid.experiments.sweep.results import _record, repair_results
+from softrigid.experiments.sweep.spec import expand_trials
+
+JOB = {
+    "env_id": "softrigid/Finger-v0",
+    "episodes": 1,
+    "seed": 0,
+    "env_kwargs": {"max_episode_steps": 20},
+    "trial_plots": False,
+}
+SWEEP_TEXT = """\
+job:
+  evaluate:
+    env_id: softrigid/Finger-v0
+    episodes: 1
+    env_kwargs: {max_episode_steps: 20}
+    trial_plots: false
+axes:
+  - {field: gains.K_P, values: [1, 2]}
+plots: false
+"""
+TRAIN_JOB = "  train: {env_id: softrigid/Finger-v0, timesteps: 128, n_envs: 2,\n"
+TRAIN_JOB += "          overrides: {n_steps: 64, batch_size: 64}}\n"
+
+
+def _axes(*axes: str) -> str:
+    return "axes:\n" + "".join(f"  - {a}\n" for a in axes)
+
+
+# (the sweep file's text, a part of the one-line message). Each ran the same trial twice, ran
+# something other than the file's first key, or failed with a traceback or an unnamed file.
+REFUSED_FILES = [
+    # S4: values equal once normalised: dicts deeply (numbers as numbers), algorithm names
+    (
+        SWEEP_TEXT.replace("gains.K_P, values: [1, 2]", "gains, values: [{K_P: 1}, {K_P: 1.0}]"),
+        "{'K_P': 1.0} is there twice (as {'K_P': 1} before)",
+    ),
+    (
+        SWEEP_TEXT.replace(
+            "values: [1, 2]",
+            "values: [1, 2]}\n  - {field: env_kwargs, values: "
+            "[{model: {coupling_stiffness: 2}}, {model: {coupling_stiffness: 2.0}}]",
+        ),
+        "axes[1].values (env_kwargs): {'model': {'coupling_stiffness': 2.0}} is there twice",
+    ),  # fmt: skip
+    (
+        "job:\n" + TRAIN_JOB + _axes("{field: algo, values: [ppo, PPO]}"),
+        "axes[0].values (algo): 'PPO' is there twice (as 'ppo' before)",
+    ),
+    (
+        "job:\n" + TRAIN_JOB + _axes("{field: algo, values: [a2c, A2C, ppo]}"),
+        "'A2C' is there twice",
+    ),
+    # M5: a key given twice: YAML kept the last one silently
+    (SWEEP_TEXT + "job:\n  evaluate: {}\n", "key 'job' given twice, lines 1 and 10"),
+    (
+        SWEEP_TEXT.replace("    episodes: 1\n", "    episodes: 1\n    episodes: 5\n"),
+        "key 'episodes' given twice, lines 4 and 5",
+    ),
+    # M2 for a file: not YAML
+    ("job: [\n", "not valid YAML"),
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"), REFUSED_FILES, ids=[m.split(":")[0][:40] for _, m in REFUSED_FILES]
+)
+def test_a_bad_sweep_file_is_one_line_exit_2(tmp_path, capsys, text, message):
+    path = tmp_path / "s.yml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err, err
+    assert str(path) in err, err  # the file is named
+    assert not out.exists()
+
+
+def test_a_binary_sweep_file_is_named(tmp_path, capsys):
+    """M4: was "'utf-8' codec can't decode byte 0xff in position 0" without the file's name."""
+    path = tmp_path / "binary.yml"
+    path.write_bytes(b"\xff\xfe\x00j\x00o\x00b")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"sweep file {path} is not a text file" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_distinct_values_stay_distinct():
+    """The normalisation merges only what a trial sees as one value."""
+    sweep = yaml.safe_load(SWEEP_TEXT)
+    sweep["axes"] = [
+        {"field": "gains", "values": [{"K_P": 1}, {"K_P": 1.5}, {"K_P": 1, "K_D": 1}]},
+        {"field": "seed", "values": [0, 1]},
+    ]
+    assert len(expand_trials(validate_sweep(sweep))) == 6
+
+
+def test_load_unique_reads_what_safe_load_reads():
+    """Merge keys (the zoo's ``<<: *default``) are YAML's own override, not a duplicate."""
+    text = "d: &d {a: 1, b: 2}\ne:\n  <<: *d\n  b: 3\nl: [{x: 1}, {x: 2}]\n"
+    assert load_unique(text) == yaml.safe_load(text)
+    with pytest.raises(yaml.YAMLError, match="key 'x' given twice, lines 1 and 1"):
+        load_unique("l: [{x: 1, x: 2}]")
+
+
+# ------------------------------------------------------------------------- --resume
+def _folder(tmp_path, records, edit=None):
+    """A sweep folder as an interrupted `softrigid sweep` leaves it: sweep.yml (edited by
+    ``edit``, a function of its text) and results.jsonl holding ``records``."""
+    sweep = validate_sweep(yaml.safe_load(SWEEP_TEXT), default_name="s")
+    trials = expand_trials(sweep)
+    out = tmp_path / "sweep"
+    out.mkdir()
+    _record(
+        out, sweep, trials, {}, argv=["softrigid"], started=datetime.now(timezone.utc),
+        status="interrupted", address=None,
+    )  # fmt: skip
+    if edit is not None:
+        (out / "sweep.yml").write_text(edit((out / "sweep.yml").read_text()))
+    lines = [json.dumps(r) + "\n" for r in records]
+    (out / "results.jsonl").write_text("".join(lines))
+    return out
+
+
+def _ok(trial_id, metrics=None):
+    m = {"pd:feedforward": {"steady_state_error": 0.5}} if metrics is None else metrics
+    return {"id": trial_id, "status": "ok", "metrics": m, "error": "", "wall_time_s": 1.0}
+
+
+REFUSED_RESUMES = [
+    # W3: the recorded sweep is checked as a new one is (was: Ray started, every trial failed)
+    (lambda t: t.replace("episodes: 1\n", "episodes: 0\n"), "episodes=0"),
+    (
+        lambda t: t.replace("max_episode_steps: 20", "max_episode_steps: 20\n      bogus: 1"),
+        "bogus",
+    ),
+    (lambda t: t.replace("field: gains.K_P", "field: gainz.K_P"), "unknown field 'gainz'"),
+    (lambda t: t.replace("- 2\n", "- 1\n", 1), "1 is there twice"),
+    # M2: sweep.yml not YAML (was: a yaml ParserError traceback, exit 1)
+    (lambda t: "garbage: [\n", "sweep.yml is not valid YAML"),
+    (lambda t: "- 1\n", "sweep.yml: expected the record softrigid sweep writes"),
+    (lambda t: t.replace("status: interrupted", "status: interrupted\nstatus: done"), "twice"),
+]
+
+
+@pytest.mark.parametrize(("edit", "message"), REFUSED_RESUMES, ids=[m for _, m in REFUSED_RESUMES])
+def test_resume_checks_the_recorded_sweep_before_ray(tmp_path, capsys, edit, message):
+    out = _folder(tmp_path, [_ok("t0000")], edit)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(["sweep", "--resume", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"--resume {out}: sweep.yml" in err and message in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing written
+
+
+@pytest.mark.parametrize(
+    ("record", "words"),
+    [
+        # S5: a record of a trial the sweep has not (was: "3 trials" of a 2-trial sweep)
+        (_ok("t9999"), ["trial 't9999', which is not a trial of this sweep (t0000 .. t0001)"]),
+        # S6: ok without metrics (was: counted done, nan metrics in results.csv)
+        (_ok("t0001", metrics={}), ["trial t0001 is recorded ok but without metrics"]),
+        ({**_ok("t0001"), "metrics": None}, ["metrics: null", "runs again"]),
+    ],
+    ids=["unknown trial", "empty metrics", "null metrics"],
+)
+def test_resume_drops_records_that_are_not_finished_trials(tmp_path, record, words):
+    out = _folder(tmp_path, [_ok("t0000"), record])
+    said = repair_results(out, ["t0000", "t0001"])
+    assert len(said) == 1
+    for w in words:
+        assert w in said[0], said
+    assert list(read_results(out)) == ["t0000"]
+    assert json.loads((out / "results.jsonl.torn").read_text()) == record
+    assert repair_results(out, ["t0000", "t0001"]) == []  # whole now
+
+
+def test_resume_reruns_the_torn_trial_and_counts_the_sweeps_own(tmp_path, capsys):
+    """End to end on a local Ray instance: the unknown record dropped, the record without
+    metrics rerun, the counts those of the sweep's two trials."""
+    out = _folder(tmp_path, [_ok("t9999"), {**_ok("t0000"), "metrics": None}, _ok("t0001")])
+    assert main(["sweep", "--resume", str(out), "--num-cpus", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "which is not a trial of this sweep" in captured.err
+    assert "trial t0000 is recorded ok but without metrics" in captured.err
+    assert "1 done, 1 to run" in captured.out
+    assert "sweep: 2 trials, 0 failed" in captured.out, captured.out
+    rows = read_results(out)
+    assert sorted(rows) == ["t0000", "t0001"]
+    assert rows["t0000"]["metrics"]["pd:feedforward"]["steady_state_error"] >= 0
+    state = yaml.safe_load((out / "sweep.yml").read_text())
+    assert (state["trials_ok"], state["trials_total"]) == (2, 2)
