@@ -141,30 +141,59 @@ def zero_dynamics_check(
     qd_range: float = 1.0,
     env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Theorem 1 checked on ``env_id``'s robot: its actuated joints held at ``qbar_a`` (drawn in
-    the env's target range), ``samples`` starts of the unactuated joints drawn in ``rest +-
-    q_range`` rad (inside the couplings' valid range) with velocities in ``+- qd_range`` rad/s,
-    integrated (the model's RK4) for 12 time constants of the slowest zero-dynamics mode; each
-    start's final distance to ``(q_u,eq(qbar_a), 0)`` and the largest rise of the energy ``V``
-    between control steps (the proof's ``Vdot = -q_u'^T D_uu q_u' <= 0``), as a fraction of ``V``'s
-    initial distance from its final value. ``env_kwargs``: for ``gymnasium.make`` (e.g. ``model``
+    """Theorem 1 checked on ``env_id``'s robot (:func:`zero_dynamics_of` its model, rest angles,
+    target range and default target). ``env_kwargs``: for ``gymnasium.make`` (e.g. ``model``
     overrides)."""
-    from dataclasses import replace
-
     import gymnasium as gym
-    from softrigid.envs.equilibrium import unactuated_equilibrium
-
-    from ..claims import ZERO_DYNAMICS_TOLERANCE
 
     env = gym.make(env_id, **(env_kwargs or {}))
     try:
         sim = env.unwrapped.simulation
         plant = sim.model
         rest = np.array(sim.params.joint_rest, dtype=np.float64)
-        lo_t, hi_t = np.array(sim.target_low), np.array(sim.target_high)
+        targets = (np.array(sim.target_low), np.array(sim.target_high))
         default = np.array(sim.default_target)
     finally:
         env.close()
+    result = zero_dynamics_of(
+        plant,
+        rest=rest,
+        targets=targets,
+        default=default,
+        samples=samples,
+        seed=seed,
+        q_range=q_range,
+        qd_range=qd_range,
+    )
+    return {"env_id": env_id, **result}
+
+
+def zero_dynamics_of(
+    plant: Any,
+    *,
+    rest: NDArray,
+    targets: tuple[NDArray, NDArray],
+    default: NDArray,
+    samples: int,
+    seed: int,
+    q_range: float = 1.0,
+    qd_range: float = 1.0,
+) -> dict[str, Any]:
+    """Theorem 1 checked on the robot ``plant`` (a ``MultibodyModel``): its actuated joints held at
+    ``qbar_a`` (drawn in ``targets = (low, high)``, (m,) each), ``samples`` starts of the
+    unactuated joints drawn in ``rest`` (n,) ``+- q_range`` rad (inside the couplings' valid range)
+    with velocities in ``+- qd_range`` rad/s, integrated (the model's RK4) for 12 time constants of
+    the slowest zero-dynamics mode at the ``default`` target (at most 60 s); each start's final
+    distance to ``(q_u,eq(qbar_a), 0)`` and the largest rise of the energy ``V`` between control
+    steps (the proof's ``Vdot = -q_u'^T D_uu q_u' <= 0``), as a fraction of ``V``'s initial distance
+    from its final value."""
+    from dataclasses import replace
+
+    from softrigid.envs.equilibrium import unactuated_equilibrium
+
+    from ..claims import ZERO_DYNAMICS_TOLERANCE
+
+    lo_t, hi_t = targets
     n, a, u = plant.n, list(plant.actuated), list(plant.unactuated)
     model = replace(plant, walls=(), locked=tuple(j in a for j in range(n)))
     q_star = np.zeros(n)
@@ -202,7 +231,6 @@ def zero_dynamics_check(
     held = np.abs(X[:, a] - starts[:, a]).max()
     ok = np.isfinite(err) & (err <= ZERO_DYNAMICS_TOLERANCE)
     return {
-        "env_id": env_id,
         "samples": int(len(starts)),
         "converged": int(ok.sum()),
         "converged_fraction": float(ok.mean()),

@@ -697,6 +697,192 @@ def test_theorem1_check_sees_zero_dynamics_that_do_not_converge():
         assert judge["theorem1_vdot_nonpositive"](results)[1], z
 
 
+def _testbed_zero_dynamics(D_uu: float) -> dict:
+    """Theorem 1's check (the part's ``zero_dynamics_of``) on the testbed with the unactuated
+    joint's damping ``D_uu`` (N m s/rad; the plant's is 0.002), 8 starts."""
+    from dataclasses import replace
+
+    import gymnasium as gym
+
+    env = gym.make("softrigid/Testbed-v0")
+    sim = env.unwrapped.simulation
+    env.close()
+    D = sim.model.damping.copy()
+    D[1, 1] = D_uu
+    return rp.stability.zero_dynamics_of(
+        replace(sim.model, damping=D),
+        rest=np.array(sim.params.joint_rest),
+        targets=(np.array(sim.target_low), np.array(sim.target_high)),
+        default=np.array(sim.default_target),
+        samples=8,
+        seed=0,
+    )
+
+
+def test_theorem1_energy_claim_sees_zero_dynamics_that_gain_energy():
+    """Theorem 1's Vdot = -q_u'^T D_uu q_u' <= 0 needs D_uu >= 0: with a slightly negative D_uu
+    (an energy source the env's parameters refuse, so on the model) V rises along the zero
+    dynamics and the claim disagrees, on a finite rise (not a NaN); with the plant's it agrees."""
+    judge = {c.id: c.judge for c in CLAIMS}["theorem1_vdot_nonpositive"]
+    for D_uu, agrees in ((0.002, True), (-1e-5, False)):
+        z = _testbed_zero_dynamics(D_uu)
+        ours, verdict, _ = judge({"zero_dynamics": {"testbed": z}})
+        assert bool(verdict) is agrees, (D_uu, ours)
+        assert math.isfinite(ours["max_energy_rise_fraction"])
+    assert ours["max_energy_rise_fraction"] > 1e-3  # the broken loop: a rise, not rounding
+
+
+def _finger_numerical(compensation: str) -> dict:
+    """Theorem 2's numerical check (``numerical_check``, as the part's ``certify``) on the finger
+    with the paper's gains and targets, 8 basin starts, the regulator's ``compensation``."""
+    from dataclasses import asdict
+
+    import softrigid.envs as se
+    from softrigid.controllers.stability import numerical_check
+
+    kw = rp.stability_settings(QUICK)
+    num = numerical_check(
+        se.FingerParams().build(),
+        kw["K_P"],
+        kw["K_D"],
+        [[-1.5, -0.5], [0.0, 1.2], list(rp.settings.PAPER_REFERENCE)],
+        q_low=np.full(3, -kw["q_range"]),
+        q_high=np.full(3, kw["q_range"]),
+        basin_samples=8,
+        seed=kw["seed"],
+        compensation=compensation,
+    )
+    return {"report": {"numerical": asdict(num)}}
+
+
+def test_theorem2_convergence_claim_sees_a_regulator_without_q_u_eq():
+    """Theorem 2 is for ``qbar_u = q_u,eq``: the same gains without the compensation (``none``)
+    settle away from the target (one target's Jacobian even unstable): the claim disagrees; with
+    the compensation it agrees."""
+    judge = {c.id: c.judge for c in CLAIMS}["theorem2_convergence"]
+    ours, agrees, note = judge(_finger_numerical("feedforward"))
+    assert agrees, (ours, note)
+    ours, agrees, note = judge(_finger_numerical("none"))
+    assert not agrees and ours["basin_fraction"] < 1, (ours, note)
+
+
+def test_theorem2_bound_claim_is_decided_by_the_closed_loops_vdot():
+    """The claim disagrees on the proof's Vdot at the counterexample (e_a = eps d, e_u = 0.5 rad,
+    the omitted term -2 e_a^T K_au e_u / s positive there); at the mirrored state (e_u = -0.5 rad,
+    the same e_a: the omitted term negative) the same rate is negative and the claim agrees: the
+    verdict comes from the closed loop's Vdot, not from how the state was built."""
+    from dataclasses import asdict
+
+    import softrigid.envs as se
+    from softrigid.controllers.stability import lyapunov_counterexample, paper_lyapunov_rate
+    from softrigid.envs.equilibrium import unactuated_equilibrium
+
+    judge = {c.id: c.judge for c in CLAIMS}["theorem2_vdot_bound"]
+    kw = rp.stability_settings(QUICK)
+    model = se.FingerParams().build()
+    qbar_a = np.array(rp.settings.PAPER_REFERENCE)
+    ce = asdict(lyapunov_counterexample(model, kw["K_P"], kw["K_D"], qbar_a, gamma_1=1.0))
+    assert not judge({"report": {"counterexample": ce}})[1]
+    mirrored = np.array(ce["q"])
+    mirrored[2] = unactuated_equilibrium(model, qbar_a)[0] - ce["e_u"][0]
+    x = np.concatenate([mirrored, np.zeros(3)])[None]
+    Vdot = float(paper_lyapunov_rate(model, kw["K_P"], kw["K_D"], qbar_a, x, 1.0)[0])
+    ours, agrees, _ = judge({"report": {"counterexample": ce | {"Vdot": Vdot}}})
+    assert agrees and ours["Vdot_J_per_s"] < 0, ours
+
+
+def test_force_demo_claim_disagrees_without_the_calibration():
+    """Fig. 8's 2.7 N through the part's own ``demonstration``, with the calibration dropped (the
+    linear model at the small-angle stiffness, as it was before calibration): the twin is pressed
+    with ~7.9 N and the claim disagrees."""
+    from softrigid.experiments.evaluate import policy_gains
+
+    kw = rp.force_settings(QUICK)
+    gains = policy_gains("force-pid", kw["env_id"])
+    demo = rp.force.demonstration(kw, lambda env: rp.force.linear_controller(env, gains), "twin")
+    judge = {c.id: c.judge for c in CLAIMS}["force_demo_2_7N"]
+    ours, agrees, _ = judge({"demo": demo})
+    assert not agrees and ours["F_N"] > 1.15 * 2.7, ours
+
+
+def _ideal_fits(tmp_path, coupling: str, delta_max: float | None = None) -> dict:
+    """identify's R^2 per model on 20 trials of ``collect`` on the ideal testbed with
+    ``coupling`` (the part's ideal protocol: noise 2 mrad, 5 mN m)."""
+    from softrigid.experiments.identify import identify
+    from softrigid.experiments.reproduce.identification import collect_trials
+
+    kw = rp.identification_settings(QUICK)
+    c = kw["ideal"] | {"trials": 20, "env_kwargs": {"coupling": coupling}}
+    path = tmp_path / f"{coupling}.csv"
+    if not path.exists():
+        collect_trials(c, path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fits, _ = identify(path, delta_max=delta_max, **kw["identify"])
+    return {m: f.r2 for m, f in fits.items()}
+
+
+def test_rejection_worst_claim_disagrees_on_a_rejection_plant(tmp_path):
+    """Trials on a plant whose silicone follows the rejection law: the rejection model fits best,
+    so "rejection fits worst" disagrees; on the neo-Hookean plant it agrees."""
+    judge = {c.id: c.judge for c in CLAIMS}["identification_rejection_worst"]
+    for plant, agrees in (("neo_hookean", True), ("rejection", False)):
+        r2 = _ideal_fits(tmp_path, plant)
+        ours, verdict, note = judge({"fits": {m: {"r2": v} for m, v in r2.items()}})
+        assert bool(verdict) is agrees, (plant, ours, note)
+    assert note.startswith("ranking: rejection")
+
+
+def test_rejection_small_angle_claim_sees_the_restriction(tmp_path):
+    """The claim is about small angle differences: the same neo-Hookean trials fitted over every
+    angle difference (the restriction dropped) leave the rejection law far behind (R^2 ~0.57
+    against ~1.0) and the claim disagrees; restricted to |delta| <= 0.3 rad it agrees."""
+    judge = {c.id: c.judge for c in CLAIMS}["identification_rejection_small_angle"]
+    delta_max = rp.identification_settings(QUICK)["delta_max"]
+    for restriction, agrees in ((delta_max, True), (None, False)):
+        r2 = _ideal_fits(tmp_path, "neo_hookean", delta_max=restriction)
+        small = {"delta_max": restriction or math.inf, "r2": r2}
+        ours, verdict, _ = judge({"small_angle": small})
+        assert bool(verdict) is agrees, (restriction, ours)
+
+
+#: the paper claims whose broken-thing test is one of the functions above, not in ``_broken``
+BROKEN_BY_A_RUN = {
+    "theorem1_zero_dynamics_converge": "test_theorem1_check_sees_zero_dynamics_that_do_not_converge",
+    "theorem1_vdot_nonpositive": "test_theorem1_energy_claim_sees_zero_dynamics_that_gain_energy",
+    "theorem2_convergence": "test_theorem2_convergence_claim_sees_a_regulator_without_q_u_eq",
+    "theorem2_vdot_bound": "test_theorem2_bound_claim_is_decided_by_the_closed_loops_vdot",
+    "force_demo_2_7N": "test_force_demo_claim_disagrees_without_the_calibration",
+    "identification_rejection_worst": "test_rejection_worst_claim_disagrees_on_a_rejection_plant",
+    "identification_rejection_small_angle": "test_rejection_small_angle_claim_sees_the_restriction",
+    "identification_neo_hookean_best": (
+        "test_identification_ranking_disagrees_over_a_range_the_motor_curve_does_not_cover"
+    ),
+}
+
+
+def test_every_paper_claim_has_a_broken_thing_test():
+    """Issue 17: every ``paper`` claim is judged with the thing it checks broken, either on the
+    quick run's results (``_broken``) or by a run of the part's functions (``BROKEN_BY_A_RUN``)."""
+    paper = {c.id for c in CLAIMS if c.kind == cl.PAPER}
+    by_results = set(_broken(_synthetic_results()))
+    assert by_results.isdisjoint(BROKEN_BY_A_RUN)
+    assert by_results | set(BROKEN_BY_A_RUN) == paper
+    for name in BROKEN_BY_A_RUN.values():
+        assert callable(globals()[name]), name
+
+
+def _synthetic_results() -> dict:
+    """Every part's results, from the judge cases' builders (``_broken`` only reads their keys)."""
+    return {
+        "finger": _finger(),
+        "flipper": _flipper(),
+        "force": _force(),
+        "disturbance": _dist(),
+        "identification": _ident(),
+    }
+
+
 def test_identification_ranking_disagrees_over_a_range_the_motor_curve_does_not_cover(tmp_path):
     """The ranking claims see the protocol's range: set points within +-0.6 rad (a held trial
     needs at most ~0.5 N m there) leave the twin's motor offset and friction dominant, and the
