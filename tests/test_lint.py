@@ -1,4 +1,4 @@
-"""ruff lint and format, so style problems fail the suite like any other."""
+"""Cross-cutting: ruff lint and format, so style problems fail the suite like any other."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Longer variants, run on demand: ``pytest -m slow`` (CI runs the short ones)."""
+"""Cross-cutting: longer variants, run on demand: ``pytest -m slow`` (CI runs the short ones)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The Gymnasium contract of every env id and coupling model, and the envs' own promises."""
+"""Cross-cutting: the Gymnasium contract of every env id and coupling model, and the promises
+every env keeps (the package's own tests; one module's tests go in its test_<module>.py)."""
 
 from __future__ import annotations
 

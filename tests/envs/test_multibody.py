@@ -1,4 +1,5 @@
-"""The multibody model against the properties the paper's proofs rely on (docs/models.md, "Dynamics")."""
+"""envs/multibody.py: the model against the properties the paper's proofs rely on (docs/models.md,
+"Dynamics")."""
 
 from __future__ import annotations
 

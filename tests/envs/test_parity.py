@@ -1,6 +1,6 @@
-"""One equation, three forms: the compiled kernels, their NumPy twin and ``MultibodyModel`` agree on
-every robot x coupling x walls/locked combination, and the fused env step keeps the step contract
-(``step_contract``: reward terms, status, columns) for every status."""
+"""Cross-cutting: one equation, three forms. The compiled kernels, their NumPy twin and
+``MultibodyModel`` agree on every robot x coupling x walls/locked combination, and the fused env
+step keeps the step contract (``step_contract``: reward terms, status, columns) for every status."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""One error policy for every command and every ``python -m`` entry point (issue 16): a bad option
-is one line on stderr and status 2, a check that ran and failed is status 1."""
+"""Cross-cutting: one error policy for every command and every ``python -m`` entry point (issue
+16): a bad option is one line on stderr and status 2, a check that ran and failed is status 1."""
 
 from __future__ import annotations
 
