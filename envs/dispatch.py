@@ -12,7 +12,8 @@ reward and the status.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import inspect
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numba
@@ -40,9 +41,57 @@ __all__ = [
     "make_env_step",
     "CompiledEnvStep",
     "NumpyEnvStep",
+    "announce_compiles",
 ]
 
 Array = NDArray[np.float64]
+
+#: how long a compile of one tree size's kernels takes, as the note says it (docs/models.md, "The
+#: first step on a fresh install": 15 s idle, 30 s under load to a first Finger-v0 step)
+COMPILE_TIME = "about 15-30 s"
+
+
+def announce_compiles(write: Callable[[str], Any]) -> Callable[[], None]:
+    """Call ``write(message)`` once, when numba first compiles a kernel of ``_kernels`` in this
+    process: a specialization its disk cache does not hold (a fresh checkout, an edited
+    ``_kernels.py``, a new tree size), which takes seconds where a cached one loads at once. The
+    message names the tree size (the kernel's ``tag``). Returns the function that stops it. The
+    command line tools call it; the library never does (a program stays quiet)."""
+    from numba.core import event
+
+    class _Note(event.Listener):
+        said = False
+
+        def on_start(self, ev: Any) -> None:
+            if self.said:
+                return
+            func = getattr(ev.data.get("dispatcher"), "py_func", None)
+            if func is None or func.__module__ != _kernels.__name__:
+                return
+            self.said = True
+            write(_compile_message(func, ev.data.get("args", ())))
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    listener = _Note()
+    event.register("numba:compile", listener)
+    return lambda: event.unregister("numba:compile", listener)
+
+
+def _compile_message(func: Callable[..., Any], args: tuple[Any, ...]) -> str:
+    """The note of a compile of ``func`` for the numba types ``args``: the tree size is the
+    ``ndim`` of its ``tag`` argument (``_kernels.size_tag``; 0 for the trees above
+    ``MAX_UNROLLED``)."""
+    names = list(inspect.signature(func).parameters)
+    size = ""
+    if "tag" in names and names.index("tag") < len(args):
+        n = getattr(args[names.index("tag")], "ndim", None)
+        if n:
+            size = f" for a {n}-link tree"
+        elif n == 0:
+            size = f" for a tree of more than {_kernels.MAX_UNROLLED} links"
+    return f"compiling the kernels{size} ({COMPILE_TIME}, once: numba caches them)"
 
 
 def use_compiled(model: MultibodyModel, compiled: bool | None = None) -> bool:

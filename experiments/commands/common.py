@@ -106,6 +106,9 @@ class WarningLines:
     """Python warnings as the command's one-line ``softrigid COMMAND: warning: ...`` on stderr
     (no source line), held back until :meth:`flush` (the work starts) and then shown as they
     come; those of a setup that fails are dropped, its one-line error says what went wrong.
+    Inside it, a kernel numba must compile (not in its cache: seconds of silence) is said once,
+    at once, as ``softrigid COMMAND: note: compiling the kernels for a 3-link tree (...)``
+    (``softrigid.envs.dispatch.announce_compiles``).
 
     Use as a context manager around the command's work."""
 
@@ -115,6 +118,7 @@ class WarningLines:
         self.live = False
         self._seen: set[str] = set()
         self._catch = warnings.catch_warnings()
+        self._stop_note: Callable[[], None] | None = None
 
     def _show(self, message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
         text = " ".join(str(message).split())
@@ -138,12 +142,23 @@ class WarningLines:
             self._print(text)
         self.held = []
 
+    def _note(self, text: str) -> None:
+        from tqdm import tqdm
+
+        tqdm.write(f"softrigid {self.command}: note: {text}", file=sys.stderr)
+
     def __enter__(self) -> WarningLines:
         self._catch.__enter__()
         warnings.showwarning = self._show
+        from softrigid.envs.dispatch import announce_compiles
+
+        self._stop_note = announce_compiles(self._note)
         return self
 
     def __exit__(self, kind: Any, err: Any, tb: Any) -> None:
+        if self._stop_note is not None:
+            self._stop_note()
+            self._stop_note = None
         self._catch.__exit__(kind, err, tb)
         if err is None:
             self.flush()

@@ -1145,3 +1145,45 @@ def test_a_full_disk_in_a_folder_of_an_earlier_run_leaves_no_record_of_that_run(
     rc, err = _run([*argv, "--episodes", "2", "--force"], capsys)
     assert rc == 2 and "the earlier run's run.yml was removed" in err, err
     assert not (small_disk / "run" / "run.yml").exists()
+
+
+# ------------------------------------------------------------------ a compile is not a hang
+@pytest.mark.parametrize(
+    ("argv", "target", "dtype"),
+    [
+        (["evaluate", "softrigid/Finger-v0", "--policy", "zero"], "evaluate.evaluate", np.uint16),
+        (["collect", "softrigid/Testbed-v0", "--out", "k.csv"], "collect.collect", np.uint32),
+    ],
+    ids=["evaluate", "collect"],
+)
+def test_a_kernel_compile_is_said_once_on_stderr(
+    tmp_path, monkeypatch, capsys, argv, target, dtype
+):
+    """Issue 20 (probe 1 C2): a specialization numba had to compile took 99 s without a word;
+    the commands now say so once, at once, with the tree size."""
+    import importlib
+
+    from numba.core.caching import NullCache
+    from softrigid.envs import _kernels
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(_kernels._size, "_cache", NullCache())  # not in the cache: compiles
+    module, name = target.split(".")
+    dims = iter(range(3, 9))  # with dtype: a signature not compiled before in this process
+
+    def work(*args, **kwargs):
+        n = next(dims)
+        _kernels._size(np.empty((0,) * n), np.zeros(2, dtype))
+        _kernels._size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
+        raise UsageError(f"stopped after a compile of a {n}-link tree")
+
+    monkeypatch.setattr(importlib.import_module(f"softrigid.experiments.{module}"), name, work)
+    rc, err = _run(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 2, err
+    n = lines[1].split("compile of a ")[1].split("-link")[0]
+    assert lines[0] == (
+        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (about 15-30 s, "
+        "once: numba caches them)"
+    )
+    assert list(tmp_path.iterdir()) == []
