@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs as se
+from fresh_process import run_python
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from tolerances import BATCHED, SAME_FORMULA
@@ -314,15 +315,11 @@ def test_user_coupling_model_on_the_numpy_path_matches_the_compiled_one():
 
 
 def test_ids_resolve_without_an_import_and_the_hardware_id_is_nondeterministic():
-    import subprocess
-    import sys
-
     code = (
         "import gymnasium as gym; env = gym.make('softrigid.envs:softrigid/Finger-v0'); "
         "print(env.spec.id, gym.spec('softrigid/TestbedHardware-v0').nondeterministic)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["softrigid/Finger-v0", "True"]
+    assert run_python(code).split() == ["softrigid/Finger-v0", "True"]
 
 
 def test_typed_package_markers_ship():
@@ -342,13 +339,9 @@ def test_importing_the_envs_makes_openmp_threads_wait_passively_unless_told_othe
     times slower than the serial one on a busy machine (docs/models.md); a user's own setting
     wins."""
     import os
-    import subprocess
-    import sys
 
     code = "import os, softrigid.envs; print(os.environ['OMP_WAIT_POLICY'])"
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "PASSIVE", out.stderr
+    assert run_python(code, env=env).strip() == "PASSIVE"
     env["OMP_WAIT_POLICY"] = "ACTIVE"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "ACTIVE", out.stderr
+    assert run_python(code, env=env).strip() == "ACTIVE"

@@ -4,8 +4,8 @@ threaded, the testbed twin's effects), checked in a fresh process by counting nu
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+
+from fresh_process import run_python
 
 # In a fresh process (this one has compiled whatever earlier tests ran): every numba dispatcher of
 # softrigid.envs, its compiled signatures counted after warm_up and again after each env stepped.
@@ -51,9 +51,7 @@ print(json.dumps({
 
 
 def test_after_warm_up_no_env_compiles_on_its_first_step():
-    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    result = json.loads(out.stdout.splitlines()[-1])
+    result = json.loads(run_python(SCRIPT).splitlines()[-1])
     assert result["new"] == {}, "compiled on an env's first step, after warm_up"
     assert isinstance(result["seconds"], float) and result["seconds"] > 0
     kernels = "softrigid.envs._kernels."

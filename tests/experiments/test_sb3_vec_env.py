@@ -5,9 +5,6 @@ of single envs under the same seeds, and ``VecNormalize``, PPO and SAC on top.""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,6 +13,7 @@ pytest.importorskip("stable_baselines3")
 
 import softrigid.envs as se  # noqa: E402
 import torch  # noqa: E402
+from fresh_process import run_python  # noqa: E402
 from softrigid.experiments.sb3_vec_env import NativeVecEnv, make_native_vec_env  # noqa: E402
 from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
@@ -443,9 +441,7 @@ def test_torch_threads_survive_the_kernel_threads():
         "v.reset(); v.step(np.zeros((4, 2)))\n"
         "print(torch.get_num_threads())\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split()[-1] == "1"
+    assert run_python(code, timeout=120).split()[-1] == "1"
 
 
 def test_get_attr_state_is_q_and_qd_on_the_twin_too():
