@@ -8,14 +8,17 @@ import shutil
 import tempfile
 
 import softrigid.envs as se
-from softrigid.experiments.evaluate import evaluate
+from softrigid.experiments.evaluate import EvaluationJob, evaluate
 
 IMG = pathlib.Path(__file__).parent / "img"
 
 
-def _run(name: str, env_id: str, specs: list[str], files: list[str], **kwargs) -> None:
+def _run(name: str, env_id: str, specs: list[str], files: list[str], **fields) -> None:
+    """``evaluate`` of the job ``EvaluationJob(env_id, specs, **fields)`` into a temporary folder;
+    its ``files`` copied to ``docs/img/<name>-<file>``."""
+    job = EvaluationJob(env_id, specs, **fields)
     with tempfile.TemporaryDirectory() as tmp:
-        evaluate(env_id, specs, out=tmp, progress=False, **kwargs)
+        evaluate(job, out=tmp, progress=False)
         for f in files:
             shutil.copy(pathlib.Path(tmp) / f, IMG / f"{name}-{f}")
 

@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import json
 import pathlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from numpy.typing import NDArray
 
 from ..checks import atomic_write_text
 from ..run_record import json_safe
+
+if TYPE_CHECKING:
+    from ..evaluate import EvaluationJob
 
 
 class Progress:
@@ -35,12 +38,12 @@ class Progress:
             self._bar.close()
 
 
-def evaluated(kw: dict[str, Any], bar: Progress, step: str = "evaluate") -> tuple[Any, Any]:
-    """``evaluate(**kw)`` (a part's ``*_settings``) without its own progress bar, then ``step``
-    on the part's ``bar``: ``(metrics, trajectories)``."""
+def evaluated(job: EvaluationJob, bar: Progress, step: str = "evaluate") -> tuple[Any, Any]:
+    """``evaluate(job)`` (an ``EvaluationJob``, a part's ``*_settings``) without its own progress
+    bar, then ``step`` on the part's ``bar``: ``(metrics, trajectories)``."""
     from ..evaluate import evaluate
 
-    metrics, trajs = evaluate(**kw, progress=False)
+    metrics, trajs = evaluate(job, progress=False)
     bar.update(step)
     return metrics, trajs
 

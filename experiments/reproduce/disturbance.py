@@ -14,9 +14,9 @@ from .settings import TESTBED, Settings, disturbance_settings
 
 def part_disturbance(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     """Fig. 7: feedforward, feedback and no compensation with pulses on the unactuated link."""
-    kw = disturbance_settings(s)
-    metrics, trajs = evaluated(kw, bar)
-    pulses = kw["env_kwargs"]["disturbance"]
+    job = disturbance_settings(s)
+    metrics, trajs = evaluated(job, bar)
+    pulses = job.env_kwargs["disturbance"]
     first = min(p["start"] for p in pulses)
     for spec, (tr,) in trajs.items():
         e = np.abs(tr.q[:, 0] - tr.qbar_a[:, 0])

@@ -25,12 +25,12 @@ def part_finger(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]
 
     from ..evaluate import rollout
 
-    kw = finger_settings(s)
-    metrics, trajs = evaluated(kw, bar)
-    env = gym.make(FINGER, **kw["env_kwargs"])
+    job = finger_settings(s)
+    metrics, trajs = evaluated(job, bar)
+    env = gym.make(FINGER, **job.env_kwargs)
     try:
-        policy = CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
-        traj = rollout(env, policy, kw["seed"])
+        policy = CollocatedPD.for_env(env, **job.gains, compensation="no_kau")
+        traj = rollout(env, policy, job.seed)
         metrics["pd:no-K_au"] = episode_metrics_of(env, traj)
         q_u_eq = float(env.unwrapped.simulation.q_u_eq[0, 0])
     finally:
@@ -76,7 +76,7 @@ def part_finger(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]
         "env_id": FINGER,
         "reference": list(PAPER_REFERENCE),
         "q_u_eq": q_u_eq,
-        "gains": kw["gains"],
+        "gains": job.gains,
         "episode_s": float(traj.t[-1]),
         "metrics": metrics,
     }

@@ -91,7 +91,7 @@ def part_flipper(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any
 def tracking_grid(s: Settings) -> dict[str, Any]:
     """rms tracking errors (rad) of each policy over :func:`flipper_grid_settings`' frequency x
     ``K_P`` grid: ``{"rms_tracking_error": {spec: [[per frequency] per K_P]}, ...}``."""
-    from ..evaluate import evaluate
+    from ..evaluate import EvaluationJob, evaluate
 
     kw = flipper_grid_settings(s)
     table: dict[str, list[list[float]]] = {spec: [] for spec in kw["specs"]}
@@ -99,15 +99,14 @@ def tracking_grid(s: Settings) -> dict[str, Any]:
     for kp in kw["K_P"]:
         rows: dict[str, list[float]] = {spec: [] for spec in kw["specs"]}
         for f in kw["frequencies_hz"]:
-            metrics, trajs = evaluate(
+            job = EvaluationJob(
                 kw["env_id"],
                 kw["specs"],
                 seed=kw["seed"],
                 env_kwargs={"task": "track", "frequency": f},
                 gains={"K_P": kp, "K_D": kw["K_D"]},
-                progress=False,
-                vectorized=True,
             )
+            metrics, trajs = evaluate(job, progress=False, vectorized=True)
             amplitude = float(np.abs(trajs[kw["specs"][0]][0].qbar_a[:, 0]).max())
             for spec in kw["specs"]:
                 rows[spec].append(float(metrics[spec]["rms_tracking_error"]))

@@ -27,7 +27,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     effects (``hil_settings``: the emulator and the simulation run the same twin)."""
     from softrigid.hardware import Calibration, Emulator
 
-    from ..evaluate import evaluate
+    from ..evaluate import EvaluationJob, evaluate
 
     kw = hil_settings(s)
     spec, steps, dt = kw["spec"], kw["steps"], kw["dt"]
@@ -38,7 +38,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
         Emulator(lockstep_dt=dt, effects=effects) as emu,
         contextlib.redirect_stdout(io.StringIO()),
     ):
-        hw_metrics, hw = evaluate(
+        hardware = EvaluationJob(
             HARDWARE,
             [spec],
             seed=kw["seed"],
@@ -51,10 +51,10 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
                 "retries": kw["retries"],
                 "max_episode_steps": steps,
             },
-            progress=False,
         )
+        hw_metrics, hw = evaluate(hardware, progress=False)
     bar.update("hardware env")
-    sim_metrics, sim = evaluate(
+    simulation = EvaluationJob(
         TESTBED,
         [spec],
         seed=kw["seed"],
@@ -63,8 +63,8 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
             "max_episode_steps": steps,
             "effects": effects,
         },
-        progress=False,
     )
+    sim_metrics, sim = evaluate(simulation, progress=False)
     bar.update("simulation")
     qh, qs = hw[spec][0].q, sim[spec][0].q
     t = dt * np.arange(len(qs))

@@ -1,16 +1,19 @@
 """What each part of ``softrigid reproduce`` runs with: the paper's envs, gains and reference, the
 :class:`Settings` of a run (quick, seed, command line) and one ``*_settings`` function per part that
-returns the arguments it passes to the project's functions, so a test or a reader can call them with
-the very same ones. See ``docs/reproduce.md``."""
+returns the arguments it passes to the project's functions (an ``EvaluationJob`` where it evaluates),
+so a test or a reader can call them with the very same ones. See ``docs/reproduce.md``."""
 
 from __future__ import annotations
 
 import math
 import pathlib
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..evaluate import EvaluationJob
 
 PARTS = ("finger", "flipper", "identification", "force", "disturbance", "stability", "hil", "rl")
 DEFAULT_OUT = pathlib.Path("runs") / "reproduce"
@@ -43,30 +46,28 @@ class Settings:
 
 
 # ----------------------------------------------------------------------------------- settings
-# One function per part returns the arguments it passes to the project's functions, so that a test
-# (or a reader) can call those functions with the very same settings.
+# One function per part returns the arguments it passes to the project's functions (an
+# EvaluationJob where the part evaluates), so that a test (or a reader) can call those functions
+# with the very same settings.
 def _pd_episode(
     env_id: str, s: Settings, env_kwargs: dict[str, Any], gains: dict[str, Any] | None = None
-) -> dict[str, Any]:
-    """``evaluate`` arguments of one episode of every PD variant on ``env_id`` (``gains`` None:
+) -> EvaluationJob:
+    """The ``EvaluationJob`` of one episode of every PD variant on ``env_id`` (``gains`` None:
     the env's defaults, ``config/gains.yml``)."""
-    return {
-        "env_id": env_id,
-        "specs": list(PD_SPECS),
-        "episodes": 1,
-        "seed": s.seed,
-        "env_kwargs": env_kwargs,
-        "gains": gains,
-    }
+    from ..evaluate import EvaluationJob
+
+    return EvaluationJob(
+        env_id, PD_SPECS, episodes=1, seed=s.seed, env_kwargs=env_kwargs, gains=gains
+    )
 
 
-def finger_settings(s: Settings) -> dict[str, Any]:
-    """``evaluate`` arguments of the finger part: paper parameters, gains and reference, 20 s."""
+def finger_settings(s: Settings) -> EvaluationJob:
+    """The ``EvaluationJob`` of the finger part: paper parameters, gains and reference, 20 s."""
     return _pd_episode(FINGER, s, {"target": list(PAPER_REFERENCE)}, dict(PAPER_FINGER_GAINS))
 
 
-def flipper_settings(s: Settings, task: str) -> dict[str, Any]:
-    """``evaluate`` arguments of the flipper's ``task`` (``"regulate"`` or ``"track"``); the gains
+def flipper_settings(s: Settings, task: str) -> EvaluationJob:
+    """The ``EvaluationJob`` of the flipper's ``task`` (``"regulate"`` or ``"track"``); the gains
     are the env's defaults (``config/gains.yml``)."""
     return _pd_episode(FLIPPER, s, {"task": task})
 
@@ -74,8 +75,8 @@ def flipper_settings(s: Settings, task: str) -> dict[str, Any]:
 def flipper_grid_settings(s: Settings) -> dict[str, Any]:
     """The flipper's tracking over a grid (the paper gives no frequency or gains for it):
     frequencies (Hz) of ``0.5 sin(2 pi f t)`` and ``K_P`` (N m/rad), ``K_D`` the env's default; both
-    grids hold the paper's 0.5 Hz and the default ``K_P = 2``. ``evaluate(vectorized=True)`` per
-    point."""
+    grids hold the paper's 0.5 Hz and the default ``K_P = 2``. ``evaluate(vectorized=True)`` of
+    one ``EvaluationJob`` per point (``flipper.tracking_grid``)."""
     return {
         "env_id": FLIPPER,
         "specs": list(PD_SPECS),
@@ -173,8 +174,8 @@ def force_settings(s: Settings) -> dict[str, Any]:
     }
 
 
-def disturbance_settings(s: Settings) -> dict[str, Any]:
-    """``evaluate`` arguments of the disturbance part: ``Testbed-v0`` regulating to 0.5 rad, pulses
+def disturbance_settings(s: Settings) -> EvaluationJob:
+    """The ``EvaluationJob`` of the disturbance part: ``Testbed-v0`` regulating to 0.5 rad, pulses
     of +-0.05 N m on link 2 at 3-4 s and 6-7 s."""
     pulses = [
         {"joint": 1, "start": 3.0, "duration": 1.0, "torque": 0.05},

@@ -15,7 +15,7 @@ from softrigid.experiments import claims as cl
 from softrigid.experiments import reproduce as rp
 from softrigid.experiments.checks import UsageError
 from softrigid.experiments.claims import CLAIMS
-from softrigid.experiments.evaluate import evaluate, rollout
+from softrigid.experiments.evaluate import EvaluationJob, evaluate, rollout
 
 QUICK = rp.Settings(quick=True, seed=0)
 
@@ -119,8 +119,8 @@ def test_every_png_is_a_valid_image_of_sensible_size(quick_run):
 
 def test_finger_numbers_are_evaluates(quick_run):
     _, summary = quick_run
-    kw = rp.finger_settings(QUICK)
-    results, _ = evaluate(**kw, progress=False)
+    job = rp.finger_settings(QUICK)
+    results, _ = evaluate(job, progress=False)
     ff = _claim(summary, "finger_feedforward_converges")["ours"]
     assert ff["steady_state_error_rad"] == pytest.approx(
         results["pd:feedforward"]["steady_state_error"], rel=1e-12
@@ -132,13 +132,13 @@ def test_finger_numbers_are_evaluates(quick_run):
     # the other reading: the feedforward law minus K_au qbar_u (K_au = -k_c on q2, the paper's 2)
     import gymnasium as gym
 
-    env = gym.make("softrigid/Finger-v0", **kw["env_kwargs"])
-    policy = CollocatedPD.for_env(env, **kw["gains"], compensation="no_kau")
-    base = CollocatedPD.for_env(env, **kw["gains"], compensation="feedforward")
+    env = gym.make("softrigid/Finger-v0", **job.env_kwargs)
+    policy = CollocatedPD.for_env(env, **job.gains, compensation="no_kau")
+    base = CollocatedPD.for_env(env, **job.gains, compensation="feedforward")
     obs, info = env.reset(seed=0)
     delta = policy(obs) - base(obs)
     np.testing.assert_allclose(delta, [0.0, 2.0 * info["q_u_eq"][0]], atol=1e-12)
-    traj = rollout(env, policy, kw["seed"])
+    traj = rollout(env, policy, job.seed)
     env.close()
     kau = _claim(summary, "finger_pd_error_q2_kau_only")["ours"]
     assert kau["q_a2_error_rad"] == pytest.approx(
@@ -148,7 +148,7 @@ def test_finger_numbers_are_evaluates(quick_run):
 
 def test_flipper_numbers_are_evaluates(quick_run):
     _, summary = quick_run
-    regulate, _ = evaluate(**rp.flipper_settings(QUICK, "regulate"), progress=False)
+    regulate, _ = evaluate(rp.flipper_settings(QUICK, "regulate"), progress=False)
     row = _claim(summary, "flipper_regulation_naive_worse")["ours"]
     assert row["pd:none_steady_state_error_rad"] == pytest.approx(
         regulate["pd:none"]["steady_state_error"], rel=1e-12
@@ -157,7 +157,7 @@ def test_flipper_numbers_are_evaluates(quick_run):
     kw = rp.flipper_grid_settings(QUICK)
     assert grid["frequencies_hz"] == kw["frequencies_hz"] and 0.5 in kw["frequencies_hz"]
     i, j = kw["K_P"].index(2.0), kw["frequencies_hz"].index(0.5)
-    track, _ = evaluate(**rp.flipper_settings(QUICK, "track"), progress=False)  # 0.5 Hz, K_P 2
+    track, _ = evaluate(rp.flipper_settings(QUICK, "track"), progress=False)  # 0.5 Hz, K_P 2
     for spec in rp.PD_SPECS:
         assert grid["rms_tracking_error"][spec][i][j] == pytest.approx(
             track[spec]["rms_tracking_error"], rel=1e-9
@@ -204,9 +204,10 @@ def test_force_numbers_are_evaluates(quick_run):
     _, summary = quick_run
     kw = rp.force_settings(QUICK)
     F = 1.0
-    same, _ = evaluate(
+    job = EvaluationJob(
         kw["env_id"], ["force-pid"], seed=kw["seed"], env_kwargs={**kw["ideal"], "target": F}
     )
+    same, _ = evaluate(job, progress=False)
     row = _claim(summary, "force_same_model")["ours"]
     assert row["error_at_1N"] == pytest.approx(same["force-pid"]["force_error_rel"], rel=1e-9)
     part = summary["parts"]["force"]["results"]
@@ -228,8 +229,7 @@ def test_force_numbers_are_evaluates(quick_run):
 
 def test_disturbance_numbers_are_evaluates(quick_run):
     _, summary = quick_run
-    kw = rp.disturbance_settings(QUICK)
-    results, trajs = evaluate(**kw, progress=False)
+    results, trajs = evaluate(rp.disturbance_settings(QUICK), progress=False)
     (tr,) = trajs["pd:feedforward"]
     e = np.abs(tr.q[:, 0] - tr.qbar_a[:, 0])
     during = (tr.t >= 3.0 - 1e-9) & (tr.t < 4.5 - 1e-9) | (tr.t >= 6.0 - 1e-9) & (tr.t < 7.5 - 1e-9)
@@ -277,7 +277,7 @@ def test_stability_numbers_are_check_stabilitys(quick_run):
 def test_hil_simulation_side_is_evaluates(quick_run):
     _, summary = quick_run
     kw = rp.hil_settings(QUICK)
-    sim, _ = evaluate(
+    job = EvaluationJob(
         "softrigid/Testbed-v0",
         [kw["spec"]],
         seed=kw["seed"],
@@ -286,8 +286,8 @@ def test_hil_simulation_side_is_evaluates(quick_run):
             "max_episode_steps": kw["steps"],
             "effects": kw["effects"],
         },
-        progress=False,
     )
+    sim, _ = evaluate(job, progress=False)
     part = summary["parts"]["hil"]["results"]
     assert kw["effects"] == part["effects"] == "testbed"  # the emulator runs the same twin
     assert part["simulation_metrics"]["rms_tracking_error"] == pytest.approx(
