@@ -48,7 +48,7 @@ Array = NDArray[np.float64]
 
 #: how long a compile of one tree size's kernels takes, as the note says it (docs/models.md, "The
 #: first step on a fresh install": 15 s idle, 30 s under load to a first Finger-v0 step)
-COMPILE_TIME = "about 15-30 s"
+COMPILE_TIME = "15-30 s on an idle machine, minutes under load"
 
 
 def announce_compiles(write: Callable[[str], Any]) -> Callable[[], None]:
@@ -91,7 +91,7 @@ def _compile_message(func: Callable[..., Any], args: tuple[Any, ...]) -> str:
             size = f" for a {n}-link tree"
         elif n == 0:
             size = f" for a tree of more than {_kernels.MAX_UNROLLED} links"
-    return f"compiling the kernels{size} ({COMPILE_TIME}, once: numba caches them)"
+    return f"compiling the kernels{size} ({COMPILE_TIME}; once: numba caches them)"
 
 
 def use_compiled(model: MultibodyModel, compiled: bool | None = None) -> bool:

@@ -32,7 +32,8 @@ def test_a_compile_is_announced_once_with_the_tree_size(uncached_size):
     finally:
         stop()
     assert said == [
-        "compiling the kernels for a 3-link tree (about 15-30 s, once: numba caches them)"
+        "compiling the kernels for a 3-link tree (15-30 s on an idle machine, minutes under "
+        "load; once: numba caches them)"
     ]
     uncached_size(np.empty((0,) * 5), np.zeros(2, np.float32))  # after stop(): nothing more
     assert len(said) == 1
@@ -50,8 +51,8 @@ def test_a_compile_of_a_large_tree_and_of_other_code_is_said_or_not(uncached_siz
         uncached_size(np.empty(()), np.zeros(2, np.int16))  # untagged: above MAX_UNROLLED
     finally:
         stop()
-    assert said == ["compiling the kernels for a tree of more than 8 links (about 15-30 s, once: "
-                    "numba caches them)"]  # fmt: skip
+    assert said == ["compiling the kernels for a tree of more than 8 links (15-30 s on an idle "
+                    "machine, minutes under load; once: numba caches them)"]  # fmt: skip
 
 
 def test_the_library_installs_no_note():

@@ -1183,7 +1183,7 @@ def test_a_kernel_compile_is_said_once_on_stderr(
     assert rc == 2 and len(lines) == 2, err
     n = lines[1].split("compile of a ")[1].split("-link")[0]
     assert lines[0] == (
-        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (about 15-30 s, "
-        "once: numba caches them)"
+        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (15-30 s on an idle "
+        "machine, minutes under load; once: numba caches them)"
     )
     assert list(tmp_path.iterdir()) == []
