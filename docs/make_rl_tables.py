@@ -4,10 +4,13 @@
 
 Every controller and every committed agent (experiments/agents/, rl-baselines3-zoo's layout, grouped
 by configuration over their training seeds; and the earlier single-seed folders) on the same 20
-seeded episodes (seeds 0..19, random targets), nominal, under model mismatch (plant neo-Hookean,
-the controllers' model linear) and under a disturbance (0.5 N m on q3 at 5-5.5 s): rliable's IQM
-with a 95 % bootstrap interval over seeds (softrigid.experiments.leaderboard). Writes
-OUT/leaderboard.json and OUT/leaderboard.md and prints the table.
+seeded episodes (seeds 0..19, random targets), one board per task: Finger-v0 nominal, under model
+mismatch (plant neo-Hookean, the controllers' model linear) and under a disturbance (0.5 N m on q3
+at 5-5.5 s); Testbed-v0 on the twin with its unmodeled effects (effects="testbed") and on the ideal
+plant. rliable's IQM with a 95 % bootstrap interval over seeds (softrigid.experiments.leaderboard).
+Writes OUT/leaderboard.json, OUT/leaderboard.md and the packaged copy
+experiments/agents/leaderboard.json (what `softrigid reproduce`'s rl part reads), and prints the
+tables.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import sys
 
 import softrigid.envs  # noqa: F401
 from softrigid.experiments.leaderboard import (
-    build_leaderboard,
+    LEADERBOARD_FILE,
+    build_leaderboards,
     default_entries,
     format_leaderboard,
     write_leaderboard,
@@ -54,11 +58,13 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "docs"), help="folder of leaderboard.json/.md")
     parser.add_argument("--curves", help="also draw the learning curves into this .png")
     args = parser.parse_args()
-    board = build_leaderboard(
+    board = build_leaderboards(
         episodes=args.episodes, progress=lambda text: print(text, file=sys.stderr, flush=True)
     )
-    write_leaderboard(board, args.out)
+    written = write_leaderboard(board, args.out)
+    written += write_leaderboard(board, LEADERBOARD_FILE.parent, markdown=False)
     print(format_leaderboard(board))
+    print("\nwrote " + ", ".join(str(p) for p in written))
     print(f"\n({board['wall_time_s']:.0f} s)")
     if args.curves:
         print(f"wrote {curves(pathlib.Path(args.curves))}")

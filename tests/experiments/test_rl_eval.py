@@ -1,5 +1,5 @@
 """The RL evaluation protocol (rliable's IQM and stratified-bootstrap interval over seeds, on the
-controllers' seeded episodes) and the leaderboard built from it."""
+controllers' seeded episodes); the leaderboard built from it: test_leaderboard.py."""
 
 from __future__ import annotations
 
@@ -10,14 +10,6 @@ import softrigid.envs  # noqa: F401
 from scipy import stats
 from softrigid.controllers import CollocatedPD
 from softrigid.experiments.evaluate import episode_metrics, rollout
-from softrigid.experiments.leaderboard import (
-    CONDITIONS,
-    Entry,
-    build_leaderboard,
-    format_leaderboard,
-    read_leaderboard,
-    write_leaderboard,
-)
 from softrigid.experiments.rl_eval import episode_scores, iqm_interval, learning_curves
 
 pytest.importorskip("rliable", reason="the evaluation protocol needs rliable (the rl extra)")
@@ -69,34 +61,3 @@ def test_learning_curves_on_a_common_grid(tmp_path):
     np.testing.assert_allclose(c["steps"], [50, 100, 150, 200])
     np.testing.assert_allclose(c["mean_return"][:, 1:], [[-100, -75, -50], [-200, -150, -100]])
     assert np.isnan(c["mean_return"][:, 0]).all()  # before the first evaluation: unknown
-
-
-def test_leaderboard_ranks_writes_and_reads_back(tmp_path):
-    entries = [
-        Entry("zero", "controller", spec="zero"),
-        Entry("pd:feedforward", "controller", spec="pd:feedforward"),
-    ]
-    conditions = [
-        type(CONDITIONS[0])("nominal", "random targets", {"random_target": True,
-                                                           "max_episode_steps": 200}),
-        type(CONDITIONS[1])(
-            "mismatch", "neo-Hookean plant",
-            {"random_target": True, "coupling": "neo_hookean", "max_episode_steps": 200},
-            "linear",
-        ),
-    ]  # fmt: skip
-    board = build_leaderboard(entries, conditions=conditions, episodes=2, reps=100)
-    assert [e["name"] for e in board["entries"]] == ["pd:feedforward", "zero"]
-    assert board["entries"][0]["rank"] == {"nominal": 1, "mismatch": 1}
-    written = write_leaderboard(board, tmp_path)
-    assert sorted(p.name for p in written) == ["leaderboard.json", "leaderboard.md"]
-    back = read_leaderboard(tmp_path)
-    ff = back["entries"][0]["results"]["nominal"]
-    assert ff["return"]["iqm"] == pytest.approx(
-        board["entries"][0]["results"]["nominal"]["return"]["iqm"]
-    )
-    table = format_leaderboard(back)
-    assert table.splitlines()[2].startswith("| 1 | pd:feedforward | 1 |")
-    (tmp_path / "leaderboard.json").write_text('{"format": 99}')
-    with pytest.raises(ValueError, match="leaderboard format 99"):
-        read_leaderboard(tmp_path)
