@@ -20,18 +20,32 @@ default: &default
         min_action: -1.0
         max_action: 1.0
 
-# Finger-v0: small networks for a CPU (a gradient step of 64x64 costs 0.62 of 256x256's, batch
-# 256, one torch thread; docs/rl.md), 4 copies on the native vector env and 2 gradient steps per
-# vector step (an update-to-data ratio of 0.5). NOT TUNED: the one run this budget allowed
-# (seed 0, 30k steps, ~50 steps/s on the shared 2-core machine) was at an evaluation return of
-# -7700 (pd:none: about -150); a search needs hours of this machine, see docs/rl.md.
+# Finger-v0, tuned by experiments/sweeps/finger-sac-search.yml (single-seed screening at 48k steps,
+# final models on 20 random targets; docs/rl.md, "The SAC and TQC search"): the agent observes the
+# tracking error instead of the raw target (AgentObservation, what --observation error writes; with
+# the raw target SAC diverged, -31,000), a shorter horizon (gamma 0.98) and an entropy target of -4,
+# below -dim(A) = -2 (0.180 rad / -97.7 against 0.222 / -130 with the default target). Small
+# networks for a CPU (a gradient step of 64x64 costs 0.37 of 256x256's, batch 256, one torch
+# thread), 8 copies on the native vector env and 2 gradient steps per vector step (an
+# update-to-data ratio of 1/4, measured in docs/rl.md). 64k steps: the 5-seed agents of docs/rl.md.
 softrigid/Finger-v0:
   <<: *default
-  n_envs: 4
-  learning_starts: 2000
+  n_envs: 8
+  n_timesteps: 64000
+  learning_starts: 1000
+  gamma: 0.98
   gradient_steps: 2
+  target_entropy: -4.0
   policy_kwargs: "dict(net_arch=[64, 64])"
+  env_wrapper:
+    - softrigid.experiments.rl_wrappers.AgentObservation:
+        kinds: [error]
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0
 
+# The entries below are the default's (the zoo's SAC defaults for continuous control): NOT TUNED on
+# these envs, no run of them was made.
 softrigid/Flipper-v0:
   <<: *default
 

@@ -1,7 +1,7 @@
 # TQC hyperparameters for the softrigid envs (sb3-contrib), in rl-baselines3-zoo's format (see
-# ppo.yml). The zoo's TQC defaults for continuous control with small networks for a CPU (a TQC
-# gradient step of 64x64 costs about 1.6 SAC 64x64 steps here: 5 quantile critics of 25
-# quantiles). NOT TUNED on these envs: no TQC run fitted this session's budget (docs/rl.md).
+# ppo.yml). The default: the zoo's TQC defaults for continuous control with small networks for a
+# CPU (2 critics of 25 quantiles; a gradient step of 64x64 costs 3.2-3.9 SAC 64x64 steps here,
+# batch 256, one torch thread; docs/rl.md).
 default: &default
   n_envs: 4
   n_timesteps: !!float 2e5
@@ -25,9 +25,27 @@ default: &default
         min_action: -1.0
         max_action: 1.0
 
+# Finger-v0: SAC's tuned settings (sac.yml's Finger entry, found by finger-sac-search: the error
+# observation, gamma 0.98, entropy target -4, 8 copies, 2 gradient steps per vector step) with 10
+# quantiles a critic, so a gradient step costs what SAC's does (11.5 ms against 10.9-13.3 ms, load
+# 14); top_quantiles_to_drop_per_net from experiments/sweeps/finger-tqc-search.yml (docs/rl.md).
 softrigid/Finger-v0:
   <<: *default
+  n_envs: 8
+  n_timesteps: 64000
+  learning_starts: 1000
+  gamma: 0.98
+  target_entropy: -4.0
+  top_quantiles_to_drop_per_net: 1
+  policy_kwargs: "dict(net_arch=[64, 64], n_critics=2, n_quantiles=10)"
+  env_wrapper:
+    - softrigid.experiments.rl_wrappers.AgentObservation:
+        kinds: [error]
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0
 
+# The entries below are the default's: NOT TUNED on these envs, no run of them was made.
 softrigid/Flipper-v0:
   <<: *default
 
