@@ -31,6 +31,7 @@ __all__ = [
     "algorithm_class",
     "agent_path",
     "committed_agents",
+    "split_agent_spec",
 ]
 
 #: Algorithm names accepted, and where their class lives.
@@ -45,13 +46,29 @@ ALGORITHMS = {
 }
 
 
+#: The class names, as messages give them.
+_NAMES = {k: v.split(":")[1] for k, v in ALGORITHMS.items()}
+
+
+def _algorithm_key(algo: str) -> str:
+    """``algo`` as a key of :data:`ALGORITHMS` (``PPO``, ``recurrent-ppo`` too); a ValueError
+    naming the accepted ones otherwise."""
+    key = str(algo).lower().replace("-", "").replace("_", "")
+    if key not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of: {', '.join(ALGORITHMS)}")
+    return key
+
+
 def algorithm_class(algo: str) -> Any:
     """The SB3 (or sb3-contrib) class of ``algo`` (a name of :data:`ALGORITHMS`)."""
     import importlib
 
-    key = algo.lower().replace("-", "").replace("_", "")
-    if key not in ALGORITHMS:
-        raise ValueError(f"algorithm {algo!r} is not known; choose one of: {', '.join(ALGORITHMS)}")
+    try:
+        key = _algorithm_key(algo)
+    except ValueError:
+        raise ValueError(
+            f"algorithm {algo!r} is not known; choose one of: {', '.join(ALGORITHMS)}"
+        ) from None
     module, name = ALGORITHMS[key].split(":")
     try:
         return getattr(importlib.import_module(module), name)
@@ -60,15 +77,51 @@ def algorithm_class(algo: str) -> Any:
         raise ImportError(f"algorithm {algo!r} needs {extra}: pip install {extra}") from err
 
 
+def _model_data(path: pathlib.Path) -> dict[str, Any]:
+    """The ``data`` entry of an SB3 model file (JSON: its class, hyperparameters, spaces); a
+    ValueError saying the file is not one (not a zip, truncated, another zip) otherwise."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data").decode("utf-8"))
+            broken = zf.testzip()  # a member whose bytes do not match its CRC: cut short
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(
+            f"{path} is not a stable-baselines3 model file (.zip): "
+            f"{type(err).__name__}: {' '.join(str(err).split())}"
+        ) from None
+    if broken is not None or not isinstance(data, dict):
+        raise ValueError(
+            f"{path} is not a stable-baselines3 model file (.zip): "
+            + (f"its member {broken!r} is damaged" if broken else "its data is not a mapping")
+        )
+    return data
+
+
+def _saved_algorithm(
+    zip_path: pathlib.Path, data: dict[str, Any], run: dict[str, Any] | None
+) -> tuple[str | None, str]:
+    """Which algorithm trained the model and where that is said: the run's ``config.yml``
+    (``softrigid train``'s ``algo``), else the zip's own ``data``; ``(None, "")`` when neither
+    tells."""
+    if run is not None and run.get("algo"):
+        try:
+            return _algorithm_key(run["algo"]), "config.yml"
+        except ValueError:
+            pass
+    try:
+        return _algorithm_from_data(zip_path, data), "the zip's own data"
+    except ValueError:
+        return None, ""
+
+
 def algorithm_of(zip_path: str | pathlib.Path) -> str:
     """The algorithm that saved ``zip_path``, read from the file's ``data`` (its policy class and
     the hyperparameters only one algorithm has); raises ValueError when it cannot tell."""
     path = pathlib.Path(zip_path)
-    try:
-        with zipfile.ZipFile(path) as zf:
-            data = json.loads(zf.read("data").decode("utf-8"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
-        raise ValueError(f"{path} is not a stable-baselines3 model file (.zip): {err}") from err
+    return _algorithm_from_data(path, _model_data(path))
+
+
+def _algorithm_from_data(path: pathlib.Path, data: dict[str, Any]) -> str:
     module = str(data.get("policy_class", {}).get("__module__", ""))
     if "ppo_recurrent" in module:
         return "recurrentppo"
@@ -157,15 +210,25 @@ class SB3Agent(Policy):
         whose config normalizes observations but whose statistics are missing."""
         p = agent_path(path)
         zip_path = _model_file(p)
+        data = _model_data(zip_path)  # first: a truncated or foreign file is named as such
         stats = _stats_file(zip_path)
         run = _run_config(p if p.is_dir() else zip_path.parent)
+        saved, source = _saved_algorithm(zip_path, data, run)
+        if algo is not None:
+            algo = _algorithm_key(algo)
+            if saved is not None and saved != algo and {saved, algo} != {"td3", "ddpg"}:
+                raise ValueError(
+                    f"sb3:{algo}:{path}: the run is {_NAMES.get(saved, saved)} ({source}), not "
+                    f"{_NAMES.get(algo, algo)}; give sb3:{path} (the algorithm is read from the "
+                    f"run) or sb3:{saved}:{path}"
+                )
         if run is not None and run.get("normalize") and stats is None:
             raise ValueError(
                 f"{zip_path}: its config says normalize: {run['normalize']!r} but no statistics "
                 f"file was found (looked for {', '.join(str(c) for c in _stats_candidates(zip_path))}); "
                 "the agent would see unnormalized observations"
             )
-        algo = algo or algorithm_of(zip_path)
+        algo = algo or saved or algorithm_of(zip_path)
         model = algorithm_class(algo).load(str(zip_path), device=device)
         normalizer = None
         if stats is not None:
@@ -259,6 +322,28 @@ def agent_path(path: str | pathlib.Path) -> pathlib.Path:
     )
 
 
+def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
+    """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` as ``(algorithm key or None, path)``
+    (:func:`agent_path`: a committed agent's name becomes its folder). A ValueError naming the
+    algorithm when ``ALGO`` is not one of :data:`ALGORITHMS` (``sb3:bogus:RUN`` is an unknown
+    algorithm, not a missing path ``bogus:RUN``), or the path when it is neither a file, a
+    folder nor a committed agent."""
+    rest = spec[len("sb3:") :] if spec.startswith("sb3:") else spec
+    head, sep, tail = rest.partition(":")
+    if sep and not pathlib.Path(rest).exists():
+        try:
+            algo = _algorithm_key(head)
+        except ValueError:
+            if pathlib.Path(tail).exists() or tail in committed_agents():
+                raise ValueError(
+                    f"sb3:{rest}: unknown algorithm {head!r}; choose one of: "
+                    f"{', '.join(ALGORITHMS)} (or sb3:{tail}: the algorithm is read from the run)"
+                ) from None
+        else:
+            return algo, agent_path(tail)
+    return None, agent_path(rest)
+
+
 def _model_file(p: pathlib.Path) -> pathlib.Path:
     if p.is_file():
         return p
@@ -320,7 +405,11 @@ def _run_config(folder: pathlib.Path) -> dict[str, Any] | None:
             ) from None
         if isinstance(data, dict) and isinstance(data.get("resolved"), dict):
             r = data["resolved"]
-            return {"normalize": r.get("normalize", False), "env_wrapper": r.get("env_wrapper", [])}
+            return {
+                "normalize": r.get("normalize", False),
+                "env_wrapper": r.get("env_wrapper", []),
+                "algo": data.get("algo"),
+            }
         if isinstance(data, dict) and "normalize" in data:  # the zoo's ENV/config.yml
             wrappers = data.get("env_wrapper") or []
             items = []

@@ -131,11 +131,19 @@ class VectorResidualAction(_Residual, VectorActionWrapper):
 
 
 def _scaled_space(space: gym.spaces.Box, scale: float) -> gym.spaces.Box:
-    """``±scale`` N m, at most the env's own limits."""
+    """``±scale`` N m, at most the env's own limits (per actuator); a ``scale`` above every
+    limit is refused: most of the agent's range would be clipped away by the env."""
     from softrigid.envs.validation import check_number
 
+    limit = np.asarray(space.high, dtype=np.float64)
     scale = check_number("scale", scale, low=0.0, low_open=True)
-    high = np.minimum(np.asarray(space.high, dtype=np.float64), scale)
+    if scale > limit.max():
+        raise ValueError(
+            f"the residual's scale {scale:g} N m is above the env's torque limit "
+            f"({limit.max():g} N m): the env would clip {1 - limit.max() / scale:.0%} of its "
+            f"range away; expected 0 < scale <= {limit.max():g}"
+        )
+    high = np.minimum(limit, scale)
     return gym.spaces.Box(-high, high, dtype=space.dtype)
 
 

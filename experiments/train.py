@@ -48,6 +48,7 @@ import numpy as np
 import yaml
 from softrigid.envs.validation import check_number, number_problem
 
+from .strict_yaml import load_unique
 from .zoo_expressions import ExpressionError, parse_expression
 
 __all__ = [
@@ -93,9 +94,9 @@ def load_hyperparams(algo: str, env_id: str, path: str | pathlib.Path | None = N
             )
         )
     try:
-        table = yaml.safe_load(file.read_text(encoding="utf-8"))
+        table = load_unique(file.read_text(encoding="utf-8"))  # a key twice: refused
     except (yaml.YAMLError, UnicodeDecodeError) as err:
-        raise TrainError(f"{file} is not valid YAML: {err}") from err
+        raise TrainError(f"{file} is not valid YAML: {' '.join(str(err).split())}") from None
     if not isinstance(table, dict):
         raise TrainError(f"{file}: expected a mapping of env ids to hyperparameters")
     if env_id in table:
@@ -117,7 +118,7 @@ def parse_set(items: Sequence[str]) -> dict[str, Any]:
         if not sep or not key:
             raise TrainError(f"--set {item!r}: expected KEY=VALUE")
         try:
-            out[key] = yaml.safe_load(value)
+            out[key] = load_unique(value)
         except yaml.YAMLError as err:
             raise TrainError(f"--set {item!r}: the value is not valid YAML: {err}") from err
     return out
@@ -367,6 +368,13 @@ def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
             key, value, low=low, high=high, low_open=low_open, integer=integer, error=TrainError
         )
     ent = kw.get("ent_coef")
+    if isinstance(ent, str) and "target_entropy" not in accepted:
+        # PPO and A2C take the string and fail in their first update, after the run folder
+        # was written: a learned coefficient is SAC's and TQC's
+        raise TrainError(
+            f"ent_coef={ent!r} is for SAC and TQC (they learn the coefficient); "
+            f"{cls.__name__} needs a number >= 0"
+        )
     if isinstance(ent, str):
         kind, _, start = ent.partition("_")
         bad = kind != "auto" or (start and number_problem(_float(start), 0.0, low_open=True))
@@ -654,6 +662,30 @@ def resume_candidates(
     return sorted(out_list, key=lambda c: (c[0], c[1].name == "model.zip"), reverse=True)
 
 
+def resume_complete(out: pathlib.Path, timesteps: int | None = None) -> tuple[int, int] | None:
+    """``(steps trained, steps asked)`` when the run in ``out`` has trained what it was asked
+    (its newest readable model, :func:`resume_candidates`, at or past ``timesteps``, default its
+    ``config.yml``'s ``n_timesteps``): ``--resume`` then changes nothing. None otherwise, or
+    when the config cannot be read (``train`` says why)."""
+    try:
+        config = yaml.safe_load((pathlib.Path(out) / "config.yml").read_text(encoding="utf-8"))
+        asked = int(timesteps if timesteps is not None else config["resolved"]["n_timesteps"])
+    except (OSError, yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+        return None
+    found = resume_candidates(pathlib.Path(out))
+    if found and found[0][0] >= asked:
+        return found[0][0], asked
+    return None
+
+
+def complete_message(out: pathlib.Path, trained: int, asked: int) -> str:
+    """What ``--resume`` says of a complete run (:func:`resume_complete`)."""
+    return (
+        f"--resume {out}: the run is complete ({trained} steps trained, {asked} asked); nothing "
+        f"was changed; give --timesteps N (N > {trained}) to train it further"
+    )
+
+
 def latest_checkpoint(out: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path | None] | None:
     """The newest readable model of a run (a checkpoint or ``model.zip``), or None."""
     found = resume_candidates(out)
@@ -683,6 +715,39 @@ def run_length(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int, timesteps:
     (:func:`rollout_size`), so the first multiple of a rollout at or past ``timesteps``."""
     unit = rollout_size(cls, algo_kwargs, n_envs)
     return -(-timesteps // unit) * unit
+
+
+#: How many times the steps asked one rollout may be: whole rollouts run, so ``--timesteps 2048``
+#: runs 8192 steps with the shipped PPO entry (16 x 512); past this factor the rollout, not
+#: ``--timesteps``, decides the run's length (``n_envs: 100000`` ran 100,000 times the steps asked).
+MAX_ROLLOUT_FACTOR = 10
+
+
+def check_run_length(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int, asked: int) -> None:
+    """A :class:`TrainError` when one rollout (:func:`rollout_size`) is more than
+    :data:`MAX_ROLLOUT_FACTOR` times the ``asked`` steps; a note on stderr when an off-policy
+    run would end before ``learning_starts`` (it would collect random actions and learn
+    nothing)."""
+    unit = rollout_size(cls, algo_kwargs, n_envs)
+    if unit > MAX_ROLLOUT_FACTOR * asked:
+        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+        name = cls.__name__
+        per_copy = "n_steps" if issubclass(cls, OnPolicyAlgorithm) else "train_freq"
+        how = f"{per_copy} {unit // n_envs} x n_envs {n_envs}"
+        raise TrainError(
+            f"{asked:,} steps asked, but one {name} rollout is {how} = {unit:,} steps "
+            f"({unit / asked:,.0f}x); whole rollouts run, and at most {MAX_ROLLOUT_FACTOR}x the "
+            "steps asked is taken: lower n_steps or n_envs (--set n_steps=N, --n-envs N) or "
+            "raise --timesteps"
+        )
+    starts = algo_kwargs.get("learning_starts")
+    if isinstance(starts, int) and starts >= run_length(cls, algo_kwargs, n_envs, asked):
+        _note(
+            f"learning_starts={starts} >= the {run_length(cls, algo_kwargs, n_envs, asked)} "
+            f"steps that run: {cls.__name__} collects random actions until then and learns "
+            "nothing in this run"
+        )
 
 
 def _check_device(device: str) -> str:
@@ -764,7 +829,6 @@ def train(
     import gymnasium as gym
     import softrigid.envs  # noqa: F401  (registers the ids)
     from softrigid.controllers.sb3_agent import algorithm_class
-    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .run_record import package_versions, write_run_record
@@ -812,6 +876,15 @@ def train(
         )
     check_algo_kwargs(cls, resolved["algo_kwargs"])
     n_timesteps = int(resolved["n_timesteps"])
+    if resume:
+        complete = resume_complete(out, timesteps)
+        if complete is not None:  # nothing to train: every file stays as it is
+            _note(complete_message(out, *complete))
+            return out
+    if not resume:  # before n_envs copies of the env are made
+        check_run_length(
+            cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"], n_timesteps
+        )
     # Everything below builds in memory: an unknown env kwarg, a bad wrapper argument, a
     # hyperparameter the algorithm refuses all fail here, before the run folder holds a file.
     try:
@@ -861,12 +934,20 @@ def train(
             _note(f"--resume: continuing from {path} ({steps} steps)")
             break
         if model is None:
-            skipped = sorted(p.name for p in out.glob("*.zip")) + sorted(
-                p.name for p in (out / "checkpoints").glob("*.zip")
-            )
+            # the files resume reads (best_model.zip is not one: it is the best evaluation's
+            # model, not the run's last state), each that is there named as not loading
+            tried = [out / "model.zip", *sorted((out / "checkpoints").glob("step-*.zip"))]
+            skipped = [str(p.relative_to(out)) for p in tried if p.exists()]
+            best = (out / "best_model.zip").is_file()
             raise TrainError(
                 f"--resume {out}: no checkpoint and no model.zip that loads"
                 + (f" (unreadable: {', '.join(skipped)})" if skipped else "")
+                + (
+                    "; best_model.zip is there but is not resumed from (the best evaluation's "
+                    "model, not the run's last state): copy it to model.zip to continue from it"
+                    if best
+                    else ""
+                )
             )
         initial = int(model.num_timesteps)
     else:
@@ -875,6 +956,8 @@ def train(
         except (TypeError, ValueError, AssertionError) as err:
             raise TrainError(f"{cls.__name__} refuses these hyperparameters: {err}") from None
     remaining = max(n_timesteps - initial, 0)
+    if resume and remaining:
+        check_run_length(cls, algo_kwargs, resolved["n_envs"], remaining)
     will_run = run_length(cls, algo_kwargs, resolved["n_envs"], remaining) if remaining else 0
     if will_run != remaining:
         _note(
@@ -901,9 +984,7 @@ def train(
             + yaml.safe_dump(_plain(config), sort_keys=False)
         )
     _attach_monitor(train_env, out / "monitor.csv", append=resume)
-    tensorboard = importlib.util.find_spec("tensorboard") is not None
-    formats = ["csv"] + (["tensorboard"] if tensorboard else [])
-    model.set_logger(configure(str(out), formats))
+    model.set_logger(_logger(out, append=resume))
     unit = rollout_size(cls, algo_kwargs, resolved["n_envs"])
     # by default ten evaluations a run, but none inside a rollout: each costs eval_episodes whole
     # episodes, as much as a short run's training
@@ -967,6 +1048,37 @@ def train(
             f"training interrupted ({interrupted}) at {model.num_timesteps} steps; saved {out}"
         )
     return out
+
+
+def _logger(out: pathlib.Path, append: bool = False) -> Any:
+    """SB3's logger of the run: ``progress.csv`` (appended to on ``--resume``: SB3's own CSV
+    writer truncates the file it opens, which lost a resumed run's history) and TensorBoard's
+    event files when TensorBoard is installed."""
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+
+    class AppendingCSV(CSVOutputFormat):
+        """SB3's CSV writer on a file that may hold rows already: its header gives the keys,
+        and rows are added after them (a new key rewrites the file with it, as SB3 does)."""
+
+        def __init__(self, filename: pathlib.Path) -> None:
+            if not filename.is_file() or filename.stat().st_size == 0:
+                super().__init__(str(filename))
+                return
+            self.file = open(filename, "r+")  # noqa: SIM115 - closed by the logger
+            header = self.file.readline().rstrip("\n")
+            self.keys = header.split(",") if header else []
+            self.separator, self.quotechar = ",", '"'
+            self.file.seek(0, os.SEEK_END)
+
+    csv_format = (
+        AppendingCSV(out / "progress.csv") if append else CSVOutputFormat(str(out / "progress.csv"))
+    )
+    formats = [csv_format]
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") is not None:
+        formats.append(make_output_format("tensorboard", str(out)))
+    return Logger(str(out), formats)
 
 
 def _attach_monitor(venv: Any, path: pathlib.Path, append: bool = False) -> None:

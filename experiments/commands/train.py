@@ -100,8 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume",
         metavar="DIR",
-        help="continue the run in DIR from its last checkpoint with its own config (default: "
-        "a new run)",
+        help="continue the run in DIR from its last checkpoint with its own config; a run that "
+        "is complete is left as it is (exit 0) (default: a new run)",
     )
     parser.add_argument(
         "--eval-freq",
@@ -173,6 +173,12 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--resume {folder}: not a softrigid train run folder (no config.yml)")
         out = folder
         env_id = args.env_id
+        from ..train import complete_message, resume_complete
+
+        complete = resume_complete(folder, args.timesteps)
+        if complete is not None:  # exit 0: the run is what was asked; nothing is touched
+            print(complete_message(folder, *complete))
+            return 0
     else:
         env_id = args.env_id
         check_env_id(env_id, command="train")

@@ -53,19 +53,46 @@ REFUSED = [
     (["--algo", "sac", "--set", "ent_coef=auto_-1"], "ent_coef='auto_-1'"),
     (["--algo", "sac", "--set", "gradient_steps=0"], "gradient_steps=0 is out of range"),
     (["--algo", "sac", "--set", "train_freq=[1, 'hour']"], "the unit must be"),
+    # issue 20, probe 2. W1: a value the algorithm takes but cannot use (PPO failed in its first
+    # update, after writing the run folder)
+    (["--set", "ent_coef=auto"], "ent_coef='auto' is for SAC and TQC"),
+    (["--algo", "a2c", "--set", "ent_coef=auto_0.1"], "A2C needs a number >= 0"),
+    # U4: one rollout far past --timesteps (n_envs: 100000 ran 100,000x the steps asked)
+    (["--set", "n_steps=2000"], "one PPO rollout is n_steps 2000 x n_envs 2 = 4,000 steps (31x)"),
+    (["--n-envs", "64"], "n_steps 64 x n_envs 64 = 4,096 steps"),
+    (["--algo", "sac", "--set", "train_freq=2000"], "train_freq 2000 x n_envs 2 = 4,000 steps"),
+    # S10: a residual range 100x the torque limit, almost all of it clipped
+    (
+        ["--residual", "pd:none", "--residual-scale", "1000"],
+        "scale 1000 N m is above the env's torque limit (10 N m)",
+    ),
+    # M5's class in train: a key given twice in a --set value (YAML kept the last)
+    (["--set", "policy_kwargs={net_arch: [8], net_arch: [16]}"], "key 'net_arch' given twice"),
 ]
 
 
 @pytest.mark.parametrize(("args", "message"), REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
 def test_refused_before_the_first_file(tmp_path, capsys, args, message):
     out = tmp_path / "run"
-    tiny = COMMON if "sac" in args else TINY
+    tiny = COMMON if "--algo" in args else TINY  # n_steps, batch_size, n_epochs: PPO's
     status = main(["train", "softrigid/Finger-v0", "--out", str(out), *tiny, *args])
     err = capsys.readouterr().err
     assert status == 2, err
     assert message in err, err
     assert "Traceback" not in err
     assert not out.exists() or not any(out.iterdir()), sorted(out.iterdir())
+
+
+def test_a_key_twice_in_a_hyperparameter_file_is_refused(tmp_path, capsys):
+    """M5's class in train: ``policy:`` twice, and YAML took the second without a word."""
+    path = tmp_path / "hp.yml"
+    path.write_text("softrigid/Finger-v0:\n  policy: MlpPolicy\n  n_steps: 64\n  policy: Cnn\n")
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *COMMON, "--hyperparams", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"{path} is not valid YAML: key 'policy' given twice, lines 2 and 4" in err, err
+    assert not out.exists()
 
 
 def test_cuda_without_a_gpu_is_refused_and_auto_says_what_ran(tmp_path, capsys):
@@ -150,7 +177,122 @@ def test_resume_refuses_when_nothing_loads(tmp_path, capsys):
         p.write_bytes(b"")
     capsys.readouterr()
     assert main(["train", "--resume", str(out), "--no-progress"]) == 2
-    assert "no checkpoint and no model.zip that loads" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no checkpoint and no model.zip that loads (unreadable: model.zip, checkpoints/" in err
+    # M12: best_model.zip is intact: it is not what resume reads, and not called unreadable
+    assert "unreadable: best_model.zip" not in err and "best_model.zip, " not in err
+    assert "best_model.zip is there but is not resumed from" in err, err
+
+
+def test_resume_without_model_or_checkpoints_does_not_blame_best_model(tmp_path, capsys):
+    """M12: was "no checkpoint and no model.zip that loads (unreadable: best_model.zip)"."""
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY]) == 0
+    (out / "model.zip").unlink()
+    for p in (out / "checkpoints").glob("*"):
+        p.unlink()
+    assert saved_steps(out / "best_model.zip") is not None  # intact
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "unreadable" not in err, err
+    assert "no checkpoint and no model.zip that loads; best_model.zip is there" in err, err
+
+
+def _files(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_resume_of_a_complete_run_changes_nothing(tmp_path, capsys):
+    """S3: a finished run resumed: "complete", exit 0, every file as it was (was: "continuing
+    from model.zip", progress.csv emptied, model.zip, training.png and run.yml rewritten)."""
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY]) == 0
+    before = _files(out)
+    assert len(before["progress.csv"].splitlines()) == 2  # a header, a row for the rollout
+    capsys.readouterr()
+    for extra in ([], ["--timesteps", "128"], ["--timesteps", "100"]):
+        assert main(["train", "--resume", str(out), "--no-progress", *extra]) == 0
+        said = capsys.readouterr().out
+        assert f"--resume {out}: the run is complete (128 steps trained" in said, said
+        assert _files(out) == before
+
+
+def test_a_resumed_run_appends_to_progress_csv(tmp_path, capsys):
+    """S3: SB3's CSV logger truncates progress.csv when it opens it: the history before a
+    resume was lost. Resumed, the rows of both parts are there, the first ones unchanged."""
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY]) == 0
+    first = (out / "progress.csv").read_text().splitlines()
+    assert main(["train", "--resume", str(out), "--timesteps", "256", "--no-progress"]) == 0
+    lines = (out / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert lines[: len(first)] == first  # the first part's rows, as they were
+    steps = [int(float(row.split(",")[header.index("time/total_timesteps")])) for row in lines[1:]]
+    assert steps == [128, 256], lines  # a row a rollout of 2 x 64 steps
+
+
+# ------------------------------------------------------------------------- sb3: loading
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    """A tiny PPO run folder (normalize: true, as the shipped file)."""
+    out = tmp_path_factory.mktemp("sb3") / "run"
+    assert main(["train", "--out", str(out), *TINY]) == 0
+    return out
+
+
+def _copy_zip(run, name, damage=None):
+    folder = run.parent / name
+    folder.mkdir()
+    data = (run / "model.zip").read_bytes()
+    (folder / "model.zip").write_bytes(data if damage is None else damage(data))
+    return folder / "model.zip"
+
+
+# (the spec's text after "sb3:", RUN standing for the run folder; a part of the one-line error)
+SB3_REFUSED = [
+    # M1: a PPO run loaded as SAC: a traceback ('ActorCriticPolicy' has no attribute 'actor')
+    ("sac:{run}", "the run is PPO (config.yml), not SAC"),
+    ("TD3:{run}/model.zip", "the run is PPO (config.yml), not TD3"),
+    ("sac:{bare}", "the run is PPO (the zip's own data), not SAC"),
+    # M3: a truncated or non-zip file blamed on missing statistics
+    ("{truncated}", "is not a stable-baselines3 model file (.zip)"),
+    ("{fake}", "is not a stable-baselines3 model file (.zip)"),
+]
+
+
+@pytest.mark.parametrize(("spec", "message"), SB3_REFUSED, ids=[s for s, _ in SB3_REFUSED])
+def test_sb3_refusals_name_the_fault(ppo_run, tmp_path, capsys, spec, message):
+    names = {
+        "run": ppo_run,
+        "bare": _copy_zip(ppo_run, f"bare-{tmp_path.name}"),
+        "truncated": _copy_zip(ppo_run, f"trunc-{tmp_path.name}", lambda d: d[:2000]),
+        "fake": _copy_zip(ppo_run, f"fake-{tmp_path.name}", lambda d: b"notzip\n"),
+    }
+    for name in ("truncated", "fake"):  # a config beside it that says normalize: true
+        (names[name].parent / "config.yml").write_bytes((ppo_run / "config.yml").read_bytes())
+    text = "sb3:" + spec.format(**names)
+    args = ["evaluate", "softrigid/Finger-v0", "--policy", text, "--episodes", "1"]
+    args += ["--env-kwargs", "max_episode_steps=20", "--out", str(tmp_path / "ev")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err, err
+    assert "statistics" not in err  # the file's fault, not the normalization's
+    assert not (tmp_path / "ev").exists()
+
+
+def test_sb3_with_its_own_algorithm_loads(ppo_run, tmp_path):
+    """The check above refuses a wrong name only: the run's own (any case) and none load."""
+    import gymnasium as gym
+    import softrigid.envs  # noqa: F401
+    from softrigid.controllers import SB3Agent
+
+    env = gym.make("softrigid/Finger-v0")
+    for algo in (None, "ppo", "PPO"):
+        agent = SB3Agent.load(ppo_run, env, algo=algo)
+        assert type(agent.model).__name__ == "PPO"
 
 
 # ------------------------------------------------------------------------- how long a run is
