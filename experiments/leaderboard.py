@@ -120,16 +120,14 @@ class Entry:
     runs: list[pathlib.Path] = field(default_factory=list)
 
     def policy(self, condition: Condition, run: pathlib.Path | None = None) -> Callable:
-        from softrigid.controllers import CollocatedPD
         from softrigid.experiments.evaluate import make_policy
 
         coupling = condition.controller_coupling
         if self.kind == "agent":
             return lambda env: _agent(run, env, coupling)
-        if self.spec.startswith("pd:") and coupling is not None:
-            comp = self.spec[3:]
-            return lambda env: CollocatedPD.for_env(env, compensation=comp, coupling=coupling)
-        return lambda env: make_policy(self.spec, env, None)
+        # the env's gains (config/gains.yml), the condition's controller model for pd:*
+        own = {"coupling": coupling} if self.spec.startswith("pd:") and coupling else None
+        return lambda env: make_policy(self.spec, env, None, controller=own)
 
 
 def _agent(run: pathlib.Path | None, env: Any, coupling: str | None) -> Any:
