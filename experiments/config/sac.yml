@@ -24,14 +24,16 @@ default: &default
 # final models on 20 random targets; docs/rl.md, "The SAC and TQC search"): the agent observes the
 # tracking error instead of the raw target (AgentObservation, what --observation error writes; with
 # the raw target SAC diverged, -31,000), a shorter horizon (gamma 0.98) and an entropy target of -4,
-# below -dim(A) = -2 (0.180 rad / -97.7 against 0.222 / -130 with the default target). Small
-# networks for a CPU (a gradient step of 64x64 costs 0.37 of 256x256's, batch 256, one torch
-# thread), 8 copies on the native vector env and 2 gradient steps per vector step (an
-# update-to-data ratio of 1/4, measured in docs/rl.md). 64k steps: the 5-seed agents of docs/rl.md.
+# below -dim(A) = -2 (0.180 rad / -97.7 against 0.222 / -130 with the default target). Then over 5
+# seeds at learning rate 1e-3, 2 of 5 diverged (returns -1e5 mid-run), so the zoo's 3e-4 (seeds 2
+# and 3 then improved steadily) and a longer run. Small networks for a CPU (a gradient step of
+# 64x64 costs 0.37 of 256x256's, batch 256, one torch thread), 8 copies on the native vector env
+# and 2 gradient steps per vector step (an update-to-data ratio of 1/4; docs/rl.md).
 softrigid/Finger-v0:
   <<: *default
   n_envs: 8
-  n_timesteps: 64000
+  n_timesteps: 96000
+  learning_rate: !!float 3e-4
   learning_starts: 1000
   gamma: 0.98
   gradient_steps: 2
