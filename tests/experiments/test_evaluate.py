@@ -373,3 +373,26 @@ def test_gains_file_is_package_data_and_the_policies_use_it():
     np.testing.assert_allclose(policy.K_P, [[5.0]])
     np.testing.assert_allclose(policy.K_D, [[0.3]])
     env.close()
+
+
+def test_evaluate_from_python_records_given_gains_and_seeds(tmp_path):
+    from softrigid.experiments.evaluate import evaluate
+    from softrigid.experiments.run_record import read_run_record
+
+    evaluate(
+        "softrigid/Finger-v0",
+        ["pd:feedforward", "zero"],
+        episodes=3,
+        seed=7,
+        env_kwargs={"coupling": "neo_hookean", "max_episode_steps": 20},
+        gains={"K_P": [2.0, 3.0], "K_D": None},
+        out=tmp_path,
+        progress=False,
+        argv=["my-script", "--flag"],
+    )
+    record = read_run_record(tmp_path / "run.yml")
+    assert record["argv"] == ["my-script", "--flag"]
+    assert record["env_kwargs"] == {"coupling": "neo_hookean", "max_episode_steps": 20}
+    assert record["seed"] == 7 and record["seeds"] == [7, 8, 9]
+    assert record["gains"] == {"K_P": [2.0, 3.0], "K_D": 0.5}  # K_D: the finger's default
+    assert record["policies"] == {"pd:feedforward": {"K_P": [2.0, 3.0], "K_D": 0.5}, "zero": None}
