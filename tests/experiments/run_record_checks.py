@@ -13,7 +13,7 @@ import yaml
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def _head_commit() -> str | None:
+def head_commit() -> str | None:
     """HEAD of this checkout, computed independently of run_record; None when not a checkout."""
     if not (ROOT / ".git").exists():
         return None
@@ -23,7 +23,7 @@ def _head_commit() -> str | None:
     return out.stdout.strip() if out.returncode == 0 else None
 
 
-def _assert_describes_this_install(record: dict) -> None:
+def assert_describes_this_install(record: dict) -> None:
     import gymnasium
     import numba
     import scipy
@@ -43,6 +43,6 @@ def _assert_describes_this_install(record: dict) -> None:
             assert optional not in versions
         else:
             assert versions[optional] == mod.__version__
-    assert record["git_commit"] == _head_commit()
+    assert record["git_commit"] == head_commit()
     assert record["format"] == 1
     assert isinstance(record["duration_s"], float) and record["duration_s"] >= 0

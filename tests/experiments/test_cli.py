@@ -1,4 +1,6 @@
-"""The ``softrigid`` console script, run as a user runs it; the run records and default gains."""
+"""experiments/cli.py: the ``softrigid`` console script, run as a user runs it: its help, every
+option's help and default, ``softrigid list`` and the version (each command's own work: its
+``test_commands_<name>.py``)."""
 
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ import math
 import subprocess
 
 import pytest
-from run_record_checks import _assert_describes_this_install
+from run_record_checks import assert_describes_this_install
 
 
 def test_certify_refuses_an_existing_report_and_replaces_it_with_force(tmp_path):
@@ -61,7 +61,7 @@ def test_certify_prints_bounds_and_verdict(tmp_path):
     assert record["args"]["samples"] == 2000 and record["args"]["q_range"] == pytest.approx(math.pi)
     assert record["outputs"] == ["r.json"]
     assert json.loads((tmp_path / "r.json").read_text())["samples"] > 0
-    _assert_describes_this_install(record)
+    assert_describes_this_install(record)
 
 
 def test_certify_records_default_gains_and_env_kwargs(tmp_path):

@@ -7,7 +7,7 @@ import json
 import subprocess
 
 import yaml
-from run_record_checks import _assert_describes_this_install
+from run_record_checks import assert_describes_this_install
 
 
 def test_evaluate_numbers_a_taken_default_folder_and_refuses_a_given_one(tmp_path):
@@ -80,7 +80,7 @@ def test_evaluate_command_writes_table_metrics_and_plots(tmp_path):
     }
     assert record["args"]["specs"] == ["pd:feedback", "pd:none"] and record["args"]["episodes"] == 2
     assert record["outputs"] == ["metrics.json", "trajectories.png", "torques.png"]
-    _assert_describes_this_install(record)
+    assert_describes_this_install(record)
 
 
 def test_evaluate_force_task(tmp_path):

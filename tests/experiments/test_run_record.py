@@ -8,7 +8,7 @@ import pathlib
 
 import numpy as np
 import pytest
-from run_record_checks import _assert_describes_this_install, _head_commit
+from run_record_checks import assert_describes_this_install, head_commit
 
 
 def test_run_record_round_trips(tmp_path):
@@ -47,7 +47,7 @@ def test_run_record_round_trips(tmp_path):
     assert datetime.fromisoformat(record["time"]) == started.replace(microsecond=0)
     assert 2.0 <= record["duration_s"] < 60.0
     assert record["cwd"] == str(pathlib.Path.cwd())
-    _assert_describes_this_install(record)
+    assert_describes_this_install(record)
     # written again from what was read, it reads back the same (apart from the time)
     again = write_run_record(tmp_path / "again", **{k: record[k] for k in ("command", "argv")})
     assert read_run_record(again)["argv"] == record["argv"]
@@ -89,5 +89,5 @@ def test_git_commit_outside_a_checkout_is_none(tmp_path):
     (tmp_path / ".git").mkdir()  # looks like a checkout but is not one: still no error
     assert git_commit(tmp_path) == (None, None)
     commit, dirty = git_commit()
-    assert commit == _head_commit()
+    assert commit == head_commit()
     assert (dirty is None) == (commit is None)
