@@ -1,5 +1,6 @@
-"""evaluate's vectorized rollout and the batched regulator law it calls each step: the same
-numbers as the sequential rollout and as the paper's formula, however the work is arranged."""
+"""experiments/evaluate.py: the vectorized rollout and the batched regulator law it calls each step
+(the same numbers as the sequential rollout and as the paper's formula, however the work is
+arranged), the evaluation job, the default gains, and ``evaluate()`` called from Python."""
 
 from __future__ import annotations
 
