@@ -69,7 +69,6 @@ COVERED_BY = {
     "envs/env_spec.py": ("envs/test_envs.py", "each id's spec, its view: `unwrapped`"),
     "envs/single_env.py": ("envs/test_envs.py", "every id's single env: `check_env`"),
     "envs/episode.py": ("envs/test_envs.py", "reset's start and target: `options=`"),
-    "envs/task.py": ("envs/test_envs.py", "regulation and tracking: `task=`"),
     "envs/finger.py": ("envs/test_envs.py", "through the contract: `softrigid/Finger-v0`"),
     "envs/robot_params.py": ("envs/test_multibody.py", "each robot built: `robot_params`"),
     # the SB3 agent as a policy: trained agents are what it wraps
