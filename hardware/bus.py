@@ -396,6 +396,9 @@ class TestbedBus:
         #: puts it in the fault's message): :meth:`close` then does not warn a second time.
         #: Cleared by :meth:`enable_torque`.
         self.torque_off_reported = False
+        #: True once a torque off was confirmed and torque has not been enabled since: the motor
+        #: is known to be off, so a later unconfirmed one (at close(), the port gone) is no news.
+        self.torque_known_off = False
         self._port: Any = None
         self._marker = 0
         self._verify = 0
@@ -597,7 +600,7 @@ class TestbedBus:
     def enable_torque(self) -> None:
         """Clear the bus watchdog, Goal Current 0, torque on, then arm the watchdog
         (``watchdog_ms``, 0: off)."""
-        self.torque_off_reported = False  # a new run: a later unconfirmed torque off is news
+        self.torque_off_reported = self.torque_known_off = False  # a new run: news again
         self._write(_WATCHDOG, 0, "Bus Watchdog = 0 (clear) on the servo")
         self._write(_GOAL, 0, "Goal Current = 0 on the servo")
         self._write(_TORQUE, 1, "Torque Enable = 1 on the servo")
@@ -741,6 +744,7 @@ class TestbedBus:
             if self.port_lost and not confirmed:
                 break  # attempted; a dead port will not answer within the timeout either
         self.torque_off_confirmed = confirmed
+        self.torque_known_off = self.torque_known_off or confirmed
         if interrupted:
             raise KeyboardInterrupt
         return confirmed
@@ -759,7 +763,7 @@ class TestbedBus:
         if self._port is None:
             return bool(self.torque_off_confirmed)
         confirmed = self.disable_torque()
-        if not confirmed and not self.torque_off_reported:
+        if not (confirmed or self.torque_off_reported or self.torque_known_off):
             warnings.warn(
                 f"TORQUE OFF NOT CONFIRMED on {self.port_name}: the servo (ID {self.motor_id}) did "
                 "not confirm Torque Enable = 0. The motor may still be driving: cut its power",

@@ -72,7 +72,8 @@ class HardwareConfig:
     datasheet defaults with a warning), ``target`` a float (the task's default for None),
     ``torque_limit`` N m (the model's for None), ``angle_limits`` a pair of floats (rad), ``log``
     a ``pathlib.Path`` or None, ``model`` a :class:`TestbedParams`, ``reward_weights`` the full
-    dict of weights. The units and meanings are the env's (``TestbedHardwareEnv``)."""
+    dict of weights, ``motor_curve`` a :class:`~softrigid.envs.effects.MotorCurve` or None (the
+    linear law). The units and meanings are the env's (``TestbedHardwareEnv``)."""
 
     port: Any = "/dev/ttyUSB0"
     baudrate: int = 1_000_000
@@ -207,13 +208,18 @@ class HardwareConfig:
         else:
             limit = _number("torque_limit", given, low=0.0, open_low=True, what="N m > 0")
             if limit > capacity:
+                c = self.calibration
+                law = (
+                    "the XM430's torque-current graph (motor_curve)"
+                    if self.motor_curve is not None
+                    else f"the calibration (torque constant {c.torque_constant} N m/A, offset "
+                    f"{c.torque_offset} N m)"
+                )
                 raise ValueError(
                     f"torque_limit={given!r} N m is more than the servo can give: its Current Limit "
                     f"current_limit={self.current_limit} ({self.current_limit * CURRENT_UNIT_A:.3f} "
-                    f"A) gives at most {capacity:.3f} N m through the calibration (torque constant "
-                    f"{self.calibration.torque_constant} N m/A, offset "
-                    f"{self.calibration.torque_offset} N m); give torque_limit <= {capacity:.3f} "
-                    f"or raise current_limit (at most {XM430['current_limit'].high})"
+                    f"A) gives at most {capacity:.3f} N m through {law}; give torque_limit <= "
+                    f"{capacity:.3f} or raise current_limit (at most {XM430['current_limit'].high})"
                 )
         put("torque_limit", limit)
         if self.watchdog_ms == 0:

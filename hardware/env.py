@@ -137,7 +137,8 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     motor_id=1, encoder_id=2, calibration=None, task="regulate", target=None, control_hz=200.0,
     torque_limit=None, angle_limits=(-2.5, 2.5), current_limit=1193, watchdog_ms=100, retries=3,
     encoder_velocity="board", velocity_cutoff_hz=20.0, log="runs/hardware", start=0.0,
-    model=None, coupling="linear", compensate_friction=False, reward_weights=None)``
+    model=None, coupling="linear", compensate_friction=False, reward_weights=None,
+    motor_curve=False)``; any other keyword is a ``TypeError`` listing these.
 
     - ``calibration``: a ``Calibration``, the path of a TOML calibration file, or None (datasheet
       defaults, with a warning).
@@ -151,6 +152,12 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
       larger one is refused); None: the model's limit or that, whichever is smaller. The log,
       ``info["tau"]`` and the reward hold the applied torque (the Goal Current written, through
       the calibration); ``info["tau_commanded"]`` the action after the limits.
+    - ``motor_curve``: how a current is read as the applied torque: False, the calibration's
+      linear law; True, the XM430's torque-current graph (``softrigid.envs.effects``, the curve
+      the emulator's motor follows with ``effects="motor"`` or ``"testbed"``); a ``MotorCurve``
+      or a mapping of its parameters. docs/hardware.md, "The applied torque", has the numbers.
+    - ``control_hz``: at most what the bus carries at ``baudrate`` (one step's bytes per period:
+      503 Hz at 1 Mbps), or 0 for no wait.
     - ``watchdog_ms``: the servo's bus watchdog (0: off, with a ``WatchdogOffWarning``); with
       ``retries > 0`` it must outlast one try's wait for the replies (refused otherwise).
     - ``reward_weights``: a dict overriding any of the reward's weights ``error`` (1.0),

@@ -34,7 +34,6 @@ from softrigid.hardware.bus import (
     reply_timeout_ms,
     step_read_timeout_ms,
 )
-from softrigid.hardware.control_table import CURRENT_UNIT_A
 
 HW = "softrigid/TestbedHardware-v0"
 
@@ -44,22 +43,34 @@ def _env(emu, tmp_path, **kwargs):
 
 
 # ---------------------------------------------------------------------------- the applied torque
-def test_the_log_and_info_hold_the_applied_torque_in_a_clamped_run(emulator, tmp_path):
-    """current_limit=200 gives at most 200 * 2.69 mA * 1.78 N m/A = 0.958 N m: the action space
-    and the torque limit become that, and every logged and reported torque is what the emulator
-    applies (the Goal Current written, through the calibration), not the action."""
-    env = _env(emulator, tmp_path, current_limit=200)
-    capacity = 1.78 * 200 * CURRENT_UNIT_A
-    assert env.unwrapped.torque_limit == pytest.approx(capacity)
-    assert env.action_space.high[0] == pytest.approx(capacity)
-    env.reset(seed=0)
-    applied, infos = [], []
-    actions = [1.5, -1.5, 0.5, 3.0, -0.2, 0.0012, 0.0]
-    for action in actions:
-        _, reward, _, _, info = env.step(np.array([action]))
-        applied.append(emulator.motor_torque())
-        infos.append((info, reward))
-    env.close()
+@pytest.mark.parametrize(
+    ("effects", "motor_curve"),
+    [(None, False), ("testbed", True), ({"motor": None}, True)],
+    ids=["ideal-servo-linear-law", "twin-effects-curve", "twin-motor-curve"],
+)
+def test_the_log_and_info_hold_the_applied_torque_in_a_clamped_run(tmp_path, effects, motor_curve):
+    """current_limit=200 gives at most 200 * 2.69 mA * 1.78 N m/A = 0.958 N m by the linear law
+    (0.729 N m by the XM430's graph): the action space and the torque limit become that, and
+    every logged and reported torque is what the emulator applies (the Goal Current written,
+    through the calibration or, with ``motor_curve=True`` against the twin's effects, the same
+    curve the emulator's motor follows), not the action. Through the real dynamixel-sdk."""
+    from softrigid.envs.effects import load_effects
+
+    curve = load_effects({"motor": None}).motor if motor_curve else None
+    with Emulator(effects=effects) as emulator:
+        env = _env(emulator, tmp_path, current_limit=200, motor_curve=motor_curve)
+        capacity = abs(Calibration().torque(200, curve))
+        assert capacity == pytest.approx(0.729 if motor_curve else 0.958, abs=1e-3)
+        assert env.unwrapped.torque_limit == pytest.approx(capacity)
+        assert env.action_space.high[0] == pytest.approx(capacity)
+        env.reset(seed=0)
+        applied, infos = [], []
+        actions = [1.5, -1.5, 0.5, 3.0, -0.2, 0.0012, 0.0]
+        for action in actions:
+            _, reward, _, _, info = env.step(np.array([action]))
+            applied.append(emulator.motor_torque())
+            infos.append((info, reward))
+        env.close()
     for action, torque, (info, reward) in zip(actions, applied, infos):
         assert info["tau"][0] == pytest.approx(torque, abs=1e-12)
         assert info["tau_commanded"] == pytest.approx(min(max(action, -capacity), capacity))
@@ -71,6 +82,18 @@ def test_the_log_and_info_hold_the_applied_torque_in_a_clamped_run(emulator, tmp
     with open(tmp_path / "log.csv") as f:
         logged = [float(row["tau"]) for row in csv.DictReader(f)]
     assert logged == pytest.approx(applied, abs=1e-9)
+
+
+def test_the_motor_curve_and_the_linear_law_disagree_where_it_matters(tmp_path):
+    """Against the twin's motor the linear reading is not what is applied (0.23 N m more at every
+    current above the graph's 0.13 A, 0.0012 N m asked gives 0 on the graph): the case
+    ``motor_curve=True`` exists for (docs/hardware.md, "The applied torque")."""
+    with Emulator(effects={"motor": None}) as emulator:
+        env = _env(emulator, tmp_path, motor_curve=False)
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(np.array([0.5]))
+        assert info["tau"][0] - emulator.motor_torque() == pytest.approx(0.231, abs=2e-3)
+        env.close()
 
 
 def test_the_friction_compensation_is_inside_the_applied_torque(emulator, tmp_path):
@@ -105,8 +128,12 @@ def test_the_friction_compensation_is_inside_the_applied_torque(emulator, tmp_pa
             r"offset 0.1 N m\); give torque_limit <= 5\.61",
         ),
         ({"current_limit": 0}, r"current_limit=0 .* gives no torque"),
+        (
+            {"current_limit": 200, "torque_limit": 0.9, "motor_curve": True},
+            r"gives at most 0\.729 N m through the XM430's torque-current graph",
+        ),
     ],
-    ids=["beyond-current-limit", "1e6", "offset-eats-capacity", "no-current"],
+    ids=["beyond-current-limit", "1e6", "offset-eats-capacity", "no-current", "motor-curve"],
 )
 def test_a_torque_limit_the_servo_cannot_give_is_refused_before_the_bus(
     emulator, tmp_path, kwargs, message
@@ -138,6 +165,26 @@ def test_a_dead_port_is_a_port_lost_error_on_every_operation(operation):
     assert bus.disable_torque() is False  # attempted once, not confirmed
     with pytest.warns(TorqueNotConfirmedWarning):
         bus.close()
+
+
+def test_a_port_lost_after_a_confirmed_torque_off_is_no_news_at_close():
+    """M14's other repetition: torque confirmed off (after a fault, say) and not enabled since,
+    the port then lost: close() cannot confirm again, but the motor is known to be off, so it
+    does not warn that it may still be driving. Torque enabled again, the warning is back."""
+    for enable_again in (False, True):
+        emu = Emulator()
+        emu.start()
+        bus = TestbedBus(emu.port, watchdog_ms=0)
+        bus.enable_torque()
+        assert bus.disable_torque() and bus.torque_known_off
+        if enable_again:
+            bus.enable_torque()
+        emu.stop()
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            bus.close()
+        loud = [w for w in seen if issubclass(w.category, TorqueNotConfirmedWarning)]
+        assert bool(loud) is enable_again
 
 
 def test_the_env_reports_a_dead_port_once_with_torque_off_attempted(tmp_path):
