@@ -34,6 +34,7 @@ __all__ = [
     "finite_vector",
     "flag",
     "check_reset_options",
+    "check_reset",
 ]
 
 #: |angle| of a start or target, rad: half a turn, where every pose of a revolute joint is
@@ -45,14 +46,33 @@ RESET_OPTIONS = ("q", "qd", "target", "random_start", "random_target", "disturba
 
 
 def finite_vector(value: Any, dim: int, what: str) -> NDArray[np.float64]:
-    """``value`` as ``dim`` finite floats, or a ValueError naming ``what``."""
+    """``value`` as ``dim`` finite floats, or a ValueError naming ``what`` (a bool is not a number
+    here: ``True`` is not 1 rad)."""
     try:
-        arr = None if value is None else np.asarray(value, dtype=np.float64).reshape(-1)
+        arr = None if value is None or _holds_bool(value) else np.asarray(value)
+        if arr is not None and arr.dtype.kind not in "iuf":  # bools, strings, objects
+            arr = None
+        arr = None if arr is None else arr.astype(np.float64).reshape(-1)
     except (TypeError, ValueError):
         arr = None
     if arr is None or arr.shape != (dim,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{what}={value!r}: expected {dim} finite number(s)")
     return arr
+
+
+def _holds_bool(value: Any) -> bool:
+    """True for a bool, or a list or tuple holding one (``[True, 0]`` is an int array to numpy)."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    return isinstance(value, (list, tuple)) and any(_holds_bool(v) for v in value)
+
+
+def finite_vector_any(value: Any, what: str) -> NDArray[np.float64]:
+    """``value`` as a 1-D float array of any length (numbers only: no bools), else ValueError."""
+    arr = np.asarray(value)
+    if _holds_bool(value) or arr.dtype.kind not in "iuf":
+        raise ValueError(f"{what}: {value!r} is not a number or a sequence of numbers")
+    return arr.astype(np.float64).reshape(-1)
 
 
 def flag(value: Any, what: str) -> bool:
@@ -75,6 +95,18 @@ def check_reset_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
             f"{', '.join(RESET_OPTIONS)}"
         )
     return dict(options)
+
+
+def check_reset(starts: EpisodeStarts, options: Mapping[str, Any] | None, n: int) -> None:
+    """Refuse bad reset ``options`` of an env with ``n`` joints before the reset changes anything
+    (its disturbance, its generator, its state): what :func:`check_reset_options`,
+    :meth:`EpisodeStarts.check_options` and the disturbance's own check refuse."""
+    from .disturbance import as_schedule
+
+    checked = check_reset_options(options)
+    starts.check_options(checked, n)
+    if "disturbance" in checked:
+        as_schedule(checked["disturbance"], n)
 
 
 @dataclass(frozen=True)
@@ -109,9 +141,9 @@ class EpisodeStarts:
         """Validate the construction options (module docstring); raise ValueError naming the
         option, its value and what is accepted."""
         try:
-            noise = np.asarray(start_noise, dtype=np.float64)
+            noise = finite_vector_any(start_noise, "start_noise")
         except (TypeError, ValueError):
-            noise = np.full(1, np.nan)
+            noise = np.full(1, np.nan)  # refused below, with what is accepted
         if noise.shape != (2,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ValueError(
                 f"start_noise={start_noise!r}: expected (angle in rad, rate in rad/s), both >= 0"
@@ -134,7 +166,7 @@ class EpisodeStarts:
             lo, hi = np.array(task.target_low), np.array(task.target_high)
         else:
             try:
-                lo, hi = (np.asarray(v, dtype=np.float64).reshape(-1) for v in target_range)
+                lo, hi = (finite_vector_any(v, "target_range") for v in target_range)
                 lo, hi = np.broadcast_to(lo, (tdim,)), np.broadcast_to(hi, (tdim,))
             except (TypeError, ValueError) as err:
                 raise ValueError(
@@ -156,6 +188,24 @@ class EpisodeStarts:
             target_dim=tdim,
             push_only=task.kind == "force",
         )
+
+    def check_options(self, options: Mapping[str, Any], n: int) -> None:
+        """Refuse what :meth:`draw` would refuse in the reset ``options`` (already checked by
+        :func:`check_reset_options`) of an env with ``n`` joints, before anything is drawn or
+        changed: a refused reset leaves the env as it was."""
+        for name in ("random_start", "random_target"):
+            if name in options:
+                flag(options[name], name)
+        if "q" in options:
+            _angles(finite_vector(options["q"], n, "options['q']"), "options['q']")
+        if "qd" in options:
+            _rates(finite_vector(options["qd"], n, "options['qd']"), "options['qd']")
+        if "target" in options:
+            target = finite_vector(options["target"], self.target_dim, "options['target']")
+            if self.push_only:
+                _push_only_values(target, "options['target']")
+            else:
+                _angles(target, "options['target']")
 
     def draw(
         self, rngs: list[np.random.Generator], options: Mapping[str, Any]

@@ -22,6 +22,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from .env_spec import RobotSpec, RobotView
+from .episode import check_reset
 from .simulation import Simulation
 from .step_contract import STATUS_OK
 from .validation import check_number
@@ -75,6 +76,8 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
         try:
             if seed is not None:  # as the vector env: 1.7 or True refused, named, not truncated
                 check_number("seed", seed, low=0, integer=True)
+            # every option checked before the generator is reseeded or a disturbance installed
+            check_reset(self._sim.starts, options, self._sim.n)
             super().reset(seed=seed)
             self._sim.reset_rows(self._rows, [self.np_random], options)
         except (ValueError, TypeError) as err:

@@ -62,9 +62,24 @@ class Task:
         if self.reference is None:
             return target * sin[:, None]
         m = target.shape[1]
-        return np.array(
-            [np.asarray(self.reference(float(tb)), float).reshape(m) for tb in t]
-        ).reshape(len(t), m)
+        return np.array([self._reference_at(float(tb), m) for tb in t]).reshape(len(t), m)
+
+    def _reference_at(self, t: float, m: int) -> NDArray[np.float64]:
+        """The user's ``reference(t)`` as ``m`` finite angles within half a turn (rad), or a
+        ValueError naming ``reference`` and ``t``."""
+        value = self.reference(t)
+        try:
+            arr = np.asarray(value)
+            ok = arr.dtype.kind in "iuf" and arr.size == m and not isinstance(value, bool)
+            arr = arr.astype(np.float64).reshape(m) if ok else None
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > math.pi):
+            raise ValueError(
+                f"reference(t={t:g}) returned {value!r}: expected {m} finite angle(s) in "
+                f"[{-math.pi:.4g}, {math.pi:.4g}] rad (qbar_a at time t)"
+            )
+        return arr
 
     def goal_and_reference(
         self, target: NDArray[np.float64], t: NDArray[np.float64]

@@ -17,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from .env_spec import RobotSpec, RobotView
+from .episode import check_reset
 from .single_env import env_spaces
 from .validation import check_number
 
@@ -24,6 +25,9 @@ from .validation import check_number
 # envs/__init__.py) cost more to wake than a chunk of a small batch takes (measured on 2 cores,
 # Finger-v0: 8 copies 9.7 us a copy serial, 10.6 threaded; 32 copies 7.5 and 5.3).
 MIN_THREADED_BATCH = 16
+# The most copies one vector env holds (a million, each a few hundred bytes of state and step
+# output per array); 10**12 was numpy's "Unable to allocate 124. TiB" from inside the simulation.
+MAX_NUM_ENVS = 2**20
 
 __all__ = ["SoftRigidVectorEnv"]
 
@@ -55,9 +59,12 @@ class SoftRigidVectorEnv(RobotView, VectorEnv):
         if (
             isinstance(num_envs, bool)
             or not isinstance(num_envs, (int, np.integer))
-            or num_envs < 1
+            or not 1 <= num_envs <= MAX_NUM_ENVS
         ):
-            raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
+            raise ValueError(
+                f"num_envs={num_envs!r}: expected an integer from 1 to {MAX_NUM_ENVS:,} (copies "
+                "of the robot in one vector env)"
+            )
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, (int, np.integer))
@@ -96,8 +103,12 @@ class SoftRigidVectorEnv(RobotView, VectorEnv):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options={options!r}: expected None or a dict")
         options = dict(options or {})
         rows = self._mask_rows(options.pop("reset_mask", None))
+        # every option checked before a seed is taken or a disturbance installed
+        check_reset(self._sim.starts, options, self._sim.n)
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed has {len(seed)} entries, expected num_envs={self.num_envs}")

@@ -174,7 +174,8 @@ def test_vector_env_reset(options, message):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"num_envs": 0}, r"num_envs=0: expected an integer >= 1"),
+        ({"num_envs": 0}, r"num_envs=0: expected an integer from 1 to 1,048,576"),
+        ({"num_envs": 10**12}, r"num_envs=1000000000000: expected an integer from 1 to 1,048,576"),
         ({"num_envs": True}, r"num_envs=True"),
         ({"num_envs": 2, "max_episode_steps": True}, r"max_episode_steps=True"),
     ],
@@ -388,3 +389,66 @@ def test_a_refused_later_reset_leaves_the_checked_env_usable_and_says_nothing_mo
     with pytest.raises(ValueError) as err:
         softrigid.envs.FingerEnv().reset(seed=0, options={"bogus": 1})
     assert "first reset" not in str(err.value)
+
+
+# issue 20, fresh probe: True was read as 1 rad in every start and target option ("a bool is never
+# a number"), as it was as 1 kg in the model's fields
+BOOL_OPTIONS = [
+    ({"target": np.array([True, False])}, None, r"target=array\(\[ True, False\]\): expected 2"),
+    ({"start": [True, False, False]}, None, r"start=\[True, False, False\]: expected 3 finite"),
+    ({"start_noise": (True, True)}, None, r"start_noise=\(True, True\): expected \(angle"),
+    ({"target_range": ((False, False), (True, True))}, None, r"target_range=.*expected \(low"),
+    ({}, {"target": [True, False]}, r"options\['target'\]=\[True, False\]: expected 2 finite"),
+    ({}, {"q": [True, False, False]}, r"options\['q'\]=\[True, False, False\]"),
+    ({}, {"qd": [True, 0, 0]}, r"options\['qd'\]=\[True, 0, 0\]"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "options", "message"), BOOL_OPTIONS)
+def test_a_bool_is_not_an_angle(kwargs, options, message):
+    with pytest.raises(ValueError, match=message):
+        env = gym.make("softrigid/Finger-v0", **kwargs)
+        env.reset(seed=0, options=options)
+
+
+# issue 20, fresh probe: a reset refused on its q installed its disturbance option first, and
+# every later episode ran with that disturbance
+@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
+def test_a_refused_reset_changes_nothing(vector):
+    pulse = {"joint": 0, "start": 0.0, "duration": 5.0, "torque": 5.0}
+    make = (
+        (lambda: gym.make_vec("softrigid/Finger-v0", num_envs=2))
+        if vector
+        else (lambda: gym.make("softrigid/Finger-v0", disable_env_checker=True))
+    )
+    action = np.zeros((2, 2)) if vector else np.zeros(2)
+
+    def run(env):
+        env.reset(seed=3)
+        return [env.step(action)[0] for _ in range(5)][-1]
+
+    clean, env = run(make()), make()
+    env.reset(seed=0)
+    for bad in ({"q": [9.0, 0.0, 0.0]}, {"random_start": 1}, {"target": [0.0, 4.0]}):
+        with pytest.raises(ValueError):
+            env.reset(seed=7, options={"disturbance": pulse, **bad})
+    np.testing.assert_array_equal(run(env), clean)
+
+
+# issue 20, fresh probe: a tracking reference(t) of the wrong size failed in numpy's words
+# ("cannot reshape array of size 2 into shape (1,)"), one of 1e9 rad was tracked
+REFERENCES = [
+    (lambda t: [1.0, 2.0], r"reference\(t=0\) returned \[1.0, 2.0\]: expected 1 finite angle"),
+    (lambda t: 1e9, r"reference\(t=0\) returned 1000000000.0: expected 1 finite angle\(s\) in"),
+    (lambda t: np.nan, r"reference\(t=0\) returned nan"),
+    (lambda t: "up", r"reference\(t=0\) returned 'up'"),
+    (lambda t: True, r"reference\(t=0\) returned True"),
+]
+
+
+@pytest.mark.parametrize(("reference", "message"), REFERENCES)
+def test_a_tracking_reference_is_checked_where_it_is_read(reference, message):
+    with pytest.raises(ValueError, match=message):  # at construction: the default target's t = 0
+        env = gym.make("softrigid/Flipper-v0", task="track", reference=reference)
+        env.reset(seed=0)
+        env.step(np.zeros(1))
