@@ -518,6 +518,15 @@ def test_emulates_id_clash_names_both_options_and_their_defaults(argv, message):
         emulate.make_emulator(args)
 
 
+def test_the_emulators_id_clash_names_the_encoder_board():
+    with pytest.raises(
+        ValueError, match=r"encoder_id=2 is also a servo's id \(motor ids \[1, 2\]\)"
+    ):
+        Emulator(motor_ids=[1, 2])
+    with pytest.raises(ValueError, match=r"encoder_id=1 is also a servo's id"):
+        Emulator(encoder_id=1)
+
+
 @pytest.mark.parametrize("command", ["calibrate", "emulate"])
 def test_a_baud_rate_the_xm430_does_not_take_is_refused_by_its_option(command, tmp_path, capsys):
     """M9: calibrate checks --baudrate as emulate does, before any port is opened."""
