@@ -21,19 +21,22 @@ default: &default
         max_action: 1.0
 
 # Finger-v0, tuned by experiments/sweeps/finger-sac-search.yml (single-seed screening at 48k steps,
-# final models on 20 random targets; docs/rl.md, "The SAC and TQC search"): the agent observes the
-# tracking error instead of the raw target (AgentObservation, what --observation error writes; with
-# the raw target SAC diverged, -31,000), a shorter horizon (gamma 0.98) and an entropy target of -4,
-# below -dim(A) = -2 (0.180 rad / -97.7 against 0.222 / -130 with the default target). Then over 5
-# seeds at learning rate 1e-3, 2 of 5 diverged (returns -1e5 mid-run), so the zoo's 3e-4 (seeds 2
-# and 3 then improved steadily) and a longer run. Small networks for a CPU (a gradient step of
-# 64x64 costs 0.37 of 256x256's, batch 256, one torch thread), 8 copies on the native vector env
-# and 2 gradient steps per vector step (an update-to-data ratio of 1/4; docs/rl.md).
+# final models on 20 random targets; docs/rl.md, "From scratch: the SAC and TQC search"): the agent
+# observes the tracking error instead of the raw target (AgentObservation, what --observation error
+# writes; with the raw target SAC diverged, -31,000), a shorter horizon (gamma 0.98) and an entropy
+# target of -4, below -dim(A) = -2 (0.180 rad / -97.7 against 0.222 / -130 with the default
+# target). Then over seeds: with VecNormalize's reward normalization 2 of 5 seeds blew up mid-run
+# (returns -1e5: the spinning finger's rewards inflate the running return variance, which never
+# forgets, and crush the small rewards near the target), and learning rate 3e-4 only slowed that
+# down; observations normalized, rewards raw (the zoo's habit for off-policy agents) learned on
+# every seed. Small networks for a CPU (a gradient step of 64x64 costs 0.37 of 256x256's, batch
+# 256, one torch thread), 8 copies on the native vector env and 2 gradient steps per vector step
+# (an update-to-data ratio of 1/4; docs/rl.md).
 softrigid/Finger-v0:
   <<: *default
   n_envs: 8
-  n_timesteps: 96000
-  learning_rate: !!float 3e-4
+  n_timesteps: 64000
+  normalize: "dict(norm_obs=True, norm_reward=False)"
   learning_starts: 1000
   gamma: 0.98
   gradient_steps: 2
