@@ -48,6 +48,15 @@ FIRST_LINE_PENDING = {
     "experiments/test_sweep_bad_input.py",
 }
 
+# Mirrors that check another module than the one they are named for, whose owner was busy with
+# them when this table was written (named in the session's report); each must still fail the
+# check, so the list shrinks as they are renamed.
+MISNAMED_PENDING = {
+    # the emulator's bus, driven through the SDK; hardware/bus.py (TestbedBus) is tested through
+    # the hardware env: git mv to tests/hardware/test_emulator.py, and a row for hardware/bus.py
+    "hardware/bus.py": "tests/hardware/test_bus.py is the emulator's suite",
+}
+
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why
 # it is that suite.
 COVERED_BY = {
@@ -157,36 +166,57 @@ def suite_files() -> list[str]:
     return sorted(str(p.relative_to(TESTS)) for p in TESTS.rglob("test_*.py"))
 
 
-def names_of(module: str) -> set[str]:
-    """What a suite may name to show it checks ``module``: its import path, its public names, the
-    command it declares (``softrigid list``), its package for an ``__init__`` or ``__main__``."""
+def names_of(module: str) -> tuple[set[str], set[str]]:
+    """What a suite may name to show it checks ``module``: in its code, the module's public names
+    (``__all__``, its public functions and classes); in its strings, its import path or file path,
+    the command it declares (``"list"``), a subpackage's part by its name (``"finger"``)."""
     path = pathlib.PurePosixPath(module)
     parts = path.with_suffix("").parts
     dotted = ".".join(("softrigid", *(p for p in parts if p not in ("__init__", "__main__"))))
-    names = {dotted, str(path)}
+    code: set[str] = set()
+    strings = {dotted, str(path)}
     tree = ast.parse((ROOT / module).read_text())
     for node in tree.body:
         if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_"):
-            names.add(node.name)
+            code.add(node.name)
         if isinstance(node, ast.Assign) and any(
             getattr(t, "id", "") == "__all__" for t in node.targets
         ):
-            names |= set(ast.literal_eval(node.value))
-    command = re.search(r"``softrigid (\w+)", ast.get_docstring(tree) or "")
+            code |= set(ast.literal_eval(node.value))
     if len(parts) > 2 and parts[-1] not in ("__init__", "__main__"):
-        names.add(f'"{parts[-1]}"')  # a subpackage's part by its name (reproduce --only finger)
+        strings.add(parts[-1])  # reproduce --only finger
+    command = re.search(r"``softrigid (\w+)", ast.get_docstring(tree) or "")
     if "commands" in parts and command:
-        names.add(f'"{command.group(1)}"')
-    names -= {"add_arguments", "run", "main"}  # every command module has them
-    return names
+        strings.add(command.group(1))
+    code -= {"add_arguments", "run", "main"}  # every command module has them
+    return code, strings
 
 
 def mentions(suite: str, module: str, why: str = "") -> bool:
-    """Whether ``suite`` names something of ``module``, or the route a row's ``why`` names in
-    backticks (a suite that reaches the module only through another: `softrigid reproduce`)."""
-    text = (TESTS / suite).read_text()
-    names = names_of(module) | set(re.findall(r"`([^`]+)`", why))
-    return any(re.search(rf"(?<!\w){re.escape(n)}(?!\w)", text) for n in names)
+    """Whether ``suite`` names something of ``module`` (a name in its code, or the module's path or
+    command in a string), or holds the route a row's ``why`` names in backticks (a suite that
+    reaches the module only through another: `softrigid reproduce`)."""
+    source = (TESTS / suite).read_text()
+    tree = ast.parse(source)
+    identifiers: set[str] = set()
+    texts: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            identifiers.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            identifiers.add(node.attr)
+        elif isinstance(node, ast.ImportFrom):
+            identifiers |= {a.name for a in node.names}
+            texts.append(node.module or "")
+        elif isinstance(node, ast.Import):
+            texts.extend(a.name for a in node.names)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            texts.append(node.value)
+    code, strings = names_of(module)
+    word = r"(?<![\w/.]){}(?![\w/])"
+    in_strings = any(re.search(word.format(re.escape(s)), x) for s in strings for x in texts)
+    routes = re.findall(r"`([^`]+)`", why)
+    return bool(code & identifiers) or in_strings or any(r in source for r in routes)
 
 
 def test_every_module_has_its_tests():
@@ -218,7 +248,11 @@ def test_each_row_names_a_module_without_a_mirror_and_a_suite_that_checks_it(mod
 @pytest.mark.parametrize("module", [m for m in modules() if (TESTS / mirror(m)).is_file()])
 def test_each_mirror_names_its_module(module):
     """A test file named for a module and checking another (a rename kept the old name) fails."""
-    assert mentions(mirror(module), module), f"tests/{mirror(module)} names nothing of {module}"
+    named = mentions(mirror(module), module)
+    if module in MISNAMED_PENDING:
+        assert not named, f"tests/{mirror(module)} checks {module} now: remove its pending row"
+    else:
+        assert named, f"tests/{mirror(module)} names nothing of {module}"
 
 
 @pytest.mark.parametrize("suite", sorted(CROSS_CUTTING))
