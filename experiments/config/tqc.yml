@@ -25,14 +25,16 @@ default: &default
         min_action: -1.0
         max_action: 1.0
 
-# Finger-v0: SAC's tuned settings (sac.yml's Finger entry, found by finger-sac-search: the error
-# observation, gamma 0.98, entropy target -4, 8 copies, 2 gradient steps per vector step) with 10
-# quantiles a critic, so a gradient step costs what SAC's does (11.5 ms against 10.9-13.3 ms, load
-# 14); top_quantiles_to_drop_per_net from experiments/sweeps/finger-tqc-search.yml (docs/rl.md).
+# Finger-v0: SAC's tuned settings (sac.yml's Finger entry, found by finger-sac-search and the seeds
+# after it: the error observation, gamma 0.98, entropy target -4, observations normalized and
+# rewards raw, 8 copies, 2 gradient steps per vector step) with 10 quantiles a critic, so a gradient
+# step costs what SAC's does (11.5 ms against 10.9-13.3 ms, load 14). top_quantiles_to_drop_per_net
+# is what experiments/sweeps/finger-tqc-search.yml compares (docs/rl.md says how far it got).
 softrigid/Finger-v0:
   <<: *default
   n_envs: 8
   n_timesteps: 64000
+  normalize: "dict(norm_obs=True, norm_reward=False)"
   learning_starts: 1000
   gamma: 0.98
   target_entropy: -4.0

@@ -1,6 +1,6 @@
-# TQC (sb3-contrib) on the finger from scratch, at the settings finger-sac-search found for SAC
-# (the error observation, gamma 0.98, an entropy target of -4; docs/rl.md): how many of the top
-# quantiles to drop per critic, TQC's own knob against overestimation. 10 quantiles a critic instead
+# TQC (sb3-contrib) on the finger from scratch, at the settings found for SAC (sac.yml: observations
+# normalized, rewards raw, the error observation, gamma 0.98, entropy target -4; docs/rl.md): how
+# many of the top quantiles to drop per critic, TQC's own knob against overestimation. 10 quantiles a critic instead
 # of the default 25, so a gradient step costs what SAC's does (measured: 11.5 ms against 10.9-13.3
 # ms for SAC 64x64, batch 256, one torch thread, load 14; 25 quantiles: 42 ms). Single seed, 48k
 # steps, the final model on 20 random targets (seeds 10000..).
