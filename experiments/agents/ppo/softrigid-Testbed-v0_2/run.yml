@@ -23,7 +23,7 @@ argv:
 - --no-progress
 - --out
 - experiments/agents/ppo
-cwd: /tmp/x/s3/rl2
+cwd: (a folder outside the repository)
 time: '2026-12-18T15:39:27+00:00'
 duration_s: 1321.09
 env_id: softrigid/Testbed-v0

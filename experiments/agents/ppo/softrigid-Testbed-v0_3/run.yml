@@ -12,7 +12,7 @@ argv:
 - --no-progress
 - --out
 - experiments/agents/ppo
-cwd: /tmp/x/s3/rl2
+cwd: (a folder outside the repository)
 time: '2026-12-18T15:48:42+00:00'
 duration_s: 1078.004
 env_id: softrigid/Testbed-v0
