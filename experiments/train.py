@@ -22,7 +22,8 @@ seed, algorithm, versions, git commit), ``run.yml`` (the project's run record), 
 (periodic deterministic evaluation on a fixed seed set: mean return and final tracking error),
 ``best_model.zip``, ``checkpoints/``, the final ``model.zip``, ``vecnormalize.pkl`` when normalizing,
 and ``training.png``. Ctrl-C (SIGINT) saves the model and the statistics before exiting; ``--resume
-DIR`` continues from the last checkpoint with the run's own config.
+DIR`` continues from the last checkpoint with the run's own config (appending to its logs), and
+leaves a run that is complete as it is. How long a run is: docs/rl.md.
 """
 
 from __future__ import annotations
@@ -326,6 +327,8 @@ _RANGES: dict[str, tuple[float | None, float | None, bool, bool]] = {
     "stats_window_size": (1, None, False, True),
 }
 _NULLABLE = {"clip_range_vf", "target_kl"}
+#: Arguments that must be Python objects (an ActionNoise, a buffer class): from a file, only null.
+_OBJECT_KEYS = ("action_noise", "replay_buffer_class", "rollout_buffer_class")
 
 
 def _finite_everywhere(key: str, value: Any) -> None:
@@ -354,6 +357,12 @@ def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
             raise TrainError(
                 f"{key!r} is not a hyperparameter of {cls.__name__}; accepted: "
                 f"{', '.join(sorted(accepted - fixed))}, and the zoo's {', '.join(_ZOO_KEYS)}"
+            )
+    for key in _OBJECT_KEYS:
+        if raw.get(key) is not None:  # a string here fails in learn(), after the folder is made
+            raise TrainError(
+                f"{key}={raw[key]!r}: {cls.__name__} takes a Python object there, which a "
+                "hyperparameter file (data) cannot give; leave it out (null: the default)"
             )
     kw = _algo_kwargs(raw)
     for key, value in kw.items():

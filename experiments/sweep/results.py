@@ -74,6 +74,7 @@ def repair_results(
     path = pathlib.Path(folder) / "results.jsonl"
     if not path.is_file():
         return []
+    known = None if trial_ids is None else dict.fromkeys(trial_ids, 0)  # a lookup per line
     data = path.read_bytes()
     pieces = data.split(b"\n")
     tail = pieces.pop()  # the bytes after the last newline: b"" when the file ends whole
@@ -89,7 +90,7 @@ def repair_results(
             continue
         row = _record_line(raw)
         if row is not None:
-            problem = _record_problem(row, trial_ids)
+            problem = _record_problem(row, known)
             if problem:
                 torn.append(raw)
                 said.append(f"line {number}: {problem}; the line is in results.jsonl.torn")
@@ -101,7 +102,7 @@ def repair_results(
         # a fragment, then perhaps a whole record appended to it (before the file was repaired)
         start = raw.rfind(b'{"id": ')
         glued = _record_line(raw[start:]) if start > 0 else None
-        if glued is not None and _record_problem(glued, trial_ids):
+        if glued is not None and _record_problem(glued, known):
             glued = None
         fragment = raw[:start] if glued is not None else raw
         match = re.search(rb'"id": "([^"]+)"', fragment)
@@ -121,10 +122,12 @@ def repair_results(
     return [f"{path}: {s}" for s in said]
 
 
-def _record_problem(row: Mapping[str, Any], trial_ids: Sequence[str] | None) -> str:
-    """Why a parsed ``results.jsonl`` record cannot stand as a finished trial (``""``: it can)."""
+def _record_problem(row: Mapping[str, Any], trial_ids: Mapping[str, int] | None) -> str:
+    """Why a parsed ``results.jsonl`` record cannot stand as a finished trial (``""``: it can);
+    ``trial_ids``: the sweep's trials (ids in grid order, as keys)."""
     if trial_ids is not None and row["id"] not in trial_ids:
-        first, last = (trial_ids[0], trial_ids[-1]) if trial_ids else ("none", "none")
+        ids = list(trial_ids)
+        first, last = (ids[0], ids[-1]) if ids else ("none", "none")
         return (
             f"a record of trial {row['id']!r}, which is not a trial of this sweep ({first} .. "
             f"{last}), dropped"

@@ -505,7 +505,14 @@ def _check_job(
 
             from ..checks import check_env_id
             from ..evaluate import EvaluationJob
-            from ..train import TrainError, check_algo_kwargs, load_hyperparams, resolve_hyperparams
+            from ..train import (
+                TrainError,
+                _algo_kwargs,
+                check_algo_kwargs,
+                check_run_length,
+                load_hyperparams,
+                resolve_hyperparams,
+            )
 
             check_env_id(job["env_id"], command="sweep")
             algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
@@ -530,7 +537,15 @@ def _check_job(
                     env_kwargs=job["env_kwargs"] or None,
                 )
                 # what the algorithm would refuse, or take silently (a NaN gamma), as train checks it
-                check_algo_kwargs(algorithm_class(algo), resolved["algo_kwargs"])
+                cls = algorithm_class(algo)
+                check_algo_kwargs(cls, resolved["algo_kwargs"])
+                # a rollout far past the trial's timesteps: refused as train refuses it
+                check_run_length(
+                    cls,
+                    _algo_kwargs(resolved["algo_kwargs"]),
+                    resolved["n_envs"],
+                    resolved["n_timesteps"],
+                )
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
             eval_kwargs = job["eval_env_kwargs"]

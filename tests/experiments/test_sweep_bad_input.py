@@ -65,6 +65,17 @@ REFUSED_FILES = [
         "job:\n" + TRAIN_JOB + _axes("{field: algo, values: [a2c, A2C, ppo]}"),
         "'A2C' is there twice",
     ),
+    # W1, U4 in a training trial: refused as train refuses them, before Ray
+    (
+        "job:\n" + TRAIN_JOB + _axes("{field: overrides.ent_coef, values: [auto, 0.0]}"),
+        "trial t0000 (overrides.ent_coef=auto): hyperparams: ent_coef='auto' is for SAC and TQC",
+    ),
+    (
+        "job:\n"
+        + TRAIN_JOB.replace("n_steps: 64", "n_steps: 5000")
+        + _axes("{field: seed, values: [0, 1]}"),
+        "one PPO rollout is n_steps 5000 x n_envs 2 = 10,000 steps",
+    ),
     # M5: a key given twice: YAML kept the last one silently
     (SWEEP_TEXT + "job:\n  evaluate: {}\n", "key 'job' given twice, lines 1 and 10"),
     (

@@ -57,6 +57,7 @@ REFUSED = [
     # update, after writing the run folder)
     (["--set", "ent_coef=auto"], "ent_coef='auto' is for SAC and TQC"),
     (["--algo", "a2c", "--set", "ent_coef=auto_0.1"], "A2C needs a number >= 0"),
+    (["--algo", "td3", "--set", "action_noise=normal"], "action_noise='normal': TD3 takes a"),
     # U4: one rollout far past --timesteps (n_envs: 100000 ran 100,000x the steps asked)
     (["--set", "n_steps=2000"], "one PPO rollout is n_steps 2000 x n_envs 2 = 4,000 steps (31x)"),
     (["--n-envs", "64"], "n_steps 64 x n_envs 64 = 4,096 steps"),
@@ -217,6 +218,12 @@ def test_resume_of_a_complete_run_changes_nothing(tmp_path, capsys):
         said = capsys.readouterr().out
         assert f"--resume {out}: the run is complete (128 steps trained" in said, said
         assert _files(out) == before
+    from softrigid.experiments.train import train
+
+    # the function too (a sweep or a script resumes through it): nothing written, said on stderr
+    assert train("softrigid/Finger-v0", out=out, resume=True, progress=False) == out
+    assert "the run is complete" in capsys.readouterr().err
+    assert _files(out) == before
 
 
 def test_a_resumed_run_appends_to_progress_csv(tmp_path, capsys):
@@ -373,3 +380,20 @@ def test_seeds_are_read(text, seeds):
 def test_bad_seeds_are_refused(text, capsys):
     assert main(["train", "--seeds", text, "--no-progress"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_sb3_spec_with_an_unknown_algorithm_names_it(ppo_run, tmp_path):
+    """M13: ``sb3:bogus:RUN`` was "bogus:RUN does not exist": the path blamed, not the name.
+    (`evaluate`'s own check of the spec has to call split_agent_spec for the command line to
+    say it; the report of this change asks its owner.)"""
+    from softrigid.controllers.sb3_agent import split_agent_spec
+
+    with pytest.raises(ValueError, match=r"unknown algorithm 'bogus'; choose one of: ppo, sac"):
+        split_agent_spec(f"sb3:bogus:{ppo_run}")
+    assert split_agent_spec(f"sb3:PPO:{ppo_run}") == ("ppo", ppo_run)
+    assert split_agent_spec(f"sb3:{ppo_run}") == (None, ppo_run)
+    odd = tmp_path / "a:b"  # a path with a colon that exists is a path
+    odd.mkdir()
+    assert split_agent_spec(f"sb3:{odd}") == (None, odd)
+    with pytest.raises(ValueError, match="does not exist and is not a committed agent"):
+        split_agent_spec(f"sb3:{tmp_path / 'missing'}")
