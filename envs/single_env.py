@@ -52,6 +52,11 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
     robot: ClassVar[RobotSpec]
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        if "num_envs" in kwargs:  # was "RobotSpec.simulation() got multiple values for ..."
+            raise TypeError(
+                f"num_envs={kwargs['num_envs']!r} is for a vector env: "
+                "gymnasium.make_vec(id, num_envs=N); a single env is one copy"
+            )
         self._check_render_mode(render_mode)
         self._sim = sim = self.robot.simulation(1, parallel=False, **kwargs)
         self.observation_space, self.action_space = env_spaces(sim)

@@ -36,9 +36,19 @@ __all__ = [
     "next_free_dir",
     "atomic_write_text",
     "RECORD_SUFFIXES",
+    "COLLECT_MAX_TRIALS",
+    "COLLECT_MAX_NOISE_Q",
+    "COLLECT_MAX_NOISE_TAU",
 ]
 
 RECORD_SUFFIXES = ("run.yml",)  # a file output must not be named like a run record
+# collect's bounds, here so that its command line states them without importing the protocol:
+#: the most trials of one run (the paper's protocol has 90; 1e9 built its plan for minutes)
+COLLECT_MAX_TRIALS = 10_000
+#: the largest simulated measurement noise, rad and N m: more hides every set point (the range
+#: is 2.4 rad) and the testbed's torque (its limit is 2 N m)
+COLLECT_MAX_NOISE_Q = 1.0
+COLLECT_MAX_NOISE_TAU = 2.0
 
 
 class UsageError(ValueError):
@@ -208,6 +218,14 @@ def _check_not_dangling(path: pathlib.Path, option: str) -> None:
         )
 
 
+def _check_not_empty(path: str | os.PathLike[str], option: str) -> None:
+    """An empty name is refused: ``pathlib.Path("")`` is the working folder, never meant."""
+    if not str(os.fspath(path)).strip():
+        raise UsageError(
+            f"{option} {str(os.fspath(path))!r}: expected a file or folder name, not an empty one"
+        )
+
+
 def check_output_file(
     path: str | os.PathLike[str],
     *,
@@ -223,6 +241,7 @@ def check_output_file(
     """
     from .run_record import record_path
 
+    _check_not_empty(path, option)
     path = pathlib.Path(path)
     _check_not_dangling(path, option)
     if not path.name or path.name in (".", ".."):
@@ -266,6 +285,7 @@ def check_output_dir(
 
     ``names``: the files the command writes into the folder (``metrics.json``, ...): with
     ``force``, one that is a folder there is refused now, as it could not be replaced later."""
+    _check_not_empty(path, option)
     path = pathlib.Path(path)
     _check_not_dangling(path, option)
     if path.exists() and not path.is_dir():

@@ -26,13 +26,28 @@ import softrigid.envs
 from softrigid.controllers import CollocatedPD
 from softrigid.hardware.trial_log import TrialLog
 
-from .checks import UsageError, check_env_id, check_number, check_output_file
+from .checks import COLLECT_MAX_NOISE_Q as MAX_NOISE_Q
+from .checks import COLLECT_MAX_NOISE_TAU as MAX_NOISE_TAU
+from .checks import COLLECT_MAX_TRIALS as MAX_TRIALS
+from .checks import (
+    UsageError,
+    check_env_id,
+    check_number,
+    check_output_file,
+)
 from .run_record import record_path, write_run_record
 
 __all__ = ["collect", "CollectReport", "CollectError", "COLLECT_ENV_IDS"]
 
 #: the envs the protocol runs on: link 2 held by the simulator's clamp or by a person
 COLLECT_ENV_IDS = ("softrigid/Testbed-v0", softrigid.envs.HARDWARE_ENV_ID)
+#: env keywords the protocol sets itself for every trial (refused rather than recorded as if
+#: they had applied): its set points are the trials' targets
+PROTOCOL_KEYS = {
+    "target": "each trial's target is its set point (--range)",
+    "random_target": "each trial's target is its set point (--range)",
+    "target_range": "each trial's target is its set point (--range)",
+}
 
 
 class CollectError(RuntimeError):
@@ -125,7 +140,7 @@ def collect(
     hardware = env_id == softrigid.envs.HARDWARE_ENV_ID
     if hardware:
         _refuse_simulation_options(held_angle=held_angle, noise_q=noise_q, noise_tau=noise_tau)
-    trials = check_number("trials", trials, low=2, integer=True)
+    trials = check_number("trials", trials, low=2, high=MAX_TRIALS, integer=True)
     try:
         lo, hi = angle_range
     except (TypeError, ValueError):
@@ -138,8 +153,10 @@ def collect(
             f"angle_range={angle_range!r}: expected (low, high) in rad with low < high"
         )
     held_angle = check_number("held_angle", 0.0 if held_angle is None else held_angle)
-    noise_q = check_number("noise_q", 0.0 if noise_q is None else noise_q, low=0)
-    noise_tau = check_number("noise_tau", 0.0 if noise_tau is None else noise_tau, low=0)
+    noise_q = check_number("noise_q", 0.0 if noise_q is None else noise_q, low=0, high=MAX_NOISE_Q)
+    noise_tau = check_number(
+        "noise_tau", 0.0 if noise_tau is None else noise_tau, low=0, high=MAX_NOISE_TAU
+    )
     seed = check_number("seed", seed, low=0, integer=True)
     settle_velocity = check_number("settle_velocity", settle_velocity, low=0, low_open=True)
     settle_time = check_number("settle_time", settle_time, low=0, low_open=True)
@@ -153,6 +170,11 @@ def collect(
         raise UsageError(
             "env_kwargs clamp=...: collect clamps link 2 itself in the held trials; "
             "set where with --held-angle"
+        )
+    for key in sorted(set(env_kwargs) & set(PROTOCOL_KEYS)):
+        raise UsageError(
+            f"--env-kwargs {key}={env_kwargs[key]!r}: collect sets it itself ({PROTOCOL_KEYS[key]}); "
+            "leave it out"
         )
     if env_kwargs.get("max_episode_steps") is not None:
         # the loop below never reads truncation: a limit would be recorded, not applied

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from ..checks import COLLECT_MAX_NOISE_Q as MAX_NOISE_Q
+from ..checks import COLLECT_MAX_NOISE_TAU as MAX_NOISE_TAU
+from ..checks import COLLECT_MAX_TRIALS as MAX_TRIALS
 from ..checks import UsageError
 from .common import (
     WarningLines,
@@ -33,9 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--trials",
         2,
+        MAX_TRIALS,
         integer=True,
         default=90,
-        help="trials, half with link 2 free and half held",
+        help=f"trials, half with link 2 free and half held (2 to {MAX_TRIALS:,})",
     )
     parser.add_argument(
         "--out",
@@ -64,6 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--noise-q",
         0,
+        MAX_NOISE_Q,
         default=None,
         help="measurement noise on q1, q2, rad (softrigid/Testbed-v0 only; default 0)",
     )
@@ -71,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--noise-tau",
         0,
+        MAX_NOISE_TAU,
         default=None,
         help="measurement noise on tau, N m (softrigid/Testbed-v0 only; default 0)",
     )

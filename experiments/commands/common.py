@@ -65,10 +65,16 @@ def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
+#: the largest gain the command line takes (as ``certify`` checks its gains: beyond, a torque
+#: limit of 10 N m is reached at an error of 1e-8 rad, a bang-bang law, not a PD)
+MAX_GAIN = 1e9
+
+
 def gain_type(*, positive: bool) -> Callable[[str], Any]:
-    """An argparse ``type`` for a gain: a number or a comma-separated diagonal of them, finite
-    and ``> 0`` (``positive``: the PD law needs positive definite gains) or ``>= 0``."""
-    bound = "> 0" if positive else ">= 0"
+    """An argparse ``type`` for a gain: a number or a comma-separated diagonal of them, finite,
+    ``<= MAX_GAIN`` and ``> 0`` (``positive``: the PD law needs positive definite gains) or
+    ``>= 0``."""
+    bound = ("> 0" if positive else ">= 0") + f" and <= {MAX_GAIN:g}"
 
     def parse(text: str) -> Any:
         try:
@@ -83,7 +89,7 @@ def gain_type(*, positive: bool) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(
                 f"{text!r}: expected finite numbers {bound} (a gain, or a comma-separated diagonal)"
             )
-        if not all(v > 0 if positive else v >= 0 for v in values):
+        if not all((v > 0 if positive else v >= 0) and v <= MAX_GAIN for v in values):
             raise argparse.ArgumentTypeError(
                 f"{text!r} is out of range; expected a number {bound} (or a comma-separated "
                 "diagonal of them)"
@@ -184,7 +190,7 @@ def out_dir(
     """The output folder: ``--out`` (new, empty, or any with ``--force``), or the default, numbered
     when it is taken (``experiments.checks.check_output_dir``; ``names``: the files the command
     writes there)."""
-    if args.out:
+    if args.out is not None:  # --out '' is refused, not the default
         return check_output_dir(args.out, force=args.force, names=names)
     return check_output_dir(default, force=args.force, numbered=True, names=names)
 

@@ -9,6 +9,7 @@ from ..checks import check_env_id
 from ..evaluate import POLICY_SPECS
 from .common import (
     FOLDER_FORCE,
+    MAX_GAIN,
     WarningLines,
     add_env_kwargs,
     add_force,
@@ -21,6 +22,9 @@ from .common import (
     out_dir,
     parse_env_kwargs,
 )
+
+#: the most episodes per policy the command runs (1e9 ran without end, every trajectory kept)
+MAX_EPISODES = 10_000
 
 HELP = "run policies on an env; print a metrics table, write metrics.json and plots"
 DESCRIPTION = (
@@ -43,7 +47,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "to compare (force-pid: the force task, TestbedForce-v0 or TestbedHardware-v0 with "
         "task=force; pd:*: the others). Required, no default",
     )
-    add_number(parser, "--episodes", 1, integer=True, default=1, help="episodes per policy")
+    add_number(
+        parser,
+        "--episodes",
+        1,
+        MAX_EPISODES,
+        integer=True,
+        default=1,
+        help=f"episodes per policy, at most {MAX_EPISODES:,} (each is kept in memory for the plots)",
+    )
     add_seed(parser, "episode i is reset with seed S + i")
     add_env_kwargs(parser)
     parser.add_argument(
@@ -61,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--ki",
         0,
+        MAX_GAIN,
         help="K_I of force-pid, >= 0 (default: TestbedForce-v0's, config/gains.yml)",
     )
     add_out_folder(parser, "runs/evaluate-ENV")

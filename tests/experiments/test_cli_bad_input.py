@@ -699,6 +699,69 @@ CASES = [
         "TestbedParams.dt=1e-300 is invalid: expected a finite number in s > 0 and in the "
         "plausible range from 1e-05 to 1 s",
     ),
+    # issue 20, fresh probe: unbounded or silently ignored
+    (
+        "evaluate-episodes-1e9",  # ran without end, every trajectory kept
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--episodes", "1000000000"],
+        {},
+        "argument --episodes: '1000000000' is out of range; expected an integer >= 1 and <= 10000",
+    ),
+    (
+        "evaluate-kp-1e300",  # certify refuses a gain above 1e9; evaluate ran a bang-bang law
+        ["evaluate", "softrigid/Finger-v0", "--policy", "pd:feedforward", "--kp", "1e300"],
+        {},
+        "argument --kp: '1e300' is out of range; expected a number >= 0 and <= 1e+09",
+    ),
+    (
+        "evaluate-ki-1e300",
+        ["evaluate", "softrigid/TestbedForce-v0", "--policy", "force-pid", "--ki", "1e300"],
+        {},
+        "argument --ki: '1e300' is out of range; expected a finite number >= 0 and <= 1e+09",
+    ),
+    (
+        "evaluate-out-empty",  # was taken as no --out: runs/evaluate-Finger-v0 written
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--out", ""],
+        {},
+        "--out '': expected a file or folder name, not an empty one",
+    ),
+    (
+        "evaluate-num-envs",  # was "RobotSpec.simulation() got multiple values for argument"
+        ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--env-kwargs", "num_envs=4"],
+        {},
+        "num_envs=4 is for a vector env: gymnasium.make_vec(id, num_envs=N)",
+    ),
+    (
+        "collect-trials-1e9",  # built a plan of 1e9 set points for minutes, silently
+        ["collect", "softrigid/Testbed-v0", "--trials", "1000000000"],
+        {},
+        "argument --trials: '1000000000' is out of range; expected an integer >= 2 and <= 10000",
+    ),
+    (
+        "collect-noise-q-1e9",  # a log of noise written as if measured
+        ["collect", "softrigid/Testbed-v0", "--noise-q", "1e9"],
+        {},
+        "argument --noise-q: '1e9' is out of range; expected a finite number >= 0 and <= 1",
+    ),
+    (
+        "collect-noise-tau-1e300",
+        ["collect", "softrigid/Testbed-v0", "--noise-tau", "1e300"],
+        {},
+        "argument --noise-tau: '1e300' is out of range; expected a finite number >= 0 and <= 2",
+    ),
+    *(
+        (
+            f"collect-env-kwargs-{key}",  # ignored (each trial's target is its set point), recorded
+            ["collect", "softrigid/Testbed-v0", "--env-kwargs", f"{key}={value}"],
+            {},
+            f"--env-kwargs {key}={value}: collect sets it itself (each trial's target is its set "
+            "point (--range)); leave it out",
+        )
+        for key, value in (
+            ("target", "0.9"),
+            ("random_target", "True"),
+            ("target_range", "(0.0, 1.0)"),
+        )
+    ),
     # reproduce --only with no part (probe 2 M11: "--only : no part is not a part")
     *(
         (
