@@ -1,4 +1,4 @@
-"""What a user installs: the wheel's contents, a build that leaves the source tree alone, the top
+"""Cross-cutting: what a user installs: the wheel's contents, a build that leaves the source tree alone, the top
 package's lazy registration, and the shipped kernels filed in numba's cache (envs/kernel_cache.py).
 
 The kernel-cache tests compile the kernels for numba's generic CPU once (a minute of CPU), unless

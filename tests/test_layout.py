@@ -39,9 +39,7 @@ CROSS_CUTTING = {
 # this table was written (named in the session's report). A row here must still be missing the
 # word, so the list shrinks as they are fixed.
 FIRST_LINE_PENDING = {
-    "test_install.py",
     "envs/test_env_bad_input.py",
-    "hardware/test_faults.py",
     "hardware/test_hardware_bad_input.py",
     "experiments/test_cli_bad_input.py",
     "experiments/test_train_bad_input.py",
@@ -51,11 +49,7 @@ FIRST_LINE_PENDING = {
 # Mirrors that check another module than the one they are named for, whose owner was busy with
 # them when this table was written (named in the session's report); each must still fail the
 # check, so the list shrinks as they are renamed.
-MISNAMED_PENDING = {
-    # the emulator's bus, driven through the SDK; hardware/bus.py (TestbedBus) is tested through
-    # the hardware env: git mv to tests/hardware/test_emulator.py, and a row for hardware/bus.py
-    "hardware/bus.py": "tests/hardware/test_bus.py is the emulator's suite",
-}
+MISNAMED_PENDING = {}
 
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why
 # it is that suite.
@@ -86,17 +80,23 @@ COVERED_BY = {
     "hardware/env.py": ("hardware/test_hardware_env.py", "test_env.py would read as envs/"),
     "hardware/config.py": ("hardware/test_hardware_bad_input.py", "`TestbedHardware-v0` refusals"),
     "hardware/calibration.py": ("hardware/test_hardware_env.py", "the file and its units"),
+    "hardware/bus.py": (
+        "hardware/test_hardware_env.py",
+        "TestbedBus under the env, on an emulator",
+    ),
     "hardware/calibration_procedure.py": ("hardware/test_hardware_env.py", "on an emulator"),
-    "hardware/control_table.py": ("hardware/test_bus.py", "the registers, byte-checked"),
-    "hardware/protocol.py": ("hardware/test_bus.py", "the packets, against the e-Manual"),
+    "hardware/control_table.py": ("hardware/test_emulator.py", "the registers, byte-checked"),
+    "hardware/protocol.py": ("hardware/test_emulator.py", "the packets, against the e-Manual"),
     "hardware/safety.py": ("hardware/test_signals.py", "torque off on each stop signal"),
     "hardware/trial_log.py": ("experiments/test_identify.py", "the reader, where identify reads"),
-    "hardware/emulator/__init__.py": ("hardware/test_bus.py", "the emulator as a whole bus"),
-    "hardware/emulator/emulator.py": ("hardware/test_bus.py", "composes the parts below"),
-    "hardware/emulator/bus_ids.py": ("hardware/test_bus.py", "a bus of any ids"),
-    "hardware/emulator/devices.py": ("hardware/test_bus.py", "its registers: `emu.device`"),
-    "hardware/emulator/handlers.py": ("hardware/test_bus.py", "each instruction: `PacketHandler`"),
-    "hardware/emulator/transport.py": ("hardware/test_bus.py", "bytes through a `pty`"),
+    "hardware/emulator/emulator.py": ("hardware/test_emulator.py", "composes the parts below"),
+    "hardware/emulator/bus_ids.py": ("hardware/test_emulator.py", "a bus of any ids"),
+    "hardware/emulator/devices.py": ("hardware/test_emulator.py", "its registers: `emu.device`"),
+    "hardware/emulator/handlers.py": (
+        "hardware/test_emulator.py",
+        "each instruction: `PacketHandler`",
+    ),
+    "hardware/emulator/transport.py": ("hardware/test_emulator.py", "bytes through a `pty`"),
     "hardware/emulator/faults.py": ("hardware/test_faults.py", "each fault an `Emulator` injects"),
     "hardware/emulator/physics.py": ("hardware/test_emulator_effects.py", "the `Emulator` plant"),
     "hardware/emulator/servo_life.py": ("hardware/test_faults.py", "its trip: `watchdog`"),
@@ -248,11 +248,7 @@ def test_each_row_names_a_module_without_a_mirror_and_a_suite_that_checks_it(mod
 @pytest.mark.parametrize("module", [m for m in modules() if (TESTS / mirror(m)).is_file()])
 def test_each_mirror_names_its_module(module):
     """A test file named for a module and checking another (a rename kept the old name) fails."""
-    named = mentions(mirror(module), module)
-    if module in MISNAMED_PENDING:
-        assert not named, f"tests/{mirror(module)} checks {module} now: remove its pending row"
-    else:
-        assert named, f"tests/{mirror(module)} names nothing of {module}"
+    assert mentions(mirror(module), module), f"tests/{mirror(module)} names nothing of {module}"
 
 
 @pytest.mark.parametrize("suite", sorted(CROSS_CUTTING))

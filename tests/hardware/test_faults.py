@@ -1,4 +1,4 @@
-"""Nothing lost, nothing silently wrong, torque always off: the hardware env against every fault.
+"""Cross-cutting: nothing lost, nothing silently wrong, torque always off: the hardware env against every fault.
 
 Each fault the emulator injects (dropped, delayed, corrupted and short status packets, hardware
 error bits, a watchdog trip, magnet loss, a silent device), with and without recovery. After each:
