@@ -46,11 +46,6 @@ FIRST_LINE_PENDING = {
     "experiments/test_sweep_bad_input.py",
 }
 
-# Mirrors that check another module than the one they are named for, whose owner was busy with
-# them when this table was written (named in the session's report); each must still fail the
-# check, so the list shrinks as they are renamed.
-MISNAMED_PENDING = {}
-
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why
 # it is that suite.
 COVERED_BY = {
