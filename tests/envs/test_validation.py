@@ -102,9 +102,9 @@ def test_check_finite_array_converts_and_checks_the_shape():
         ([True, False], None, "is not numeric (dtype bool)"),
         (["a"], None, "is not numeric"),
         ([1.0, 2.0], (3,), "q has shape (2,); expected (3,)"),
-        # (NumPy 2 writes the element as np.float64(inf): the fragments around it are checked)
-        ([[0.0, 1.0], [math.inf, 0.0]], None, "inf) at (1, 0)"),
-        (math.nan, None, "nan) at ()"),
+        # the element as a user writes it (NumPy 2's repr would say np.float64(inf))
+        ([[0.0, 1.0], [math.inf, 0.0]], None, "q has a non-finite element inf at (1, 0)"),
+        (math.nan, None, "q has a non-finite element nan at ()"),
     ],
 )
 def test_check_finite_array_refuses_and_names_the_first_bad_element(value, shape, message):
