@@ -29,6 +29,13 @@ CASES = {
     # (-157 on 2 episodes: about pd:none, docs/rl.md)
     "ppo/softrigid-Finger-v0_8": ("softrigid/Finger-v0", "return", -100.3, -120.0),
     "ppo/softrigid-Finger-v0_1": ("softrigid/Finger-v0", "return", -139.4, -200.0),
+    # SAC from scratch, seeds 0-4 of sac.yml's Finger entry (final models; 2-episode means -28.8,
+    # -25.4, -20.8, -23.6, -18.3): each must beat pd:none's -149 by a margin, not only zero
+    "sac/softrigid-Finger-v0_1": ("softrigid/Finger-v0", "return", -34.5, -80.0),
+    "sac/softrigid-Finger-v0_2": ("softrigid/Finger-v0", "return", -30.7, -80.0),
+    "sac/softrigid-Finger-v0_3": ("softrigid/Finger-v0", "return", -42.4, -80.0),
+    "sac/softrigid-Finger-v0_4": ("softrigid/Finger-v0", "return", -37.5, -80.0),
+    "sac/softrigid-Finger-v0_5": ("softrigid/Finger-v0", "return", -36.7, -80.0),
 }
 
 
@@ -65,6 +72,45 @@ def test_committed_agent_beats_zero_and_random(name):
 @pytest.mark.parametrize("name", list(CASES))
 def test_committed_agent_beats_zero_and_random_on_ten_episodes(name):
     _check(name, episodes=10)
+
+
+# SAC from scratch (sac.yml's Finger entry, seeds 0-4 as sac/softrigid-Finger-v0_1..5; docs/rl.md):
+# issue 18's "done when" for a from-scratch agent, on the protocol of softrigid.experiments.rl_eval.
+SAC_GROUP = [name for name in CASES if name.startswith("sac/softrigid-Finger-v0_")]
+
+
+@pytest.mark.slow
+def test_sac_from_scratch_beats_pd_none_over_five_seeds():
+    """The IQM over the 5 seeds' final models on the 20 protocol episodes (seeds 0..19, random
+    targets) is below pd:none's steady-state error and above its return, and so is the whole
+    95 % interval (measured: 0.0781 rad [0.0719, 0.0851] against 0.187, return -29.4
+    [-32.1, -26.8] against -132)."""
+    from softrigid.experiments.evaluate import make_policy
+    from softrigid.experiments.rl_eval import episode_scores, iqm_interval
+
+    kwargs = {"random_target": True}
+    runs = [AGENTS / name for name in SAC_GROUP]
+    scores = [
+        episode_scores(
+            "softrigid/Finger-v0",
+            lambda env, run=run: load_agent(f"sb3:{run}", env),
+            episodes=20,
+            env_kwargs=kwargs,
+        )
+        for run in runs
+    ]
+    pd = episode_scores(
+        "softrigid/Finger-v0",
+        lambda env: make_policy("pd:none", env),
+        episodes=20,
+        env_kwargs=kwargs,
+    )
+    error = iqm_interval(np.array([s["steady_state_error"] for s in scores]))
+    ret = iqm_interval(np.array([s["return"] for s in scores]))
+    pd_error = iqm_interval(pd["steady_state_error"][None])[0]
+    pd_return = iqm_interval(pd["return"][None])[0]
+    assert error[2] < pd_error, (error, pd_error)  # the interval's upper end
+    assert ret[1] > pd_return, (ret, pd_return)  # the interval's lower end
 
 
 # ----------------------------------------------------------------------------- sb3: refusals
