@@ -29,7 +29,8 @@ default: &default
 # after it: the error observation, gamma 0.98, entropy target -4, observations normalized and
 # rewards raw, 8 copies, 2 gradient steps per vector step) with 10 quantiles a critic, so a gradient
 # step costs what SAC's does (11.5 ms against 10.9-13.3 ms, load 14). top_quantiles_to_drop_per_net
-# is what experiments/sweeps/finger-tqc-search.yml compares (docs/rl.md says how far it got).
+# 2 of 10 from experiments/sweeps/finger-tqc-search.yml (seed 0, 48k steps, final models on 20
+# random targets: drop 2 0.063 rad / -28.4, drop 1 0.088 / -37.9; pd:none there 0.143 / -111).
 softrigid/Finger-v0:
   <<: *default
   n_envs: 8
@@ -38,7 +39,7 @@ softrigid/Finger-v0:
   learning_starts: 1000
   gamma: 0.98
   target_entropy: -4.0
-  top_quantiles_to_drop_per_net: 1
+  top_quantiles_to_drop_per_net: 2
   policy_kwargs: "dict(net_arch=[64, 64], n_critics=2, n_quantiles=10)"
   env_wrapper:
     - softrigid.experiments.rl_wrappers.AgentObservation:
