@@ -106,6 +106,11 @@ class NumericalCheck:
     worst_final_error: float
     #: why the basin was not simulated (None: it was)
     basin_skipped: str | None = None
+    #: starts whose simulation blew up (a non-finite state): a numerical failure, not a basin
+    #: result, so ``basin_fraction`` is ``basin_converged / (basin_samples - basin_non_finite)``
+    basin_non_finite: int = 0
+    #: starts that left a coupling's valid range (not converged: the model does not hold there)
+    basin_left_range: int = 0
 
     def summary(self) -> str:
         worst = max(self.max_real_eig)
@@ -121,12 +126,31 @@ class NumericalCheck:
                 f"max Re(eig) = {worst:.4g} 1/s, {local}",
                 f"  basin estimate: NOT RUN: {self.basin_skipped}"
                 if self.basin_skipped
-                else f"  basin estimate: {self.basin_converged}/{self.basin_samples} starts at rest "
-                f"in the configuration range converged to within {self.tolerance:g} of the target "
-                f"equilibrium in {self.horizon_s:.3g} s (targets drawn over the target range; worst "
-                f"final error {self.worst_final_error:.3g})",
+                else self._basin_line(),
             ]
         )
+
+    def _basin_line(self) -> str:
+        simulated = self.basin_samples - self.basin_non_finite
+        line = (
+            f"  basin estimate: {self.basin_converged}/{simulated} starts at rest in the "
+            f"configuration range converged to within {self.tolerance:g} of the target equilibrium "
+            f"in {self.horizon_s:.3g} s (targets drawn over the target range; worst final error "
+            f"{self.worst_final_error:.3g}"
+        )
+        if self.basin_left_range:
+            line += (
+                f"; {self.basin_left_range} of them left a coupling's valid range, where the "
+                "model does not hold: not converged"
+            )
+        line += ")"
+        if self.basin_non_finite:
+            line += (
+                f"; {self.basin_non_finite} more of {self.basin_samples} starts not counted: "
+                "their simulation blew up (a non-finite state: a numerical failure of the RK4 "
+                "step, not a basin result)"
+            )
+        return line
 
 
 @dataclass(frozen=True)
@@ -528,7 +552,16 @@ def numerical_check(
             bar.close()
     x_star = np.hstack([_equilibrium(model, goal), np.zeros((len(goal), n))])
     err = np.abs(X - x_star).max(axis=1)
-    ok = alive & np.isfinite(err) & model.in_valid_range(X[:, :n]) & (err < tolerance)
+    finite = np.isfinite(X).all(axis=1)
+    inside = finite & model.in_valid_range(np.where(finite[:, None], X[:, :n], 0.0))
+    ok = alive & inside & np.isfinite(err) & (err < tolerance)
+    # A simulation that blew up (a non-finite state: the explicit step failed, e.g. where a
+    # coupling's stiffness grows without bound near its range's edge) is no basin result: it is
+    # left out of the fraction and said. A start that left a coupling's valid range is one (the
+    # model does not hold there), said too.
+    non_finite = int((~finite).sum())
+    left_range = int((finite & ~inside).sum())
+    counted = len(starts) - non_finite
     e0 = eigs[0]
     return NumericalCheck(
         compensation=compensation,
@@ -538,16 +571,16 @@ def numerical_check(
         locally_stable=bool(slowest < 0),
         basin_samples=int(len(starts)),
         basin_converged=int(ok.sum()),
-        basin_fraction=float(ok.mean()) if len(starts) else math.nan,
+        basin_fraction=float(ok.sum() / counted) if counted else math.nan,
         basin_q_low=lo.tolist(),
         basin_q_high=hi.tolist(),
         horizon_s=steps * dt,
         physics_dt=dt / substeps,
         tolerance=float(tolerance),
-        worst_final_error=float(np.nanmax(np.where(np.isfinite(err), err, np.inf)))
-        if len(err)
-        else math.nan,
+        worst_final_error=float(err[inside].max()) if inside.any() else math.nan,
         basin_skipped=skipped,
+        basin_non_finite=non_finite,
+        basin_left_range=left_range,
     )
 
 

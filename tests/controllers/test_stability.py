@@ -248,3 +248,30 @@ def test_stability_check_bounds_and_verdict():
     assert report.elastic_dominance and report.elastic_dominance_min_eig == pytest.approx(
         0.05, rel=1e-6
     )
+
+
+def test_a_basin_start_whose_simulation_blew_up_is_no_basin_result():
+    """Issue 20 (fresh probe S10): on the neo-Hookean finger 4 of 64 starts blew up (a non-finite
+    state near the range's edge, where the stiffness grows without bound) and were reported as
+    "60/64 converged, worst final error inf"; they are said and left out of the fraction."""
+    from softrigid.controllers.stability import certify
+
+    num = certify(
+        "softrigid/Finger-v0", K_P, K_D, env_kwargs={"coupling": "neo_hookean"}, samples=200
+    ).numerical
+    assert num.basin_non_finite > 0
+    counted = num.basin_samples - num.basin_non_finite
+    assert num.basin_fraction == num.basin_converged / counted
+    assert np.isfinite(num.worst_final_error)
+    line = num.summary().splitlines()[-1]
+    assert f"{num.basin_converged}/{counted} starts at rest" in line
+    assert (
+        f"{num.basin_non_finite} more of {num.basin_samples} starts not counted: their "
+        "simulation blew up (a non-finite state" in line
+    )
+    left = replace(num, basin_left_range=3).summary()
+    assert "3 of them left a coupling's valid range, where the model does not hold" in left
+    # a basin without failures says none
+    paper = certify("softrigid/Finger-v0", K_P, K_D, samples=200, basin_samples=8).numerical
+    assert paper.basin_non_finite == paper.basin_left_range == 0
+    assert "blew up" not in paper.summary() and "valid range" not in paper.summary()
