@@ -86,14 +86,19 @@ def unactuated_equilibrium(
         # Rows the compiled Newton did not settle: again in NumPy, from the same start.
         rest_rows = ~converged
         q_u_np = unactuated_equilibrium_numpy(
-            model, q_a[rest_rows], q_u[rest_rows], tol=tol, max_iter=max_iter
+            model,
+            q_a[rest_rows],
+            q_u[rest_rows],
+            tol=tol,
+            max_iter=max_iter,
+            start_given=q_u0 is not None,
         )
         q_u = q[:, u_idx]
         q_u[rest_rows] = q_u_np
         return q_u.reshape(batch + (len(u_idx),))
-    return unactuated_equilibrium_numpy(model, q_a, q_u, tol=tol, max_iter=max_iter).reshape(
-        batch + (len(u_idx),)
-    )
+    return unactuated_equilibrium_numpy(
+        model, q_a, q_u, tol=tol, max_iter=max_iter, start_given=q_u0 is not None
+    ).reshape(batch + (len(u_idx),))
 
 
 def unactuated_equilibrium_numpy(
@@ -103,19 +108,32 @@ def unactuated_equilibrium_numpy(
     *,
     tol: float = 1e-12,
     max_iter: int = 100,
+    start_given: bool = True,
 ) -> NDArray[np.float64]:
     """The NumPy Newton of :func:`unactuated_equilibrium` on rows ``q_a`` (B, m) from starts
-    ``q_u`` (B, n - m); returns ``q_u,eq`` (B, n - m) or raises :class:`EquilibriumError`."""
+    ``q_u`` (B, n - m); returns ``q_u,eq`` (B, n - m) or raises :class:`EquilibriumError`.
+    ``start_given``: ``q_u`` is the caller's ``q_u0`` (False: the rest angles, so a start outside
+    the valid range is the target's fault, and the message names the target and the range)."""
     u_idx = list(model.unactuated)
     q_u = np.array(q_u, dtype=np.float64)
     B = q_a.shape[0]
     q = _assemble(model, q_a, q_u)
     U = potential(model, q)
     if not np.all(np.isfinite(U)):
-        bad = q_a[~np.isfinite(U)][0]
+        i = int(np.flatnonzero(~np.isfinite(U))[0])
+        if start_given:
+            raise EquilibriumError(
+                f"target qbar_a={q_a[i].tolist()}: the start q_u={q_u[i].tolist()} is outside the "
+                "coupling model's valid range; give q_u0 inside it"
+            )
+        # the start is the rest pose, which the caller never chose: name the target and the range
+        lo, hi = (np.asarray(v, dtype=np.float64) for v in model.valid_range)
+        delta = np.asarray(model.coupling_deltas(q[i : i + 1]))[0]
         raise EquilibriumError(
-            f"target qbar_a={bad.tolist()}: the start q_u={q_u[~np.isfinite(U)][0].tolist()} is "
-            "outside the coupling model's valid range; give q_u0 inside it"
+            f"target qbar_a={q_a[i].tolist()} puts the coupling deltas at {np.round(delta, 4).tolist()} "
+            f"rad from the rest pose (unactuated joints at {q_u[i].tolist()} rad), outside the "
+            f"coupling model's valid range ({np.round(lo, 4).tolist()}, "
+            f"{np.round(hi, 4).tolist()}) rad; choose a target nearer the rest pose"
         )
     done = np.zeros(B, dtype=bool)
     grad = np.zeros_like(q_u)

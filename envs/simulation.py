@@ -11,8 +11,8 @@ episode starts, :mod:`~softrigid.envs.episode`; the task's reference and goal,
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -23,15 +23,41 @@ from .coupling import CouplingSpec
 from .dispatch import make_env_step
 from .disturbance import Schedule, as_schedule, disturbance_torque
 from .effects import kernel_senses, load_effects, sense, sensing_params
-from .episode import EpisodeStarts, check_reset_options
+from .episode import ANGLE_LIMIT, EpisodeStarts, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
 from .robot_params import RobotParams
 from .step_contract import STATUS_OK, StepLayout, termination_reason
 from .step_contract import reward_weights as contract_weights
 from .task import Task
+from .validation import number_problem
 
 __all__ = ["Simulation"]
+
+
+@dataclass(frozen=True)
+class _HoldingStarts(EpisodeStarts):
+    """The force task's starts: a reset's ``options['target']`` is refused, before the reset
+    changes anything, when no pose presses the wall with it (as a construction ``target=`` is);
+    it was accepted, with NaN equilibria in info and returns of -2e18."""
+
+    model: Any = None
+
+    @classmethod
+    def of(cls, starts: EpisodeStarts, model: MultibodyModel) -> _HoldingStarts:
+        return cls(**{f.name: getattr(starts, f.name) for f in fields(starts)}, model=model)
+
+    def check_options(self, options: Mapping[str, Any], n: int) -> None:
+        super().check_options(options, n)
+        if "target" in options:
+            target = np.asarray(options["target"], dtype=np.float64).reshape(-1)
+            try:
+                wall_holding_pose(self.model, target[:1])
+            except EquilibriumError as err:
+                raise ValueError(
+                    f"options['target']={target.tolist()}: {err}; expected a force the coupling "
+                    "can press with"
+                ) from None
 
 
 class Simulation:
@@ -71,13 +97,13 @@ class Simulation:
         n = len(params.parents())
         locked = None
         if clamp is not None:
-            if (
-                isinstance(clamp, bool)
-                or not isinstance(clamp, (int, float, np.integer, np.floating))
-                or not math.isfinite(clamp)
-            ):
+            # the angle rule of starts and targets (+-pi holds every pose of a revolute joint):
+            # a clamp of 1e9 rad held link 2 there, and the episode scored it
+            problem = number_problem(clamp, -ANGLE_LIMIT, ANGLE_LIMIT)
+            if problem is not None:
                 raise ValueError(
-                    f"clamp={clamp!r}: expected None or the angle (rad) to hold link 2 at"
+                    f"clamp={clamp!r} is {problem}; expected None or the angle (rad) to hold "
+                    f"link 2 at, in [{-ANGLE_LIMIT:.4g}, {ANGLE_LIMIT:.4g}]"
                 )
             locked = tuple(i == clamp_joint for i in range(n))
         self.clamp = None if clamp is None else float(clamp)
@@ -107,6 +133,18 @@ class Simulation:
         self.starts = EpisodeStarts.from_options(
             task, n, self.m, params.joint_rest, **start_options
         )
+        if task.kind == "force":
+            self.starts = _HoldingStarts.of(self.starts, model)
+            if start_options.get("target_range") is not None:
+                # the holding force grows with the actuated angle: the high end is the test
+                high = self.starts.target_high
+                try:
+                    wall_holding_pose(model, high[:1])
+                except EquilibriumError as err:
+                    raise ValueError(
+                        f"target_range={start_options['target_range']!r}: its high end "
+                        f"F_d={high[0]:g} N: {err}; expected a range the coupling can press with"
+                    ) from None
         self.weights = contract_weights(reward_weights)
         self.valid_lo, self.valid_hi = model.valid_range
         self.check_range = bool(

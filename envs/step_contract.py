@@ -19,7 +19,6 @@ reward_velocity, reward_torque, status, force (W), delta (E)]``. :func:`reward_t
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,7 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .validation import check_number
+
 __all__ = [
+    "MAX_WEIGHT",
     "REWARD_WEIGHTS",
     "STATUS_OK",
     "STATUS_NON_FINITE",
@@ -42,13 +44,18 @@ __all__ = [
 #: Default weights of the reward terms (``reward_weights=`` overrides any of them).
 REWARD_WEIGHTS: Mapping[str, float] = {"error": 1.0, "velocity": 0.01, "torque": 0.001}
 
+#: The largest reward weight accepted: 1e6 times the error term's default already makes a
+#: 1 mrad error cost what a 1 rad one does by default; beyond it the returns near overflow.
+MAX_WEIGHT = 1e6
+
 STATUS_OK = 0
 STATUS_NON_FINITE = 1
 STATUS_RANGE = 2  # + the index of the coupling element that left its valid range
 
 
 def reward_weights(given: Mapping[str, Any] | None = None) -> dict[str, float]:
-    """:data:`REWARD_WEIGHTS` with the overrides ``given``, validated (each a number >= 0)."""
+    """:data:`REWARD_WEIGHTS` with the overrides ``given``, validated (each a number from 0 to
+    :data:`MAX_WEIGHT`)."""
     weights = dict(REWARD_WEIGHTS)
     if given is None:
         return weights
@@ -61,14 +68,8 @@ def reward_weights(given: Mapping[str, Any] | None = None) -> dict[str, float]:
             raise ValueError(
                 f"reward_weights has unknown term {key!r}; accepted: {', '.join(REWARD_WEIGHTS)}"
             )
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float, np.integer, np.floating))
-            or not math.isfinite(value)
-            or value < 0
-        ):
-            raise ValueError(f"reward_weights[{key!r}]={value!r}: expected a number >= 0")
-        weights[key] = float(value)
+        # bounded: a weight of 1e300 gave returns of -7.8e300, one step from -inf
+        weights[key] = check_number(f"reward_weights[{key!r}]", value, low=0, high=MAX_WEIGHT)
     return weights
 
 

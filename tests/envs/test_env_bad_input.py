@@ -452,3 +452,79 @@ def test_a_tracking_reference_is_checked_where_it_is_read(reference, message):
         env = gym.make("softrigid/Flipper-v0", task="track", reference=reference)
         env.reset(seed=0)
         env.step(np.zeros(1))
+
+
+# issue 20, fresh probe: silently wrong (S1: link 2 held at 1e9 rad; S2: F_d = 1e9 N accepted with
+# NaN equilibria in info; S3: a reward weight of 1e300 gave returns of -7.8e300) or blamed on an
+# input never given (M1: "give q_u0 inside it")
+FRESH_CONSTRUCTION = [
+    (
+        "softrigid/Testbed-v0",
+        {"clamp": 1e9},
+        r"clamp=1000000000.0 is out of range; expected None or the angle \(rad\) to hold link 2 "
+        r"at, in \[-3.142, 3.142\]",
+    ),
+    ("softrigid/Testbed-v0", {"clamp": -4.0}, r"clamp=-4.0 is out of range"),
+    (
+        "softrigid/TestbedForce-v0",
+        {"random_target": True, "target_range": (0, 1e9)},
+        r"target_range=\(0, 1000000000.0\): its high end F_d=1e\+09 N: no pose presses the wall",
+    ),
+    (
+        "softrigid/Finger-v0",
+        {"reward_weights": {"error": 1e300}},
+        r"reward_weights\['error'\]=1e\+300 is out of range; expected a finite number >= 0 and "
+        r"<= 1e\+06",
+    ),
+    (
+        "softrigid/Finger-v0",
+        {"reward_weights": {"error": 1.0, "torque": 1e300}},
+        r"reward_weights\['torque'\]=1e\+300 is out of range",
+    ),
+    (
+        "softrigid/Finger-v0",
+        {"coupling": "neo_hookean", "target": (0, 3.0)},
+        r"target qbar_a=\[0.0, 3.0\] puts the coupling deltas at \[3.0\] rad from the rest pose "
+        r"\(unactuated joints at \[0.0\] rad\), outside the coupling model's valid range "
+        r"\(\[-1.5708\], \[1.5708\]\) rad; choose a target nearer the rest pose",
+    ),
+]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "message"), FRESH_CONSTRUCTION)
+def test_fresh_probe_construction(env_id, kwargs, message):
+    with pytest.raises(ValueError, match=message) as err:
+        gym.make(env_id, **kwargs)
+    assert "q_u0" not in str(err.value)
+
+
+@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
+def test_a_force_target_no_pose_presses_with_is_refused_at_reset_and_changes_nothing(vector):
+    make = (
+        (lambda: gym.make_vec("softrigid/TestbedForce-v0", num_envs=2))
+        if vector
+        else (lambda: gym.make("softrigid/TestbedForce-v0", disable_env_checker=True))
+    )
+    action = np.zeros((2, 1)) if vector else np.zeros(1)
+
+    def run(env):
+        env.reset(seed=3)
+        return [env.step(action)[0] for _ in range(3)][-1]
+
+    clean, env = run(make()), make()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"options\['target'\]=\[1000000000.0\]: no pose presses"):
+        env.reset(seed=7, options={"target": [1e9]})
+    np.testing.assert_array_equal(run(env), clean)
+
+
+def test_valid_clamps_weights_and_force_ranges_stay_accepted():
+    env = gym.make("softrigid/Testbed-v0", clamp=-3.0, reward_weights={"error": 1e6})
+    obs, _ = env.reset(seed=0)
+    assert obs[1] == -3.0
+    env = gym.make("softrigid/TestbedForce-v0", random_target=True, target_range=(0.0, 1.5))
+    for seed in range(3):
+        info = env.reset(seed=seed)[1]
+        assert np.isfinite(info["q_a_eq"]).all() and np.isfinite(info["q_u_eq"]).all()
+    info = env.reset(seed=0, options={"target": [2.0]})[1]
+    assert np.isfinite(info["q_a_eq"]).all()
