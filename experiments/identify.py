@@ -41,6 +41,7 @@ import csv
 import json
 import math
 import pathlib
+import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,6 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from softrigid.envs.coupling import coupling_names, make_coupling
+from softrigid.envs.robot_params import BOUNDS
 from softrigid.hardware.trial_log import TrialData, TrialLogError, load_trials
 
 from .checks import atomic_write_text, check_number, check_output_dir
@@ -74,6 +76,10 @@ __all__ = [
 ]
 
 CV_SEED = 0  # the cross-validation fold split is fixed, so a fit is reproducible
+#: rad/s: the largest ``static_velocity`` taken. A sample moving faster is not static (a link at
+#: 0.5 rad/s is ~21 of the XM430's 0.229 rpm velocity units, and crosses collect's 2.4 rad range of
+#: set points in 5 s): with 1e9, every transient was fitted as a torque balance
+MAX_STATIC_VELOCITY = 0.5
 #: condition number (unit-length columns) above which a fit comes with a warning
 COND_WARN = 10.0
 #: ... and above which it is refused: the standard errors are inflated about this many times
@@ -505,6 +511,60 @@ def _check_no_repeats(data: TrialData) -> None:
     )
 
 
+def _check_trials(data: TrialData) -> None:
+    """An :class:`IdentificationError` for a log no collect run writes, each named with its row's
+    trial: a negative ``t`` or trial id, ``t`` going back within a trial (rows out of order, or two
+    trials under one id), or a trial with rows held and free (link 2 is held or free for a whole
+    trial: mixed, its samples would be split between the two balances)."""
+    where = data.path
+    if np.any(data.t < 0):
+        i = int(np.flatnonzero(data.t < 0)[0])
+        raise IdentificationError(
+            f"{where}: t = {float(data.t[i]):g} s (trial {int(data.trial[i])}) is negative; "
+            "expected the time since the trial began, s >= 0"
+        )
+    if np.any(data.trial < 0):
+        i = int(np.flatnonzero(data.trial < 0)[0])
+        raise IdentificationError(
+            f"{where}: trial id {int(data.trial[i])} is negative; expected an integer >= 0 "
+            "(collect numbers the trials 0, 1, ...)"
+        )
+    for trial in np.unique(data.trial):
+        rows = data.trial == trial
+        held = np.unique(data.held[rows])
+        if len(held) > 1:
+            raise IdentificationError(
+                f"{where}: trial {int(trial)} has rows with held=0 and held=1; a trial is free or "
+                "held throughout (give the held and the free runs their own trial ids)"
+            )
+        t = data.t[rows]
+        back = np.flatnonzero(np.diff(t) < 0)
+        if back.size:
+            j = int(back[0])
+            raise IdentificationError(
+                f"{where}: in trial {int(trial)}, t goes back from {float(t[j]):g} s to "
+                f"{float(t[j + 1]):g} s; expected each trial's rows in time order (two trials "
+                "under one id, or rows sorted by another column?)"
+            )
+
+
+def _partial_log_warnings(path: str | pathlib.Path) -> list[str]:
+    """A warning when ``path`` is the partial log of a ``softrigid collect`` run that did not
+    finish (its record, written as the run started, has no ``duration_s``; or, without a record,
+    it is named ``<stem>.partial-<hex>.csv``): whole rows, but not every trial of the protocol."""
+    record = _source_record(path)
+    if record:
+        unfinished = record.get("command") == "collect" and record.get("duration_s") is None
+    else:
+        unfinished = re.search(r"\.partial-[0-9a-f]{6}$", pathlib.Path(path).stem) is not None
+    if unfinished:
+        return [
+            f"{path} is the partial log of a collect run that did not finish: its rows are whole "
+            "but not every trial of the protocol ran; fit it knowingly, or collect again"
+        ]
+    return []
+
+
 def identify(
     path: str | pathlib.Path,
     models: Sequence[str] | None = None,
@@ -538,24 +598,37 @@ def identify(
     :class:`IdentificationWarning`.
     """
     started = datetime.now(timezone.utc)
-    models = list(dict.fromkeys(models or coupling_names()[:4]))
+    models = list(models or coupling_names()[:4])
+    twice = sorted({m for m in models if models.count(m) > 1})
+    if twice:
+        # one row per model: a model named twice is a typo for another one, not a second fit
+        raise IdentificationError(
+            f"models: {', '.join(map(repr, twice))} given twice; give each coupling model once "
+            f"(of: {', '.join(coupling_names())})"
+        )
     for m in models:
         if m not in coupling_names():
             raise IdentificationError(
                 f"model {m!r} is not a coupling model; choose from: {', '.join(coupling_names())}"
             )
-    static_velocity = check_number("static_velocity", static_velocity, low=0, low_open=True)
+    static_velocity = check_number(
+        "static_velocity", static_velocity, low=0, high=MAX_STATIC_VELOCITY, low_open=True
+    )
+    # the fitted parameters go into a TestbedParams file: the same plausible ranges as its fields
     if joint_stiffness is not None:
-        joint_stiffness = check_number("joint_stiffness", joint_stiffness, low=0)
+        joint_stiffness = check_number(
+            "joint_stiffness", joint_stiffness, low=0, high=BOUNDS["joint_stiffness"][1]
+        )
     try:
         l1, l2 = link_lengths
     except (TypeError, ValueError):
         raise IdentificationError(
             f"link_lengths={link_lengths!r}: expected two lengths in m > 0"
         ) from None
+    lo, hi = BOUNDS["link_length"]
     link_lengths = (
-        check_number("link length 1", l1, low=0, low_open=True),
-        check_number("link length 2", l2, low=0, low_open=True),
+        check_number("link length 1", l1, low=lo, high=hi),
+        check_number("link length 2", l2, low=lo, high=hi),
     )
     folds = check_number("folds", folds, low=2, integer=True)
     if delta_max is not None:
@@ -567,6 +640,8 @@ def identify(
         )
     data = _read_log(path)
     _check_no_repeats(data)
+    _check_trials(data)
+    log_warnings = _partial_log_warnings(path)
     static = (np.abs(data.dq1) < static_velocity) & (np.abs(data.dq2) < static_velocity)
     in_range = (
         np.ones(len(data), bool) if delta_max is None else np.abs(data.q1 - data.q2) <= delta_max
@@ -607,7 +682,7 @@ def identify(
         "folds": min(folds, n_trials),
         "ranking": ranking,
         "not_physical": {m: list(fits[m].problems) for m in rank_fits(fits) if m not in ranking},
-        "warnings": list(data_warnings),
+        "warnings": [*log_warnings, *data_warnings],
     }
     if not ranking:
         summary["warnings"].append(

@@ -7,6 +7,10 @@ import pathlib
 import sys
 import warnings
 
+from softrigid.envs.robot_params import BOUNDS
+
+from ..checks import UsageError
+from ..identify import MAX_STATIC_VELOCITY
 from .common import (
     FOLDER_FORCE,
     WarningLines,
@@ -42,26 +46,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser,
         "--joint-stiffness",
         0,
+        BOUNDS["joint_stiffness"][1],
         default=None,
-        help="fix k_d1 (N m/rad, >= 0) instead of fitting it (default: fitted)",
+        help="fix k_d1 (N m/rad, 0 to 1e9) instead of fitting it (default: fitted)",
     )
     add_number(
         parser,
         "--static-velocity",
         0,
+        MAX_STATIC_VELOCITY,
         low_open=True,
         default=0.01,
-        help="rad/s below which a sample is static",
+        help=f"rad/s below which a sample is static (at most {MAX_STATIC_VELOCITY:g})",
     )
     add_number(
         parser,
         "--link-lengths",
-        0,
-        low_open=True,
+        *BOUNDS["link_length"],
         nargs=2,
         default=(0.08, 0.08),
         metavar=("L1", "L2"),
-        help="m, for the geometric models",
+        help="m (1 mm to 10 m), for the geometric models",
     )
     add_number(
         parser,
@@ -89,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     from ..identify import IdentificationWarning, format_fits, identify
 
     models = args.models or coupling_names()[:4]
+    twice = sorted({m for m in models if models.count(m) > 1})
+    if twice:  # one row per model: named twice is a typo for another one, not a second fit
+        raise UsageError(f"--models {' '.join(twice)} given twice; give each model once")
     names = ["identify.json", "identify-summary.json", "identify.png", "run.yml"]
     names += [f"fitted-{m}.toml" for m in models]
     out = out_dir(args, default_out("identify", pathlib.Path(args.trials).stem), names)
