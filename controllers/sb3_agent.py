@@ -32,6 +32,7 @@ __all__ = [
     "agent_path",
     "committed_agents",
     "split_agent_spec",
+    "UnknownAlgorithmError",
 ]
 
 #: Algorithm names accepted, and where their class lives.
@@ -322,6 +323,10 @@ def agent_path(path: str | pathlib.Path) -> pathlib.Path:
     )
 
 
+class UnknownAlgorithmError(ValueError):
+    """``sb3:ALGO:PATH`` names an algorithm that is not one of :data:`ALGORITHMS`."""
+
+
 def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` as ``(algorithm key or None, path)``
     (:func:`agent_path`: a committed agent's name becomes its folder). A ValueError naming the
@@ -335,7 +340,7 @@ def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
             algo = _algorithm_key(head)
         except ValueError:
             if pathlib.Path(tail).exists() or tail in committed_agents():
-                raise ValueError(
+                raise UnknownAlgorithmError(
                     f"sb3:{rest}: unknown algorithm {head!r}; choose one of: "
                     f"{', '.join(ALGORITHMS)} (or sb3:{tail}: the algorithm is read from the run)"
                 ) from None

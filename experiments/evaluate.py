@@ -174,18 +174,22 @@ def make_policy(
 
 def parse_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` (a committed agent, e.g. ``finger-ppo``,
-    found in the installed package) as ``(algo or None, path)``; a PATH that exists wins over a
-    name, and one that is neither comes back as given (the check refuses it)."""
-    from softrigid.controllers.sb3_agent import ALGORITHMS, agent_path
+    found in the installed package) as ``(algo or None, path)``
+    (:func:`softrigid.controllers.sb3_agent.split_agent_spec`); an unknown ``ALGO`` is a
+    :class:`~.checks.UsageError` naming it, and a path that is neither a file, a folder nor a
+    committed agent comes back as given (the check refuses it)."""
+    from softrigid.controllers.sb3_agent import ALGORITHMS, UnknownAlgorithmError, split_agent_spec
 
-    rest = spec[len("sb3:") :]
-    algo, sep, path = rest.partition(":")
-    if not (sep and algo.lower().replace("-", "").replace("_", "") in ALGORITHMS):
-        algo, path = None, rest
     try:
-        return algo, agent_path(path)
+        return split_agent_spec(spec)
+    except UnknownAlgorithmError as err:
+        raise UsageError(str(err)) from None
     except ValueError:
-        return algo, pathlib.Path(path)
+        rest = spec[len("sb3:") :]
+        algo, sep, path = rest.partition(":")
+        if sep and algo.lower().replace("-", "").replace("_", "") in ALGORITHMS:
+            return algo.lower(), pathlib.Path(path)
+        return None, pathlib.Path(rest)
 
 
 def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Policy:

@@ -382,11 +382,17 @@ def test_bad_seeds_are_refused(text, capsys):
     assert "--seeds" in capsys.readouterr().err
 
 
-def test_sb3_spec_with_an_unknown_algorithm_names_it(ppo_run, tmp_path):
-    """M13: ``sb3:bogus:RUN`` was "bogus:RUN does not exist": the path blamed, not the name.
-    (`evaluate`'s own check of the spec has to call split_agent_spec for the command line to
-    say it; the report of this change asks its owner.)"""
+def test_sb3_spec_with_an_unknown_algorithm_names_it(ppo_run, tmp_path, capsys):
+    """M13: ``sb3:bogus:RUN`` was "bogus:RUN does not exist": the path blamed, not the name; the
+    command line says it too (evaluate's spec check goes through split_agent_spec)."""
     from softrigid.controllers.sb3_agent import split_agent_spec
+
+    out = tmp_path / "ev"
+    args = ["evaluate", "softrigid/Finger-v0", "--episodes", "1", "--out", str(out)]
+    assert main([*args, "--policy", f"sb3:bogus:{ppo_run}"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown algorithm 'bogus'; choose one of: ppo, sac" in err and not out.exists()
+    assert len(err.strip().splitlines()) == 1
 
     with pytest.raises(ValueError, match=r"unknown algorithm 'bogus'; choose one of: ppo, sac"):
         split_agent_spec(f"sb3:bogus:{ppo_run}")
