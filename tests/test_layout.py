@@ -42,8 +42,6 @@ FIRST_LINE_PENDING = {
     "envs/test_env_bad_input.py",
     "hardware/test_hardware_bad_input.py",
     "experiments/test_cli_bad_input.py",
-    "experiments/test_train_bad_input.py",
-    "experiments/test_sweep_bad_input.py",
 }
 
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why

@@ -1,4 +1,4 @@
-"""`softrigid sweep` refuses a sweep file, or a sweep folder to resume, that would run something
+"""Cross-cutting: `softrigid sweep` refuses a sweep file, or a sweep folder to resume, that would run something
 other than it says (issue 20's second probe, one row each): exit 2, one line naming the file and
 what is accepted, nothing written; and `--resume` keeps only records that belong to the sweep."""
 

@@ -1,4 +1,4 @@
-"""`softrigid train` refuses what would train silently wrong, before the run folder holds a file,
+"""Cross-cutting: `softrigid train` refuses what would train silently wrong, before the run folder holds a file,
 and keeps what it learned when it is stopped (issue 20's training cases, one row each)."""
 
 from __future__ import annotations
