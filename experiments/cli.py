@@ -31,6 +31,10 @@ COMMANDS = {
     "sweep": "sweep",
 }
 
+#: Commands that step envs and say a kernel compile themselves (``commands.common.WarningLines``).
+#: ``main`` says it for these others: seconds to minutes of silence on a fresh install.
+NOTE_COMPILES = ("train", "certify", "sweep", "reproduce")
+
 #: Exit statuses: a usage error (a refused option or input), a check that ran and failed, Ctrl-C.
 EXIT_USAGE, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
 
@@ -110,6 +114,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
+    stop_note = None
+    if args.command in NOTE_COMPILES:  # once, on stderr; the library import stays quiet
+        from softrigid.envs.dispatch import announce_compiles
+
+        command = args.command
+
+        def note(text: str) -> None:
+            print(f"softrigid {command}: note: {text}", file=sys.stderr, flush=True)
+
+        stop_note = announce_compiles(note)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt as err:
@@ -121,6 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"softrigid {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        if stop_note is not None:
+            stop_note()
 
 
 def run_module(command: str) -> NoReturn:

@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         args.env_id, ["pd:feedforward"], {"K_P": args.kp, "K_D": args.kd}, options=GAIN_OPTIONS
     )
     path = None
-    if args.out:
+    if args.out is not None:  # --out '' is refused (it was taken as no --out: nothing written)
         path = check_output_file(args.out, force=args.force, suffixes=(".json",))
     gains = default_gains(args.env_id)
     K_P = gains["K_P"] if args.kp is None else args.kp

@@ -762,6 +762,12 @@ CASES = [
             ("target_range", "(0.0, 1.0)"),
         )
     ),
+    (
+        "certify-out-empty",  # was taken as no --out: rc 1, the report printed, no file
+        ["certify", "softrigid/Testbed-v0", "--samples", "100", "--out", ""],
+        {},
+        "--out '': expected a file or folder name, not an empty one",
+    ),
     # reproduce --only with no part (probe 2 M11: "--only : no part is not a part")
     *(
         (
@@ -1250,3 +1256,84 @@ def test_a_kernel_compile_is_said_once_on_stderr(
         "machine, minutes under load; once: numba caches them)"
     )
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("only", ["", ",", " , ", []], ids=["empty", "comma", "blanks", "list"])
+def test_reproduce_from_python_says_the_commands_words_for_an_empty_only(tmp_path, only):
+    """Issue 20, fresh probe: a library caller got "no part is not a part" for an empty only."""
+    from softrigid.experiments.reproduce import reproduce
+
+    with pytest.raises(UsageError, match=r"expected at least one part of finger, flipper, ") as e:
+        reproduce(tmp_path / "r", only=only, progress=False)
+    assert "is not a part" not in str(e.value)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(UsageError, match=r"'nope' is not a part; choose from: finger"):
+        reproduce(tmp_path / "r", only="finger,nope", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("argv", "target", "dtype"),  # a dtype each: a signature not compiled before in this process
+    [
+        (
+            ["certify", "softrigid/Testbed-v0", "--samples", "10"],
+            "controllers.stability.certify",
+            np.int16,
+        ),
+        (
+            ["train", "--timesteps", "2048", "--out", "r"],
+            "controllers.sb3_agent.algorithm_class",
+            np.int32,
+        ),
+        (["sweep", "s.yml"], "experiments.commands.sweep.run_sweep", np.float32),
+        (["reproduce", "--out", "r"], "experiments.commands.reproduce.reproduce", np.uint8),
+    ],
+    ids=["certify", "train", "sweep", "reproduce"],
+)
+def test_every_command_that_steps_envs_says_a_kernel_compile_once(
+    tmp_path, monkeypatch, capsys, argv, target, dtype
+):
+    """Issue 20, fresh probe: evaluate and collect said a kernel compile, train, certify, sweep
+    and reproduce stayed silent through it; ``main`` says it for them, once, and stops after."""
+    import importlib
+
+    from numba.core.caching import NullCache
+    from softrigid.envs import _kernels
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(_kernels._size, "_cache", NullCache())  # not in the cache: compiles
+    module, name = target.rsplit(".", 1)
+    dims = iter(range(3, 9))
+
+    def work(*args, **kwargs):
+        n = next(dims)
+        _kernels._size(np.empty((0,) * n), np.zeros(2, dtype))
+        _kernels._size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
+        raise UsageError(f"stopped after a compile of a {n}-link tree")
+
+    monkeypatch.setattr(importlib.import_module(f"softrigid.{module}"), name, work)
+    rc, err = _run(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 2, err
+    n = lines[1].split("compile of a ")[1].split("-link")[0]
+    assert lines[0] == (
+        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (15-30 s on an idle "
+        "machine, minutes under load; once: numba caches them)"
+    )
+
+
+def test_main_stops_the_compile_note_after_the_command_and_lists_without_one(monkeypatch, capsys):
+    """The note is installed for the run of a command that steps envs and removed after it (a
+    program calling ``main`` twice gets no listener left behind); ``list`` steps none."""
+    from softrigid.envs import dispatch
+
+    calls = []
+
+    def announce(write):
+        calls.append("start")
+        return lambda: calls.append("stop")
+
+    monkeypatch.setattr(dispatch, "announce_compiles", announce)
+    rc, _ = _run(["certify", "Nope-v0"], capsys)
+    assert rc == 2 and calls == ["start", "stop"]
+    calls.clear()
+    assert _run(["list"], capsys)[0] == 0 and calls == []
