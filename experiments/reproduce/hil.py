@@ -26,6 +26,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
     pty, lock step), beside ``Testbed-v0`` with the same 5 ms step, both on the twin with its
     effects (``hil_settings``: the emulator and the simulation run the same twin)."""
     from softrigid.hardware import Calibration, Emulator
+    from softrigid.hardware.config import LONGEST_WATCHDOG_MS
 
     from ..evaluate import EvaluationJob, evaluate
 
@@ -47,7 +48,7 @@ def part_hil(out: pathlib.Path, s: Settings, bar: Progress) -> dict[str, Any]:
                 "calibration": Calibration(),
                 "control_hz": 0,
                 "log": str(log),
-                "watchdog_ms": 1000,
+                "watchdog_ms": LONGEST_WATCHDOG_MS,  # hil_settings: why the longest
                 "retries": kw["retries"],
                 "max_episode_steps": steps,
             },

@@ -204,8 +204,9 @@ def hil_settings(s: Settings) -> dict[str, Any]:
     emulator's lock step) on both envs. ``retries``: reads the bus tries again (the env's default
     is 3): the emulator is a thread of this process, and on a loaded machine its reply can miss
     dynamixel-sdk's deadline (about 34 ms) several times in a row; in lock step only a goal write
-    advances the physics of a servo under current control, so a retried read changes no number. 10 tries of ~34 ms stay inside the
-    1 s bus watchdog."""
+    advances the physics of a servo under current control, so a retried read changes no number. The
+    bus watchdog is the servo's longest (2.54 s): at a load of 20 on two cores this process
+    stalled for over a second between packets and the 1 s watchdog tripped."""
     return {
         "spec": "pd:feedback",
         "steps": 400 if s.quick else 2000,
