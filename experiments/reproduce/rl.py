@@ -23,6 +23,8 @@ from .settings import (
 #: relative agreement of one episode's return evaluated again with the leaderboard's (the batched
 #: and the sequential rollout agree to rounding; an agent file changed since gives more)
 REPEAT_RTOL = 1e-4
+#: training seeds an agent entry needs to speak for its configuration (docs/rl.md's protocol)
+MIN_SEEDS = 5
 
 
 def agent_folders(root: pathlib.Path | None = None) -> list[pathlib.Path]:
@@ -171,7 +173,10 @@ def _agent_beats(
         agents = [e for e in entries if e["kind"] == "agent" and pick(e)]
         if base is None or not agents:
             return None, False, f"no {'agent' if base else ref} to compare on the {env_id} board"
-        best = min(agents, key=lambda e: e["rank"][cond])
+        # issue 18's protocol counts an agent over >= 5 training seeds: such an entry when the
+        # board has one, else the best of the others (its row says how many runs it has)
+        seeded = [e for e in agents if len(e["runs"]) >= MIN_SEEDS]
+        best = min(seeded or agents, key=lambda e: e["rank"][cond])
         agrees = _beats(best, base, cond)
         return _fmt(best, cond), agrees, f"against {_fmt(base, cond)}"
 

@@ -244,3 +244,21 @@ def test_the_shipped_conditions_are_the_documented_ones():
 
     assert [b.env_id for b in BOARDS] == ["softrigid/Finger-v0", "softrigid/Testbed-v0"]
     assert TWIN_CONDITIONS[0].env_kwargs["effects"] == "testbed"
+
+
+def test_a_statement_speaks_for_the_entry_with_five_seeds(tiny_board):
+    board = copy.deepcopy(tiny_board)
+    none = next(e for e in board["entries"] if e["name"] == "pd:none")
+    sse = none["results"]["nominal"]["steady_state_error"]["iqm"]
+    ret = none["results"]["nominal"]["return"]["iqm"]
+    lucky = _agent_row(board, "one lucky seed", "pd:none", sse / 2, ret / 2, ["a/1"])
+    seeded = _agent_row(
+        board, "five seeds", "pd:none", sse * 2, ret * 2, [f"b/{i}" for i in range(5)]
+    )
+    lucky["rank"], seeded["rank"] = {"nominal": 1, "mismatch": 1}, {"nominal": 9, "mismatch": 9}
+    board["entries"] += [lucky, seeded]
+    unranked = {"missing": [], "no_board": {}, "gone": []}
+    rows = {r["id"]: r for r in rp.rl.judge_rl({"boards": [board]}, unranked)}
+    assert rows["rl-residual-beats-none"]["ours"].startswith("five seeds (5 run(s))")
+    assert not rows["rl-residual-beats-none"]["agrees"]  # the one lucky seed does not count
+    assert rows["rl-leaderboard-current"]["agrees"]
