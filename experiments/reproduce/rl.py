@@ -61,7 +61,7 @@ def part_rl(
     stale = unranked_agents(board, root)
     claims = judge_rl(board, stale)
     # runs are named relative to the package root (softrigid/), the parent of experiments/
-    repeated = _repeat_episodes(board, root.parent.parent, s.seed)
+    repeated = _repeat_episodes(board, root.parent.parent, s.seed, per_board=1 if s.quick else None)
     claims.append(_repeats_row(repeated))
     bar.update("leaderboard")
     for _ in folders[1:]:  # the runner counts one step per agent folder
@@ -276,11 +276,14 @@ def judge_rl(board: Mapping[str, Any], unranked: Mapping[str, Any]) -> list[dict
     return rows
 
 
-def _repeat_episodes(board: Mapping[str, Any], package: pathlib.Path, seed: int) -> dict[str, Any]:
+def _repeat_episodes(
+    board: Mapping[str, Any], package: pathlib.Path, seed: int, per_board: int | None = None
+) -> dict[str, Any]:
     """One episode (the leaderboard's first, or ``seed`` when it holds it) of the first run of
     each agent entry in each board's first condition, evaluated again with ``softrigid evaluate``,
     against the leaderboard's score of that episode: ``{entry: {"return", "leaderboard",
-    "agrees"}}``; empty, with the reason, without stable-baselines3."""
+    "agrees"}}``; only the ``per_board`` best-ranked agent entries of each board when given
+    (``--quick``); empty, with the reason, without stable-baselines3."""
     if importlib.util.find_spec("stable_baselines3") is None:
         return {"skipped": "stable-baselines3 is not installed (pip install -e '.[rl]')"}
     from ..evaluate import EvaluationJob, evaluate
@@ -291,9 +294,8 @@ def _repeat_episodes(board: Mapping[str, Any], package: pathlib.Path, seed: int)
         first, last = b["seeds"]
         episode = seed if first <= seed <= last else first
         kwargs = {k: _literal(v) for k, v in cond["env_kwargs"].items()}
-        for e in b["entries"]:
-            if e["kind"] != "agent" or not e["runs"] or "scores" not in e:
-                continue
+        agents = [e for e in b["entries"] if e["kind"] == "agent" and e["runs"] and "scores" in e]
+        for e in agents[:per_board]:
             run = package / e["runs"][0]
             if not run.exists():
                 out[e["name"]] = {"error": f"{run} is not committed any more"}
