@@ -125,7 +125,6 @@ COVERED_BY = {
             "runner",
             "settings",
             "stability",
-            "summary",
         )
     },
     **{

@@ -136,7 +136,8 @@ def format_summary(summary: dict[str, Any], argv: Sequence[str]) -> str:
 
 
 def _beyond(summary: dict[str, Any]) -> list[str]:
-    """The section "beyond the paper": the RL agents beside the controllers (or why skipped)."""
+    """The section "beyond the paper": the RL statements judged from the leaderboard and each
+    agent beside the controllers on the same episodes (or why the part was skipped)."""
     rl = summary["parts"].get("rl")
     if rl is None:
         return []
@@ -147,17 +148,28 @@ def _beyond(summary: dict[str, Any]) -> list[str]:
     if results.get("skipped"):
         return [*lines, str(results["skipped"]), ""]
     lines += [
-        "Each committed agent (`experiments/agents/<name>/`) on the seed's episode of its env "
-        "without the training randomization, beside the controllers on the same episode.",
+        f"Read from the leaderboard (`{results.get('leaderboard')}`, built "
+        f"{results.get('generated') or '(no date)'}; `python docs/make_rl_tables.py` rebuilds it): "
+        "every controller and committed agent on the same 20 seeded episodes, IQM over an agent's "
+        "training seeds (rliable). Its tables are in `rl/rl.md`.",
         "",
-        "| agent | env | policy | steady-state error (rad) | rms tracking error (rad) | force error |",
-        "|---|---|---|---|---|---|",
+        "| id | statement | ours | holds | note |",
+        "|---|---|---|---|---|",
+    ]
+    for c in results.get("claims", []):
+        holds = "yes" if c["agrees"] else "**no**"
+        cells = [c["id"], c["claim"], c.get("ours") or "-", holds, c.get("note") or ""]
+        lines.append("| " + " | ".join(_cell(str(x)) for x in cells) + " |")
+    lines += [
+        "",
+        "| board | policy | steady-state error (rad, IQM) | return (IQM) |",
+        "|---|---|---|---|",
     ]
     for name, agent in results.get("agents", {}).items():
         for policy, m in agent["metrics"].items():
             cells = [
                 _num(m.get(k)) if m.get(k) is not None else "-"
-                for k in ("steady_state_error", "rms_tracking_error", "force_error_rel")
+                for k in ("steady_state_error", "return")
             ]
-            lines.append(f"| {name} | {agent['env_id']} | {policy} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_cell(name)} | {_cell(policy)} | " + " | ".join(cells) + " |")
     return [*lines, ""]
