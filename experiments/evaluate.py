@@ -66,6 +66,7 @@ __all__ = [
     "default_gains",
     "policy_gains",
     "EvaluationJob",
+    "MAX_EPISODES",
     "GAIN_NAMES",
     "check_evaluation",
     "check_controller",
@@ -487,6 +488,12 @@ GAIN_NAMES = ("K_P", "K_D", "K_I")
 CONTROLLER_KEYS = ("coupling", "model")
 
 
+#: The most episodes per policy an evaluation runs: they run at once in a vector env of that many
+#: copies, each trajectory kept (1e9 was refused only by the vector env, as ``num_envs``, after a
+#: sweep had started Ray; ``softrigid evaluate --episodes`` has the same bound).
+MAX_EPISODES = 10_000
+
+
 @dataclass(frozen=True)
 class EvaluationJob:
     """What an evaluation runs, checked once at construction (a :class:`~.checks.UsageError`
@@ -495,7 +502,8 @@ class EvaluationJob:
     - ``env_id``: an id of ``softrigid list``;
     - ``policies``: the policy specs (``POLICY_SPECS``, ``sb3:PATH``), each serving the env
       (``force-pid``: the force task only), at least one;
-    - ``episodes`` (>= 1) and ``seed`` (>= 0): episode ``i`` is reset with ``seed + i``;
+    - ``episodes`` (1 to :data:`MAX_EPISODES`) and ``seed`` (>= 0): episode ``i`` is reset
+      with ``seed + i``;
     - ``env_kwargs``: the ``gymnasium.make`` arguments (``max_episode_steps``, when given, an
       integer >= 1: an evaluation keeps every step, so an episode must end);
     - ``gains``: ``{name: number >= 0 or a list of them (a diagonal), or None}`` with names of
@@ -517,7 +525,10 @@ class EvaluationJob:
     def __post_init__(self) -> None:
         check_env_id(self.env_id, command="evaluate")
         set_ = functools.partial(object.__setattr__, self)
-        set_("episodes", check_number("episodes", self.episodes, low=1, integer=True))
+        set_(
+            "episodes",
+            check_number("episodes", self.episodes, low=1, high=MAX_EPISODES, integer=True),
+        )
         set_("seed", check_number("seed", self.seed, low=0, integer=True))
         set_("policies", _check_policies(self.policies, self.env_id, self.env_kwargs))
         set_("env_kwargs", _check_env_kwargs(self.env_kwargs))

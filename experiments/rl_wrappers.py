@@ -38,6 +38,7 @@ __all__ = [
     "VectorResidualAction",
     "DomainRandomization",
     "parse_randomize",
+    "randomize_problem",
     "OBSERVATIONS",
     "ObservationTransform",
     "AgentObservation",
@@ -177,6 +178,10 @@ class DomainRandomization(gym.Wrapper):
             "coupling_stiffness": _range("coupling_stiffness", coupling_stiffness, 0.0),
             "link_mass": _range("link_mass", link_mass, 0.0, strict=True),
         }
+        for name, lo_hi in self.ranges.items():
+            problem = randomize_problem(base.params, name, lo_hi)
+            if problem is not None:  # else the first reset drawing it fails, mid-training
+                raise ValueError(f"{name}=({lo_hi[0]:g}, {lo_hi[1]:g}): {problem}")
         if coupling is not None:
             from softrigid.envs.coupling import make_coupling
 
@@ -224,6 +229,35 @@ class DomainRandomization(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         info["randomization"] = dict(drawn)
         return obs, info
+
+
+def _drawn_params(params: Any, name: str, value: float) -> Any:
+    """``params`` with ``name`` drawn as ``value`` (a ``link_mass`` factor scales the masses
+    and the inertias), as :meth:`DomainRandomization.reset` rebuilds the plant."""
+    if name == "link_mass":
+        return dataclasses.replace(
+            params,
+            link_mass=tuple(m * value for m in params.link_mass),
+            link_inertia=tuple(i * value for i in params.link_inertia),
+        )
+    return dataclasses.replace(params, **{name: value})
+
+
+def randomize_problem(params: Any, name: str, lo_hi: tuple[float, float] | None) -> str | None:
+    """Why a :class:`DomainRandomization` range ``lo_hi`` of ``name`` (``coupling_stiffness``
+    in N m/rad, ``link_mass`` as factors) draws plants the parameter checks refuse
+    (``softrigid.envs.robot_params.BOUNDS``), or None when every draw is a valid plant. The
+    checks are per-field intervals and a draw is linear in the drawn value, so the two ends
+    decide for the whole range."""
+    if lo_hi is None:
+        return None
+    unit = "a factor of {:g}" if name == "link_mass" else "{:g} N m/rad"
+    for end in dict.fromkeys(lo_hi):
+        try:
+            _drawn_params(params, name, end)
+        except ValueError as err:
+            return f"{unit.format(end)} draws a plant the env refuses: {' '.join(str(err).split())}"
+    return None
 
 
 def _range(name: str, value: Any, lower: float, strict: bool = False) -> tuple[float, float] | None:

@@ -47,8 +47,10 @@ from typing import Any
 
 import numpy as np
 import yaml
+from softrigid.envs.step_contract import MAX_WEIGHT
 from softrigid.envs.validation import check_number, number_problem
 
+from .evaluate import MAX_EPISODES
 from .strict_yaml import load_unique
 from .zoo_expressions import ExpressionError, parse_expression
 
@@ -260,6 +262,11 @@ def resolve_hyperparams(
         "env_kwargs": {**dict(h.get("env_kwargs") or {}), **dict(env_kwargs or {})},
         "env_wrapper": _wrapper_entries(h.get("env_wrapper")),
     }
+    if "num_envs" in out["env_kwargs"]:  # make_vec's "got multiple values for 'num_envs'"
+        raise TrainError(
+            f"env_kwargs num_envs={out['env_kwargs']['num_envs']!r}: the copies of the training "
+            "env are n_envs (--n-envs); give n_envs instead"
+        )
     wrappers = out["env_wrapper"]
     names = [n for n, _ in wrappers]
     if residual is not None:
@@ -274,7 +281,8 @@ def resolve_hyperparams(
         residuals[0][1]["scale"] = float(residual_scale)
     at = 1 + max([i for i, (n, _) in enumerate(wrappers) if n == _W + "ResidualAction"], default=-1)
     if error_reward is not None:
-        check_number("error_reward", error_reward, low=0.0, error=TrainError)
+        # at most the env's largest reward weight: 1e300 trained into NaN weights
+        check_number("error_reward", error_reward, low=0.0, high=MAX_WEIGHT, error=TrainError)
         wrappers.insert(at, (_W + "ErrorReward", {"weight": float(error_reward)}))
         at += 1
     if observation:
@@ -849,7 +857,10 @@ def train(
     ran_on = _check_device(device)
     if env_id not in gym.registry:
         raise TrainError(f"{env_id!r} is not a registered env id; see `softrigid list`")
-    check_number("eval_episodes", eval_episodes, low=1, integer=True, error=TrainError)
+    # the evaluation env is a vector env of eval_episodes copies: bounded as evaluate's episodes
+    check_number(
+        "eval_episodes", eval_episodes, low=1, high=MAX_EPISODES, integer=True, error=TrainError
+    )
     for key, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
         if value is not None:
             check_number(key, value, low=1, integer=True, error=TrainError)

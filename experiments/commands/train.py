@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import pathlib
 
+from softrigid.envs.step_contract import MAX_WEIGHT
+
 from ..checks import UsageError, check_env_id, number_type
+from ..evaluate import MAX_EPISODES
 from .common import add_env_kwargs, add_force, argv_of, default_out, out_dir, parse_env_kwargs
 
 HELP = (
@@ -70,10 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--error-reward",
-        type=number_type(0),
+        type=number_type(0, MAX_WEIGHT),
         metavar="W",
-        help="add -W * sum|qbar_a - q_a| to the training reward (evaluations keep the env's) "
-        "(default: none)",
+        help="add -W * sum|qbar_a - q_a| to the training reward (evaluations keep the env's), "
+        f"W at most {MAX_WEIGHT:g} as the env's reward weights (default: none)",
     )
     parser.add_argument(
         "--seeds",
@@ -111,9 +114,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--eval-episodes",
-        type=number_type(1, integer=True),
+        type=number_type(1, MAX_EPISODES, integer=True),
         default=5,
-        help="deterministic evaluation episodes on the fixed seeds 10000, 10001, ...",
+        help="deterministic evaluation episodes on the fixed seeds 10000, 10001, ..., at most "
+        f"{MAX_EPISODES:,} as evaluate's --episodes (they run at once, one copy each)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force(parser, "write into an --out folder that holds files")
@@ -144,6 +148,32 @@ def parse_seeds(text: str) -> list[int]:
             f"--seeds {text!r}: expected A-B (A <= B) or A,B,... of distinct integers >= 0"
         )
     return seeds
+
+
+def _check_randomize(env_id: str, env_kwargs: dict, randomize: dict, items: list[str]) -> None:
+    """Each ``--randomize`` range against the plant the env makes from ``env_kwargs``: a range
+    whose end is a plant outside ``robot_params.BOUNDS`` (a mass factor of 1e9) is refused here,
+    named as given, rather than at the first reset that draws it, after the run folder is
+    written. An env that cannot be made is left to train, which says why."""
+    import gymnasium as gym
+    import softrigid.envs  # noqa: F401  (registers the ids)
+
+    from ..rl_wrappers import randomize_problem
+
+    ranges = {k: v for k, v in randomize.items() if k in ("coupling_stiffness", "link_mass")}
+    if not ranges:
+        return
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except Exception:  # noqa: BLE001 - train refuses these kwargs with its own message
+        return
+    params = env.unwrapped.params
+    env.close()
+    for key, lo_hi in ranges.items():
+        problem = randomize_problem(params, key, lo_hi)
+        if problem is not None:
+            item = next(i for i in items if i.partition("=")[0] == key)
+            raise UsageError(f"--randomize {item}: {problem}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -185,6 +215,14 @@ def run(args: argparse.Namespace) -> int:
         algorithm_class(args.algo)  # an unknown name, or sb3-contrib missing: say so now
         overrides = parse_set(args.set or [])
         randomize = parse_randomize(args.randomize or [])
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
+        if "num_envs" in env_kwargs:  # make_vec's "got multiple values for ... 'num_envs'"
+            n = env_kwargs["num_envs"]
+            raise UsageError(
+                f"--env-kwargs num_envs={n!r}: the copies are --n-envs (the training env is a "
+                f"vector env of that many); use --n-envs {n} instead"
+            )
+        _check_randomize(env_id, env_kwargs, randomize, args.randomize or [])
         if args.residual is not None and not (
             args.residual.startswith("pd:") or args.residual in ("zero", "force-pid")
         ):
@@ -204,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
             n_envs=args.n_envs,
             hyperparams=args.hyperparams,
             overrides=None if args.resume else overrides,
-            env_kwargs=None if args.resume else parse_env_kwargs(args.env_kwargs),
+            env_kwargs=None if args.resume else env_kwargs,
             residual=None if args.resume else args.residual,
             randomize=None if args.resume else randomize,
             residual_scale=None if args.resume else args.residual_scale,

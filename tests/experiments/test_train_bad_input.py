@@ -69,6 +69,20 @@ REFUSED = [
     ),
     # M5's class in train: a key given twice in a --set value (YAML kept the last)
     (["--set", "policy_kwargs={net_arch: [8], net_arch: [16]}"], "key 'net_arch' given twice"),
+    # issue 20, probe 3. W1: a randomization range whose end makes a plant outside
+    # robot_params.BOUNDS (refused at the first reset, after the run folder was written)
+    (["--randomize", "link_mass=1:1e9"], "--randomize link_mass=1:1e9: a factor of 1e+09"),
+    (["--randomize", "link_mass=1e-9:1"], "--randomize link_mass=1e-9:1: a factor of 1e-09"),
+    (
+        ["--randomize", "coupling_stiffness=1:1e12"],
+        "--randomize coupling_stiffness=1:1e12: 1e+12 N m/rad",
+    ),
+    # S14: an error weight that trains into NaN weights (was torch's "invalid values: nan")
+    (["--error-reward", "1e300"], "argument --error-reward: '1e300' is out of range"),
+    # M2: the evaluation's copies named by an internal num_envs
+    (["--eval-episodes", "1000000000"], "argument --eval-episodes: '1000000000' is out of range"),
+    # M3: make_vec's own "got multiple values for keyword argument 'num_envs'"
+    (["--env-kwargs", "num_envs=4"], "--env-kwargs num_envs=4: the copies are --n-envs"),
 ]
 
 
@@ -76,7 +90,10 @@ REFUSED = [
 def test_refused_before_the_first_file(tmp_path, capsys, args, message):
     out = tmp_path / "run"
     tiny = COMMON if "--algo" in args else TINY  # n_steps, batch_size, n_epochs: PPO's
-    status = main(["train", "softrigid/Finger-v0", "--out", str(out), *tiny, *args])
+    try:
+        status = main(["train", "softrigid/Finger-v0", "--out", str(out), *tiny, *args])
+    except SystemExit as exit_:  # argparse's refusals (an option's range)
+        status = exit_.code
     err = capsys.readouterr().err
     assert status == 2, err
     assert message in err, err
@@ -403,3 +420,29 @@ def test_sb3_spec_with_an_unknown_algorithm_names_it(ppo_run, tmp_path, capsys):
     assert split_agent_spec(f"sb3:{odd}") == (None, odd)
     with pytest.raises(ValueError, match="does not exist and is not a committed agent"):
         split_agent_spec(f"sb3:{tmp_path / 'missing'}")
+
+
+def test_a_randomization_range_is_checked_when_the_wrapper_is_made(tmp_path):
+    """W1 (probe 3) through the library: the wrapper checks both ends of a range at
+    construction, so train refuses before the run folder (was: at the first reset drawing it)."""
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import DomainRandomization
+    from softrigid.experiments.train import TrainError, train
+
+    env = gym.make("softrigid/Finger-v0")
+    with pytest.raises(ValueError, match=r"link_mass=\(1, 1e\+09\): a factor of 1e\+09 draws"):
+        DomainRandomization(env, link_mass=(1.0, 1e9))
+    with pytest.raises(ValueError, match=r"coupling_stiffness=\(1, 2e\+09\): 2e\+09 N m/rad"):
+        DomainRandomization(env, coupling_stiffness=(1.0, 2e9))
+    DomainRandomization(env, link_mass=(0.5, 2.0), coupling_stiffness=(0.0, 1e9))  # in BOUNDS
+    out = tmp_path / "run"
+    with pytest.raises(TrainError, match="a factor of 1e-09 draws a plant the env refuses"):
+        train("softrigid/Finger-v0", out=out, randomize={"link_mass": (1e-9, 1.0)}, progress=False)
+    assert not out.exists()
+    with pytest.raises(TrainError, match="env_kwargs num_envs=4: the copies of the training env"):
+        train("softrigid/Finger-v0", out=out, env_kwargs={"num_envs": 4}, progress=False)
+    with pytest.raises(TrainError, match=r"error_reward=1e\+300 is out of range"):
+        train("softrigid/Finger-v0", out=out, error_reward=1e300, progress=False)
+    with pytest.raises(TrainError, match="eval_episodes=1000000000 is out of range"):
+        train("softrigid/Finger-v0", out=out, eval_episodes=10**9, progress=False)
+    assert not out.exists()
