@@ -20,7 +20,7 @@ import numpy as np
 import yaml
 
 from ..checks import UsageError, check_number
-from ..strict_yaml import load_unique
+from ..strict_yaml import load_unique, text_number_hint
 
 SWEEP_KEYS = ("name", "description", "job", "axes", "metrics", "retries", "seed", "plots")
 JOB_KINDS = ("evaluate", "train")
@@ -211,7 +211,18 @@ def validate_sweep(
 ) -> dict[str, Any]:
     """The sweep mapping ``raw`` checked and resolved (defaults filled in, random axes drawn); a
     :class:`SweepError` naming the key otherwise. Every trial's job is checked too, as
-    ``evaluate`` / ``train`` would check it, before anything runs."""
+    ``evaluate`` / ``train`` would check it, before anything runs. A refusal that names a value
+    YAML read as text though it is written as a number (``1e9``) says so and how to write it."""
+    try:
+        return _validate_sweep(raw, where=where, default_name=default_name)
+    except SweepError as err:
+        hint = text_number_hint(raw, str(err))
+        if hint is None:
+            raise
+        raise SweepError(f"{err}; {hint}") from None
+
+
+def _validate_sweep(raw: Any, *, where: str, default_name: str) -> dict[str, Any]:
     if not isinstance(raw, dict):
         raise SweepError(f"{where}: expected a mapping with keys {', '.join(SWEEP_KEYS)}")
     for key in raw:

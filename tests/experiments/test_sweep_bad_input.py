@@ -84,6 +84,28 @@ REFUSED_FILES = [
     ),
     # M2 for a file: not YAML
     ("job: [\n", "not valid YAML"),
+    # issue 20, probe 3. S15: episodes the evaluation cannot run (failed in every trial on Ray)
+    (
+        SWEEP_TEXT.replace("    episodes: 1\n", "    episodes: 1000000000\n"),
+        "episodes=1000000000 is out of range; expected an integer >= 1 and <= 10000",
+    ),
+    # the training trial's evaluation episodes: its copies, under their own name too
+    (
+        "job:\n"
+        + TRAIN_JOB.replace("n_envs: 2,", "n_envs: 2, eval_episodes: 1000000000,")
+        + _axes("{field: seed, values: [0, 1]}"),
+        "episodes=1000000000 is out of range",
+    ),
+    # M4: YAML 1.1 reads 1e9 (and 1.0e9: no signed exponent) as text; the env's "expected 2 finite number(s)" alone
+    # did not say why a number was not one
+    (
+        SWEEP_TEXT.replace("gains.K_P, values: [1, 2]", "env_kwargs.target, values: [[1e9, 0]]"),
+        "'1e9' is text to YAML; write 1.0e+9 (a YAML 1.1 float has a dot and a signed exponent)",
+    ),
+    (
+        SWEEP_TEXT.replace("values: [1, 2]", "values: [1e300, 0.1]"),
+        "'1e300' is text to YAML; write 1.0e+300",
+    ),
 ]
 
 
@@ -219,3 +241,21 @@ def test_resume_reruns_the_torn_trial_and_counts_the_sweeps_own(tmp_path, capsys
     assert rows["t0000"]["metrics"]["pd:feedforward"]["steady_state_error"] >= 0
     state = yaml.safe_load((out / "sweep.yml").read_text())
     assert (state["trials_ok"], state["trials_total"]) == (2, 2)
+
+
+@pytest.mark.parametrize(
+    ("text", "fix"),
+    [("1e9", "1.0e+9"), ("1.0e9", "1.0e+9"), ("-2E-3", "-2.0e-3"), (".5e3", "0.5e+3"),
+     ("1e+9", "1.0e+9"), ("nan", ".nan"), ("-inf", "-.inf"), ("1.0e+9", None), ("0.5", None),
+     ("lin_1e-3", None), ("auto", None), ("1_000", None)],
+)  # fmt: skip
+def test_a_number_yaml_reads_as_text_is_rewritten_so_it_reads_as_one(text, fix):
+    """M4 (probe 3): the spelling the hint proposes is one YAML reads as that float."""
+    from softrigid.experiments.strict_yaml import text_number_hint, yaml_float
+
+    assert yaml_float(text) == fix
+    if fix is not None:
+        assert load_unique(f"x: {fix}")["x"] == pytest.approx(float(text), nan_ok=True)
+        assert fix in text_number_hint({"a": [text]}, f"a=[{text!r}]: not a number")
+    # a string the message does not name is never blamed
+    assert text_number_hint({"a": [text]}, "an unrelated refusal") is None
