@@ -515,7 +515,7 @@ def _check_job(
             from softrigid.controllers.sb3_agent import ALGORITHMS, algorithm_class
 
             from ..checks import check_env_id
-            from ..evaluate import EvaluationJob
+            from ..evaluate import MAX_EPISODES, EvaluationJob
             from ..train import (
                 TrainError,
                 _algo_kwargs,
@@ -535,7 +535,10 @@ def _check_job(
             check_number("seed", job["seed"], low=0, integer=True)
             for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
                 if job.get(key) is not None:
-                    check_number(key, job[key], low=1, integer=True)
+                    # the evaluation's copies: as train bounds them (else refused below as an
+                    # EvaluationJob's episodes, under the env kwargs' name)
+                    high = MAX_EPISODES if key == "eval_episodes" else None
+                    check_number(key, job[key], low=1, high=high, integer=True)
             if job["device"] not in ("cpu", "cuda", "auto"):
                 raise UsageError(f"device={job['device']!r}: expected cpu, cuda or auto")
             try:

@@ -94,7 +94,7 @@ REFUSED_FILES = [
         "job:\n"
         + TRAIN_JOB.replace("n_envs: 2,", "n_envs: 2, eval_episodes: 1000000000,")
         + _axes("{field: seed, values: [0, 1]}"),
-        "episodes=1000000000 is out of range",
+        "(seed=0): eval_episodes=1000000000 is out of range; expected an integer >= 1 and <= 10000",
     ),
     # M4: YAML 1.1 reads 1e9 (and 1.0e9: no signed exponent) as text; the env's "expected 2 finite number(s)" alone
     # did not say why a number was not one
