@@ -376,11 +376,18 @@ def _convergence(r: Mapping[str, Any]) -> Judgement:
         "basin_fraction": num["basin_fraction"],
         "basin_samples": num["basin_samples"],
     }
-    agrees = num["locally_stable"] and num["basin_fraction"] == 1.0
+    # a start whose simulation blew up is no basin result, but neither is it a converged one:
+    # the claim (every start converges) holds only when every start was simulated to the end
+    blown = num.get("basin_non_finite", 0)
+    agrees = num["locally_stable"] and num["basin_fraction"] == 1.0 and blown == 0
     note = (
         f"closed-loop Jacobian at {len(num['targets'])} targets; {num['basin_converged']}/"
         f"{num['basin_samples']} starts at rest in rest +- pi rad converged within "
         f"{num['horizon_s']:.3g} s"
+    ) + (
+        f"; {blown} simulation(s) blew up (non-finite), so not all starts were judged"
+        if blown
+        else ""
     )
     return ours, agrees, note
 

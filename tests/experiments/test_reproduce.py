@@ -577,6 +577,11 @@ def test_the_more_subtle_judges_see_their_second_condition():
     assert not judge["theorem1_zero_dynamics_converge"](_stab(frac=31 / 32))[1]
     assert not judge["theorem1_zero_dynamics_converge"](_stab(eig=0.01))[1]
     assert not judge["theorem2_convergence"](_stab(eig2=0.01))[1]
+    # every start simulated converged, but 4 blew up: not every start converged
+    blown = _stab()
+    blown["report"]["numerical"]["basin_non_finite"] = 4
+    ours, agrees, note = judge["theorem2_convergence"](blown)
+    assert not agrees and "4 simulation(s) blew up" in note
     # the finger's uncompensated PD must still regulate q_a,1
     assert not judge["finger_pd_error_q2"](_finger(none=(0.0101, 0.25)))[1]
     # the flipper's ours must regulate for "naive worse" to be judged
