@@ -36,6 +36,13 @@ CASES = {
     "sac/softrigid-Finger-v0_3": ("softrigid/Finger-v0", "return", -42.4, -80.0),
     "sac/softrigid-Finger-v0_4": ("softrigid/Finger-v0", "return", -37.5, -80.0),
     "sac/softrigid-Finger-v0_5": ("softrigid/Finger-v0", "return", -36.7, -80.0),
+    # TQC from scratch, seeds 0-4 of tqc.yml's Finger entry (final models; 2-episode means -28.0,
+    # -20.2, -56.2, -39.9, -24.2)
+    "tqc/softrigid-Finger-v0_1": ("softrigid/Finger-v0", "return", -39.6, -80.0),
+    "tqc/softrigid-Finger-v0_2": ("softrigid/Finger-v0", "return", -28.8, -80.0),
+    "tqc/softrigid-Finger-v0_3": ("softrigid/Finger-v0", "return", -51.1, -100.0),
+    "tqc/softrigid-Finger-v0_4": ("softrigid/Finger-v0", "return", -40.5, -80.0),
+    "tqc/softrigid-Finger-v0_5": ("softrigid/Finger-v0", "return", -35.6, -80.0),
 }
 
 
@@ -74,22 +81,24 @@ def test_committed_agent_beats_zero_and_random_on_ten_episodes(name):
     _check(name, episodes=10)
 
 
-# SAC from scratch (sac.yml's Finger entry, seeds 0-4 as sac/softrigid-Finger-v0_1..5; docs/rl.md):
-# issue 18's "done when" for a from-scratch agent, on the protocol of softrigid.experiments.rl_eval.
-SAC_GROUP = [name for name in CASES if name.startswith("sac/softrigid-Finger-v0_")]
+# SAC and TQC from scratch (sac.yml's and tqc.yml's Finger entries, seeds 0-4 as
+# ALGO/softrigid-Finger-v0_1..5; docs/rl.md): issue 18's "done when" for a from-scratch agent, on
+# the protocol of softrigid.experiments.rl_eval.
 
 
 @pytest.mark.slow
-def test_sac_from_scratch_beats_pd_none_over_five_seeds():
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_from_scratch_beats_pd_none_over_five_seeds(algo):
     """The IQM over the 5 seeds' final models on the 20 protocol episodes (seeds 0..19, random
     targets) is below pd:none's steady-state error and above its return, and so is the whole
-    95 % interval (measured: 0.0781 rad [0.0719, 0.0851] against 0.187, return -29.4
-    [-32.1, -26.8] against -132)."""
+    95 % interval (measured: SAC 0.0781 rad [0.0719, 0.0851], return -29.4 [-32.1, -26.8]; TQC
+    0.0803 [0.0689, 0.0924], -30.4 [-34.7, -27.1]; pd:none 0.187, -132)."""
     from softrigid.experiments.evaluate import make_policy
     from softrigid.experiments.rl_eval import episode_scores, iqm_interval
 
     kwargs = {"random_target": True}
-    runs = [AGENTS / name for name in SAC_GROUP]
+    runs = [AGENTS / name for name in CASES if name.startswith(f"{algo}/softrigid-Finger-v0_")]
+    assert len(runs) == 5, runs
     scores = [
         episode_scores(
             "softrigid/Finger-v0",
