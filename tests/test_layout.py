@@ -39,9 +39,7 @@ CROSS_CUTTING = {
 # this table was written (named in the session's report). A row here must still be missing the
 # word, so the list shrinks as they are fixed.
 FIRST_LINE_PENDING = {
-    "envs/test_env_bad_input.py",
     "hardware/test_hardware_bad_input.py",
-    "experiments/test_cli_bad_input.py",
 }
 
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why

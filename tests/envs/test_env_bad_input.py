@@ -1,4 +1,4 @@
-"""Bad input to the simulated envs, one table per surface: each row gives the input, the error type
+"""Cross-cutting: bad input to the simulated envs, one table per surface: each row gives the input, the error type
 and a fragment of the message (what was wrong, what is accepted). Nothing is changed by a refused
 call."""
 

@@ -1,4 +1,4 @@
-"""Every refusal of the ``softrigid`` command: exit status 2, one line on stderr naming what was
+"""Cross-cutting: every refusal of the ``softrigid`` command: exit status 2, one line on stderr naming what was
 wrong and what is accepted, no traceback, and no file changed.
 
 Each row of ``CASES``: an id, the command line (``{tmp}`` is the test's folder, also the working
