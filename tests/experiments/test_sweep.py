@@ -276,7 +276,14 @@ def test_address_that_is_not_a_ray_head_is_refused(answer):
         thread.join(5)
 
 
-SHIPPED = ["finger-mismatch", "gains-vs-certificate", "rl-seeds", "testbed-force-mismatch"]
+SHIPPED = [
+    "finger-mismatch",
+    "finger-sac-search",
+    "finger-tqc-search",
+    "gains-vs-certificate",
+    "rl-seeds",
+    "testbed-force-mismatch",
+]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
