@@ -13,7 +13,6 @@ job:
   train:
     env_id: softrigid/Finger-v0
     algo: sac
-    hyperparams: experiments/config/sac.yml
     timesteps: 48000
     n_envs: 8
     seed: 0

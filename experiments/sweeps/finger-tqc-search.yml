@@ -12,7 +12,6 @@ job:
   train:
     env_id: softrigid/Finger-v0
     algo: tqc
-    hyperparams: experiments/config/tqc.yml
     timesteps: 48000
     n_envs: 8
     seed: 0
