@@ -1229,6 +1229,10 @@ def export_agent(
         }
         pattern = re.compile("|".join(re.escape(k) for k in sorted(swaps, key=len, reverse=True)))
         text = pattern.sub(lambda m: swaps[m.group(0)], record.read_text(encoding="utf-8"))
+        # a run made elsewhere (a scratch folder): its working folder is no path a user has
+        text = re.sub(
+            r"^cwd: /.*$", "cwd: (a folder outside the repository)", text, flags=re.MULTILINE
+        )
         (dest / "run.yml").write_text(text)
     (dest / "selected.txt").write_text(
         f"{env_name}.zip is {model} of the run ({saved_steps(source)} steps): "

@@ -222,6 +222,22 @@ def test_an_exported_agent_plays_in_rl_zoo3_and_loads_with_sb3(tiny_run, tmp_pat
         assert repo not in f.read_text(), f
 
 
+def test_an_exported_run_made_in_a_scratch_folder_names_no_machine_path(tiny_run, tmp_path):
+    """A run trained outside the repository (cwd a scratch folder) kept that folder in its
+    exported run.yml, which then named this machine in a committed file."""
+    import re
+
+    from softrigid.experiments.train import export_agent
+
+    run = _copy(tiny_run, tmp_path)
+    record = run / "run.yml"
+    text = re.sub(r"^cwd: .*$", "cwd: /tmp/scratch-elsewhere", record.read_text(), flags=re.M)
+    record.write_text(text)
+    exported = (export_agent(run, tmp_path / "agents") / "run.yml").read_text()
+    assert "cwd: (a folder outside the repository)" in exported
+    assert "scratch-elsewhere" not in exported
+
+
 OLD = ("finger-ppo", "finger-residual-ppo", "testbedforce-ppo")
 
 
