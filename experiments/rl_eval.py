@@ -190,6 +190,15 @@ def plot_learning_curves(
     return path
 
 
+def final_model_spec(run: str | pathlib.Path) -> str:
+    """The policy spec of a run's final model, the protocol's model selection (docs/rl.md): a
+    ``softrigid train`` folder's ``model.zip`` (``sb3:RUN`` alone would load ``best_model.zip``,
+    chosen on 5 evaluation episodes); an exported agent folder or a ``.zip`` as it is."""
+    path = pathlib.Path(run)
+    final = path / "model.zip"
+    return f"sb3:{final}" if path.is_dir() and final.is_file() else f"sb3:{path}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print each metric's IQM and interval for the runs given, as one agent over seeds."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -203,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     per_run = [
         episode_scores(
             args.env_id,
-            lambda env, run=run: load_agent(f"sb3:{run}", env),
+            lambda env, run=run: load_agent(final_model_spec(run), env),
             episodes=args.episodes,
             env_kwargs={"random_target": True},
         )

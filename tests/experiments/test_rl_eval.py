@@ -61,3 +61,17 @@ def test_learning_curves_on_a_common_grid(tmp_path):
     np.testing.assert_allclose(c["steps"], [50, 100, 150, 200])
     np.testing.assert_allclose(c["mean_return"][:, 1:], [[-100, -75, -50], [-200, -150, -100]])
     assert np.isnan(c["mean_return"][:, 0]).all()  # before the first evaluation: unknown
+
+
+def test_a_train_folder_is_evaluated_by_its_final_model(tmp_path):
+    """The protocol's model selection is the final model: sb3:RUN alone is best_model.zip,
+    chosen on 5 evaluation episodes."""
+    from softrigid.experiments.rl_eval import final_model_spec
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best_model.zip").write_bytes(b"")
+    assert final_model_spec(run) == f"sb3:{run}"  # no final model: the folder as sb3: reads it
+    (run / "model.zip").write_bytes(b"")
+    assert final_model_spec(run) == f"sb3:{run / 'model.zip'}"
+    assert final_model_spec(run / "model.zip") == f"sb3:{run / 'model.zip'}"
