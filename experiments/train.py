@@ -51,7 +51,7 @@ from softrigid.envs.step_contract import MAX_WEIGHT
 from softrigid.envs.validation import check_number, number_problem
 
 from .evaluate import MAX_EPISODES
-from .strict_yaml import load_unique
+from .strict_yaml import load_unique, yaml_float
 from .zoo_expressions import ExpressionError, parse_expression
 
 __all__ = [
@@ -114,16 +114,21 @@ def load_hyperparams(algo: str, env_id: str, path: str | pathlib.Path | None = N
 
 
 def parse_set(items: Sequence[str]) -> dict[str, Any]:
-    """``--set key=value`` items, each value read as YAML (``lin_1e-3``, ``0.99``, ``[64, 64]``)."""
+    """``--set key=value`` items, each value read as YAML (``lin_1e-3``, ``0.99``, ``[64, 64]``);
+    a value that YAML 1.1 keeps as text but Python reads as a number (``1e-3``, ``3E5``) is that
+    number, as a user typing it on a command line means it."""
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise TrainError(f"--set {item!r}: expected KEY=VALUE")
         try:
-            out[key] = load_unique(value)
+            parsed = load_unique(value)
         except yaml.YAMLError as err:
             raise TrainError(f"--set {item!r}: the value is not valid YAML: {err}") from err
+        if isinstance(parsed, str) and yaml_float(parsed) is not None:
+            parsed = float(parsed)
+        out[key] = parsed
     return out
 
 

@@ -376,3 +376,13 @@ def test_training_evaluation_equals_the_loaded_agent_with_every_option(tmp_path)
     np.testing.assert_allclose(agent._trained, [1.0, 1.0])
     returns = [rollout(env, agent, EVAL_SEED + i).reward.sum() for i in range(2)]
     np.testing.assert_allclose(np.mean(returns), float(last["mean_return"]), rtol=1e-5)
+
+
+def test_set_reads_a_number_yaml_keeps_as_text_as_that_number():
+    """``--set learning_rate=1e-3`` was the string '1e-3' (YAML 1.1 wants 1.0e-3) and refused as
+    "expected a number or a schedule"; on a command line it means the number."""
+    from softrigid.experiments.train import parse_set
+
+    got = parse_set(["learning_rate=1e-3", "n_timesteps=3E5", "ent_coef=auto", "lr=lin_1e-3"])
+    assert got == {"learning_rate": 1e-3, "n_timesteps": 3e5, "ent_coef": "auto", "lr": "lin_1e-3"}
+    assert isinstance(got["learning_rate"], float)
