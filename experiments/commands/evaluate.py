@@ -23,7 +23,8 @@ from .common import (
     parse_env_kwargs,
 )
 
-#: the most episodes per policy the command runs (1e9 ran without end, every trajectory kept)
+#: the most episodes per policy the command runs (1e9 ran without end, every trajectory kept):
+#: evaluate.MAX_EPISODES, written here so that parsing the options imports no env (tested equal)
 MAX_EPISODES = 10_000
 
 HELP = "run policies on an env; print a metrics table, write metrics.json and plots"

@@ -124,3 +124,11 @@ def test_evaluate_bad_policy_is_a_clear_error(tmp_path):
     assert "policy 'pd:full' is not known; choose one of: pd:feedforward, pd:feedback" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.splitlines()) == 1
     assert list(tmp_path.iterdir()) == []  # refused before any work: nothing written
+
+
+def test_the_commands_episode_bound_is_the_librarys():
+    """The option's bound is written apart (parsing imports no env): it must not drift."""
+    from softrigid.experiments import evaluate as library
+    from softrigid.experiments.commands import evaluate as command
+
+    assert command.MAX_EPISODES == library.MAX_EPISODES
