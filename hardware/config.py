@@ -19,7 +19,7 @@ import numpy as np
 from softrigid.envs import step_contract
 from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.testbed import TESTBED_TASKS, Task
-from softrigid.envs.validation import check_bool, check_number
+from softrigid.envs.validation import check_bool, check_number, number_problem
 
 from .bus import STEP_BYTES, WatchdogOffWarning, max_control_hz, step_read_timeout_ms
 from .calibration import Calibration
@@ -154,17 +154,7 @@ class HardwareConfig:
                 integer=True,
             ),
         )
-        try:
-            lo, hi = (float(v) for v in self.angle_limits)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"angle_limits={self.angle_limits!r}: expected (low, high) with low < high in rad"
-            ) from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(
-                f"angle_limits={self.angle_limits!r}: expected (low, high) with low < high in rad"
-            )
-        put("angle_limits", (lo, hi))
+        put("angle_limits", _angle_limits(self.angle_limits))
         put(
             "velocity_cutoff_hz",
             _number(
@@ -283,11 +273,18 @@ class HardwareConfig:
     def checked_target(self, target: Any) -> float:
         """One finite number: rad inside ``angle_limits``, or N >= 0 for the force task."""
         force = self.task_spec.kind == "force"
+        raw = np.asarray(np.nan)
         try:
-            values = np.asarray(target, dtype=np.float64).reshape(-1)
+            raw = np.asarray(target)
+            # a bool is not a number (True read as 1 rad): as start= and the sim envs refuse it
+            values = np.array([]) if raw.dtype == np.bool_ else raw.astype(np.float64).reshape(-1)
         except (TypeError, ValueError):
             values = np.array([])
         unit = "N" if force else "rad"
+        if raw.dtype == np.bool_:
+            raise ValueError(
+                f"target={target!r} is not a number (a bool); expected one finite number in {unit}"
+            )
         if values.shape != (1,) or not math.isfinite(values[0]):
             raise ValueError(f"target={target!r}: expected one finite number in {unit}")
         value = float(values[0])
@@ -300,6 +297,32 @@ class HardwareConfig:
         if force and value < 0:
             raise ValueError(f"target={target!r}: expected a force >= 0 N")
         return value
+
+
+def _angle_limits(value: Any) -> tuple[float, float]:
+    """``angle_limits`` as ``(low, high)`` floats: finite angles in rad (no bools), ``low <
+    high``, both within one turn of zero (``|angle| <= pi``, the rule of every start and target in
+    ``softrigid.envs.episode``): link 1 is a revolute joint, and a limit beyond a turn bounds no
+    pose the XM430's one-turn Present Position reads (``(-1e9, 1e9)`` reached the connect)."""
+    from softrigid.envs.episode import ANGLE_LIMIT
+
+    accepted = (
+        f"expected (low, high) in rad with -{ANGLE_LIMIT:.4g} <= low < high <= {ANGLE_LIMIT:.4g} "
+        "(one turn)"
+    )
+    try:
+        pair = list(value)
+    except TypeError:
+        pair = []
+    if len(pair) != 2:
+        raise ValueError(f"angle_limits={value!r}: {accepted}")
+    for v in pair:
+        if number_problem(v) is not None:
+            raise ValueError(f"angle_limits={value!r}: {v!r} is {number_problem(v)}; {accepted}")
+    lo, hi = (float(v) for v in pair)
+    if not (-ANGLE_LIMIT <= lo < hi <= ANGLE_LIMIT):
+        raise ValueError(f"angle_limits={value!r}: {accepted}")
+    return lo, hi
 
 
 def _motor_curve(value: Any) -> Any:

@@ -6,8 +6,12 @@ import argparse
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from ..checks import UsageError
+from ..checks import UsageError, number_type
 from .common import add_number
+
+#: the most replies ``--drop`` takes: 50 s of the control loop at 200 Hz (the env retries a step 3
+#: times, a PING at connect 3 times); more is a bus that never answers
+MAX_DROP = 10_000
 
 if TYPE_CHECKING:
     from softrigid.hardware.emulator import Emulator
@@ -50,6 +54,23 @@ def _encoder_id(text: str) -> int | None:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
+def _lockstep_dt(text: str) -> float:
+    """s of physics per goal write: > 0, and a control step as the robots take one (10 us to 1 s,
+    ``robot_params.BOUNDS["dt"]``): 1e-12 advanced nothing, 1e9 was 31 years a write."""
+    from softrigid.envs.robot_params import BOUNDS
+
+    number_type(0, low_open=True)(text)  # not a number, or <= 0, refused in those words
+    return number_type(*BOUNDS["dt"])(text)
+
+
+def reply_timeout_s(baudrate: int) -> float:
+    """s the SDK waits for the shortest status packet (11 bytes) at ``baudrate``: a ``--delay``
+    at or above it makes every reply late, and nothing can connect."""
+    from softrigid.hardware.bus import reply_timeout_ms
+
+    return reply_timeout_ms(baudrate, 11) / 1000
+
+
 def _effects(text: str) -> str | dict[str, None] | None:
     """``none`` (the ideal plant), a preset of the twin's effects (``testbed``), or effect names
     separated by commas (``motor,friction``: those effects with the data file's values)."""
@@ -83,13 +104,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="lockstep",
         help="physics advanced per goal write, or with the wall clock",
     )
-    add_number(
-        parser,
+    parser.add_argument(
         "--lockstep-dt",
-        0,
-        low_open=True,
+        type=_lockstep_dt,
         default=0.005,
-        help="s of physics per goal write (lockstep)",
+        help="s of physics per goal write (lockstep), 1e-5 to 1",
     )
     add_baudrate(parser)
     parser.add_argument(
@@ -125,9 +144,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "ideal plant), testbed (motor curve, friction, backlash, viscoelastic silicone, encoder, "
         "latency), or effect names separated by commas, e.g. motor,friction",
     )
-    add_number(parser, "--delay", 0, default=0.0, help="s before every reply (a fault)")
     add_number(
-        parser, "--drop", 0, integer=True, default=0, help="drop this many replies first (a fault)"
+        parser,
+        "--delay",
+        0,
+        default=0.0,
+        help="s before every reply (a fault), below the SDK's reply timeout (34 ms at 1 Mbit/s)",
+    )
+    add_number(
+        parser,
+        "--drop",
+        0,
+        MAX_DROP,
+        integer=True,
+        default=0,
+        help=f"drop this many replies first (a fault), at most {MAX_DROP:,}",
     )
 
 
@@ -148,6 +179,13 @@ def make_emulator(args: argparse.Namespace) -> Emulator:
         raise UsageError(
             f"--motor-id and --encoder-id are both {board} (defaults 1 and 2): the servo and the "
             "encoder board each need their own bus id"
+        )
+    timeout = reply_timeout_s(args.baudrate)
+    if args.delay >= timeout:
+        raise UsageError(
+            f"--delay {args.delay:g} s is not below the bus's reply timeout, {1000 * timeout:.1f} "
+            f"ms at {args.baudrate} baud (the SDK's for the shortest status packet): every reply "
+            f"would come late and no program could connect; give --delay < {timeout:.4f}"
         )
     emu = Emulator(
         coupling=args.coupling,

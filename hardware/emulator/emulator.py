@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 from softrigid.envs.effects import load_effects
-from softrigid.envs.robot_params import TestbedParams, params_from
+from softrigid.envs.robot_params import BOUNDS, TestbedParams, params_from
+from softrigid.envs.validation import number_problem
 
 from ..calibration import Calibration
 from ..control_table import (
@@ -49,8 +50,9 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
         encoder_id: the encoder board's id (2), or None for a bus without it.
         baudrate: the devices' baud rate; a host port set to another rate gets no answer.
         mode: ``"lockstep"`` or ``"realtime"``.
-        lockstep_dt: s of physics per control cycle (lockstep mode).
-        physics_dt: s, the longest RK4 step.
+        lockstep_dt: s of physics per control cycle (lockstep mode), 1e-5 to 1 (a control step
+            of the robots, ``robot_params.BOUNDS["dt"]``).
+        physics_dt: s, the longest RK4 step, in the same range.
         calibration: how the devices report the physics (a ``Calibration``, the path of a TOML
             calibration file, or None for ``Calibration()``): zero offsets and directions of both
             encoders, the motor's torque constant and offset. An env given the same calibration
@@ -91,9 +93,13 @@ class Emulator(PtyTransport, InstructionHandlers, FaultInjection, ServoLife, Tes
         baudrate = check_baudrate(baudrate)
         if not hasattr(termios, f"B{baudrate}"):
             raise ValueError(f"baudrate={baudrate} has no termios constant on this system")
+        # a control step as the robots take one (robot_params.BOUNDS["dt"], 10 us to 1 s): at
+        # 1e-12 s a goal write advanced nothing, at 1e9 s one write was 31 years of physics
+        lo, hi = BOUNDS["dt"]
         for name, value in (("lockstep_dt", lockstep_dt), ("physics_dt", physics_dt)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name}={value!r}: expected s > 0")
+            problem = number_problem(value, lo, hi)
+            if problem is not None:
+                raise ValueError(f"{name}={value!r} is {problem}; expected s from {lo:g} to {hi:g}")
         if motor_ids is None:
             ids = [1 if motor_id is None else motor_id]
         else:

@@ -10,8 +10,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from softrigid.envs.validation import check_number
+
 from ..control_table import MAGNET_MISSING
 from .devices import Servo
+
+#: s, the longest delay of a status packet a fault takes: far beyond every timeout of the bus (the
+#: SDK's reply timeouts are tens of ms, a patient one 0.2 s; torque off tries for 2 s), so any late
+#: reply can be emulated; a device that does not answer at all is :meth:`FaultInjection.silence`
+MAX_DELAY_S = 60.0
 
 
 @dataclass
@@ -31,24 +38,34 @@ class FaultInjection:
     """The fault methods of the emulator (each thread-safe) and the send path they act on."""
 
     def drop_next(self, n: int = 1) -> None:
+        """The next ``n`` (an integer >= 0) status packets are not sent."""
+        n = check_number("n", n, low=0, integer=True)
         with self._lock:
             self.faults.drop += n
 
     def corrupt_next(self, n: int = 1) -> None:
+        """The next ``n`` (an integer >= 0) status packets go out with a wrong CRC."""
+        n = check_number("n", n, low=0, integer=True)
         with self._lock:
             self.faults.corrupt += n
 
     def short_next(self, n: int = 1) -> None:
+        """The next ``n`` (an integer >= 0) status packets with data are cut short."""
+        n = check_number("n", n, low=0, integer=True)
         with self._lock:
             self.faults.short += n
 
     def set_delay(self, seconds: float) -> None:
+        """Every status packet goes out ``seconds`` (0 to :data:`MAX_DELAY_S`) late."""
+        seconds = check_number("delay", seconds, low=0, high=MAX_DELAY_S)
         with self._lock:
-            self.faults.delay = float(seconds)
+            self.faults.delay = seconds
 
     def delay_next(self, seconds: float, n: int = 1) -> None:
-        """The next ``n`` status packets go out ``seconds`` late (on top of :meth:`set_delay`);
-        the ones after them on time."""
+        """The next ``n`` status packets go out ``seconds`` (0 to :data:`MAX_DELAY_S`) late (on
+        top of :meth:`set_delay`); the ones after them on time."""
+        seconds = check_number("delay", seconds, low=0, high=MAX_DELAY_S)
+        n = check_number("n", n, low=0, integer=True)
         with self._lock:
             self.faults.late += n
             self.faults.late_delay = float(seconds)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import errno
 import math
+import re
 import warnings
 
 import numpy as np
@@ -410,6 +411,28 @@ def _calibration_file(tmp_path, **values):
         ),
         (lambda tmp: {"motor_curve": 3}, TypeError, r"motor_curve=3: expected True"),
         (lambda tmp: {"baudrate": 12345}, ValueError, r"baudrate=12345: expected one of 9600, "),
+        # probe 3 S12: limits beyond one turn reached the connect
+        (
+            lambda tmp: {"angle_limits": (-1e9, 1e9)},
+            ValueError,
+            r"angle_limits=\(-1000000000.0, 1000000000.0\): expected \(low, high\) in rad "
+            r"with -3.142 <= low < high <= 3.142 \(one turn\)",
+        ),
+        (lambda tmp: {"angle_limits": (-2.5, 3.5)}, ValueError, r"<= 3.142 \(one turn\)"),
+        (lambda tmp: {"angle_limits": (True, 2.0)}, ValueError, r"True is not a number"),
+        (lambda tmp: {"angle_limits": ("-1", "1")}, ValueError, r"'-1' is not a number"),
+        # probe 3 S13: True read as 1 rad (start=True was refused)
+        (
+            lambda tmp: {"target": True},
+            ValueError,
+            r"target=True is not a number \(a bool\); expected one finite number in rad",
+        ),
+        (lambda tmp: {"target": np.array([True])}, ValueError, r"is not a number \(a bool\)"),
+        (
+            lambda tmp: {"task": "force", "target": True},
+            ValueError,
+            r"target=True is not a number \(a bool\); expected one finite number in N",
+        ),
     ],
     ids=[
         "S11-log-empty",
@@ -422,6 +445,13 @@ def _calibration_file(tmp_path, **values):
         "M6-unknown-kwarg",
         "motor-curve-int",
         "baudrate",
+        "S12-angle-limits-1e9",
+        "S12-angle-limits-past-a-turn",
+        "S12-angle-limits-bool",
+        "S12-angle-limits-text",
+        "S13-target-true",
+        "S13-target-bool-array",
+        "S13-force-target-true",
     ],
 )
 def test_bad_env_arguments_are_refused_before_the_bus_and_any_file(
@@ -558,3 +588,99 @@ def test_calibrate_with_stdin_closed_says_it_is_interactive(tmp_path, capsys, mo
     assert rc == 2
     assert "stdin was closed at the prompt: calibrate is interactive" in err
     assert "EOF when reading a line" not in err and not out.exists()
+
+
+def test_the_angle_limits_of_a_whole_turn_and_a_numeric_target_are_taken():
+    """The bounds themselves: limits at +-pi, a target of 1 (an int, not a bool)."""
+    from softrigid.hardware.config import HardwareConfig
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no calibration: datasheet defaults
+        config = HardwareConfig(log=None, angle_limits=(-math.pi, math.pi), target=1)
+    assert config.angle_limits == (-math.pi, math.pi) and config.target == 1.0
+
+
+# ------------------------------------------------------------------ the emulator's options (probe 3)
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--lockstep-dt", "1e-12"], r"argument --lockstep-dt: '1e-12' is out of range; "),
+        (["--lockstep-dt", "1e9"], r"expected a finite number >= 1e-05 and <= 1"),
+        (["--lockstep-dt", "0"], r"'0' is out of range; expected a finite number > 0"),
+        (["--delay", "1e9"], r"argument --delay 1e\+09 s is not below the bus's reply timeout"),
+        (["--delay", "0.05"], r"34.1 ms at 1000000 baud .*give --delay < 0.0341"),
+        (["--delay", "0.04", "--baudrate", "57600"], r"35.9 ms at 57600 baud"),
+        (["--drop", "1000000000"], r"argument --drop: '1000000000' is out of range; .*<= 10000"),
+        (["--drop", "0.5"], r"argument --drop: '0.5': expected an integer"),
+    ],
+    ids=[
+        "S11-lockstep-dt-1e-12",
+        "S11-lockstep-dt-1e9",
+        "lockstep-dt-0",
+        "S11-delay-1e9",
+        "S11-delay-past-the-timeout",
+        "S11-delay-past-the-timeout-57600",
+        "S11-drop-1e9",
+        "drop-a-fraction",
+    ],
+)
+def test_emulates_fault_and_step_options_are_bounded_before_the_pty(argv, message, capsys):
+    """S11: each option named, what is accepted said, one line, exit 2, no device opened.
+    (``--drop`` counts replies, so ``--drop 2`` is two dropped replies, not a probability.)"""
+    from softrigid.experiments.cli import main
+
+    try:
+        code = main(["emulate", *argv])  # a UsageError: 2
+    except SystemExit as exit_:  # argparse's refusal of the option
+        code = exit_.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "device ready" not in err
+    assert re.search(message, err), err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--drop", "2"], ["--delay", "0.01"], ["--lockstep-dt", "1e-5"], ["--lockstep-dt", "1"]],
+    ids=["drop-2", "delay-10ms", "lockstep-dt-low", "lockstep-dt-high"],
+)
+def test_emulates_options_inside_the_bounds_make_an_emulator(argv):
+    from softrigid.experiments.cli import build_parser
+    from softrigid.experiments.commands import emulate
+
+    args = build_parser().parse_args(["emulate", *argv])
+    emu = emulate.make_emulator(args)
+    assert emu.faults.drop == args.drop and emu.faults.delay == args.delay
+    assert emu.lockstep_dt == args.lockstep_dt
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Emulator(lockstep_dt=1e-12), r"lockstep_dt=1e-12 is out of range; expected s "),
+        (lambda: Emulator(lockstep_dt=1e9), r"expected s from 1e-05 to 1"),
+        (lambda: Emulator(lockstep_dt=True), r"lockstep_dt=True is not a number"),
+        (lambda: Emulator(physics_dt=math.nan), r"physics_dt=nan is not finite"),
+        (lambda: Emulator().set_delay(1e9), r"delay=1000000000.0 is out of range; .*<= 60"),
+        (lambda: Emulator().set_delay(-1), r"delay=-1 is out of range"),
+        (lambda: Emulator().delay_next(math.inf), r"delay=inf is not finite"),
+        (lambda: Emulator().drop_next(-2), r"n=-2 is out of range; expected an integer >= 0"),
+        (lambda: Emulator().drop_next(0.5), r"n=0.5 is not an integer"),
+        (lambda: Emulator().corrupt_next(True), r"n=True is not an integer"),
+    ],
+    ids=[
+        "S11-lockstep-dt-1e-12",
+        "S11-lockstep-dt-1e9",
+        "lockstep-dt-bool",
+        "physics-dt-nan",
+        "S11-set-delay-1e9",
+        "set-delay-negative",
+        "delay-next-inf",
+        "drop-negative",
+        "drop-fraction",
+        "corrupt-bool",
+    ],
+)
+def test_the_emulators_own_fault_and_step_arguments_are_checked(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
