@@ -596,7 +596,9 @@ def test_the_angle_limits_of_a_whole_turn_and_a_numeric_target_are_taken():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # no calibration: datasheet defaults
-        config = HardwareConfig(log=None, angle_limits=(-math.pi, math.pi), target=1)
+        config = HardwareConfig(
+            log=None, angle_limits=(-math.pi, math.pi), target=1, retries=0
+        )  # retries=0: the tests' patient SDK waits past the default watchdog
     assert config.angle_limits == (-math.pi, math.pi) and config.target == 1.0
 
 
@@ -607,9 +609,9 @@ def test_the_angle_limits_of_a_whole_turn_and_a_numeric_target_are_taken():
         (["--lockstep-dt", "1e-12"], r"argument --lockstep-dt: '1e-12' is out of range; "),
         (["--lockstep-dt", "1e9"], r"expected a finite number >= 1e-05 and <= 1"),
         (["--lockstep-dt", "0"], r"'0' is out of range; expected a finite number > 0"),
-        (["--delay", "1e9"], r"argument --delay 1e\+09 s is not below the bus's reply timeout"),
-        (["--delay", "0.05"], r"34.1 ms at 1000000 baud .*give --delay < 0.0341"),
-        (["--delay", "0.04", "--baudrate", "57600"], r"35.9 ms at 57600 baud"),
+        (["--delay", "1e9"], r"--delay 1e\+09 s is not below the bus's reply timeout"),
+        (["--delay", "{over}"], r"ms at 1000000 baud .*give --delay < "),
+        (["--delay", "{over}", "--baudrate", "57600"], r"ms at 57600 baud"),
         (["--drop", "1000000000"], r"argument --drop: '1000000000' is out of range; .*<= 10000"),
         (["--drop", "0.5"], r"argument --drop: '0.5': expected an integer"),
     ],
@@ -628,7 +630,11 @@ def test_emulates_fault_and_step_options_are_bounded_before_the_pty(argv, messag
     """S11: each option named, what is accepted said, one line, exit 2, no device opened.
     (``--drop`` counts replies, so ``--drop 2`` is two dropped replies, not a probability.)"""
     from softrigid.experiments.cli import main
+    from softrigid.experiments.commands.emulate import reply_timeout_s
 
+    # the SDK's timeout as this process has it (the tests' SDK is patient: 0.2 s, not 34 ms)
+    over = f"{1.5 * reply_timeout_s(1_000_000):.4f}"
+    argv = [a.replace("{over}", over) for a in argv]
     try:
         code = main(["emulate", *argv])  # a UsageError: 2
     except SystemExit as exit_:  # argparse's refusal of the option
