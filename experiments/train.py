@@ -1229,15 +1229,19 @@ def export_agent(
         swaps = {
             str(run.resolve()): _portable(dest),
             str(run.resolve().parent): _portable(dest.parent),
-            f"cwd: {repo}\n": "cwd: .\n",
             repo + "/": "",
         }
         pattern = re.compile("|".join(re.escape(k) for k in sorted(swaps, key=len, reverse=True)))
-        text = pattern.sub(lambda m: swaps[m.group(0)], record.read_text(encoding="utf-8"))
-        # a run made elsewhere (a scratch folder): its working folder is no path a user has
+        text = record.read_text(encoding="utf-8")
+        # the working folder first (the swaps below would make a run's parent folder look like
+        # the agents' folder): the repository is ".", anywhere else no path a user has
         text = re.sub(
-            r"^cwd: /.*$", "cwd: (a folder outside the repository)", text, flags=re.MULTILINE
+            r"^cwd: (.*)$",
+            lambda m: "cwd: ." if m.group(1) == repo else "cwd: (a folder outside the repository)",
+            text,
+            flags=re.MULTILINE,
         )
+        text = pattern.sub(lambda m: swaps[m.group(0)], text)
         (dest / "run.yml").write_text(text)
     (dest / "selected.txt").write_text(
         f"{env_name}.zip is {model} of the run ({saved_steps(source)} steps): "

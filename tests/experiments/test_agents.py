@@ -231,11 +231,12 @@ def test_an_exported_run_made_in_a_scratch_folder_names_no_machine_path(tiny_run
 
     run = _copy(tiny_run, tmp_path)
     record = run / "run.yml"
-    text = re.sub(r"^cwd: .*$", "cwd: /tmp/scratch-elsewhere", record.read_text(), flags=re.M)
-    record.write_text(text)
-    exported = (export_agent(run, tmp_path / "agents") / "run.yml").read_text()
-    assert "cwd: (a folder outside the repository)" in exported
-    assert "scratch-elsewhere" not in exported
+    original = record.read_text()
+    # elsewhere, and the run's own parent folder (which the path swaps map to the agents' folder)
+    for n, cwd in enumerate(["/tmp/scratch-elsewhere", str(run.parent)]):
+        record.write_text(re.sub(r"^cwd: .*$", f"cwd: {cwd}", original, flags=re.M))
+        exported = (export_agent(run, tmp_path / f"agents{n}") / "run.yml").read_text()
+        assert re.search(r"^cwd: \(a folder outside the repository\)$", exported, re.M), cwd
 
 
 OLD = ("finger-ppo", "finger-residual-ppo", "testbedforce-ppo")
