@@ -529,23 +529,25 @@ def _check_trials(data: TrialData) -> None:
             f"{where}: trial id {int(data.trial[i])} is negative; expected an integer >= 0 "
             "(collect numbers the trials 0, 1, ...)"
         )
-    for trial in np.unique(data.trial):
-        rows = data.trial == trial
-        held = np.unique(data.held[rows])
-        if len(held) > 1:
-            raise IdentificationError(
-                f"{where}: trial {int(trial)} has rows with held=0 and held=1; a trial is free or "
-                "held throughout (give the held and the free runs their own trial ids)"
-            )
-        t = data.t[rows]
-        back = np.flatnonzero(np.diff(t) < 0)
-        if back.size:
-            j = int(back[0])
-            raise IdentificationError(
-                f"{where}: in trial {int(trial)}, t goes back from {float(t[j]):g} s to "
-                f"{float(t[j + 1]):g} s; expected each trial's rows in time order (two trials "
-                "under one id, or rows sorted by another column?)"
-            )
+    # each trial's rows in file order (a stable sort by id), compared with their neighbours: one
+    # pass, however many trials
+    order = np.argsort(data.trial, kind="stable")
+    trial, held, t = data.trial[order], data.held[order], data.t[order]
+    same = trial[1:] == trial[:-1]
+    mixed = np.flatnonzero(same & (held[1:] != held[:-1]))
+    if mixed.size:
+        raise IdentificationError(
+            f"{where}: trial {int(trial[mixed[0]])} has rows with held=0 and held=1; a trial is "
+            "free or held throughout (give the held and the free runs their own trial ids)"
+        )
+    back = np.flatnonzero(same & (t[1:] < t[:-1]))
+    if back.size:
+        j = int(back[0])
+        raise IdentificationError(
+            f"{where}: in trial {int(trial[j])}, t goes back from {float(t[j]):g} s to "
+            f"{float(t[j + 1]):g} s; expected each trial's rows in time order (two trials under "
+            "one id, or rows sorted by another column?)"
+        )
 
 
 def _partial_log_warnings(path: str | pathlib.Path) -> list[str]:
