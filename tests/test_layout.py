@@ -33,13 +33,7 @@ CROSS_CUTTING = {
     "experiments/test_exit_statuses.py": "every command and python -m entry point: 2, 1, 130",
     "experiments/test_train_bad_input.py": "train's refusals before a file is written",
     "experiments/test_sweep_bad_input.py": "sweep files' refusals",
-}
-
-# Cross-cutting suites whose first line does not say so yet: their owner was busy with them when
-# this table was written (named in the session's report). A row here must still be missing the
-# word, so the list shrinks as they are fixed.
-FIRST_LINE_PENDING = {
-    "hardware/test_hardware_bad_input.py",
+    "experiments/test_identify_bad_input.py": "identify's refusals, the command's and the library's",
 }
 
 # Modules with no test_<module>.py of their own: the suite that checks them (under tests/) and why
@@ -247,10 +241,7 @@ def test_a_cross_cutting_suite_says_so_in_its_first_line(suite):
     assert path.is_file(), f"tests/{suite} is gone: remove its row"
     first = (ast.get_docstring(ast.parse(path.read_text())) or "").splitlines()[:1]
     says = bool(first) and "cross-cutting" in first[0].lower()
-    if suite in FIRST_LINE_PENDING:
-        assert not says, f"tests/{suite} says it now: remove it from FIRST_LINE_PENDING"
-    else:
-        assert says, f'tests/{suite}: start its docstring with "Cross-cutting: ..."'
+    assert says, f'tests/{suite}: start its docstring with "Cross-cutting: ..."'
 
 
 def test_the_mirror_rule():

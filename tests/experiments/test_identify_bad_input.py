@@ -1,4 +1,4 @@
-"""``softrigid identify`` and :func:`softrigid.experiments.identify.identify` against bad input, one
+"""Cross-cutting: ``softrigid identify`` and :func:`softrigid.experiments.identify.identify` against bad input, one
 table a class: an option outside what its parameter file may hold (``robot_params.BOUNDS``) or
 beyond a static sample's velocity, a model named twice, a log no collect run writes (a trial held
 and free, ``t`` negative or going back, a negative trial id), each refused in one line before any

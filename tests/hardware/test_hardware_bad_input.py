@@ -1,4 +1,4 @@
-"""The hardware layer against bad input and broken links, one table a class of defect: the torque
+"""Cross-cutting: the hardware layer against bad input and broken links, one table a class of defect: the torque
 that is logged and rewarded is the one applied, a torque limit the Current Limit cannot give is
 refused, a port that dies mid-run is the project's error with torque off attempted, PINGs at
 connect are retried and a failure names what was seen, the watchdog settings are checked, a binary
