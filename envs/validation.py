@@ -120,5 +120,7 @@ def check_finite_array(
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
         i = np.unravel_index(bad[0], arr.shape) if arr.ndim else ()
-        raise error(f"{name} has a non-finite element {float(arr[i])!r} at {tuple(int(j) for j in i)}")
+        raise error(
+            f"{name} has a non-finite element {float(arr[i])!r} at {tuple(int(j) for j in i)}"
+        )
     return arr
