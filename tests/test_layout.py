@@ -65,10 +65,7 @@ COVERED_BY = {
     "hardware/env.py": ("hardware/test_hardware_env.py", "test_env.py would read as envs/"),
     "hardware/config.py": ("hardware/test_hardware_bad_input.py", "`TestbedHardware-v0` refusals"),
     "hardware/calibration.py": ("hardware/test_hardware_env.py", "the file and its units"),
-    "hardware/bus.py": (
-        "hardware/test_hardware_env.py",
-        "TestbedBus under the env, on an emulator",
-    ),
+    "hardware/bus.py": ("hardware/test_hardware_env.py", "`TestbedBus` under the env"),
     "hardware/calibration_procedure.py": ("hardware/test_hardware_env.py", "on an emulator"),
     "hardware/control_table.py": ("hardware/test_emulator.py", "the registers, byte-checked"),
     "hardware/protocol.py": ("hardware/test_emulator.py", "the packets, against the e-Manual"),
@@ -77,10 +74,7 @@ COVERED_BY = {
     "hardware/emulator/emulator.py": ("hardware/test_emulator.py", "composes the parts below"),
     "hardware/emulator/bus_ids.py": ("hardware/test_emulator.py", "a bus of any ids"),
     "hardware/emulator/devices.py": ("hardware/test_emulator.py", "its registers: `emu.device`"),
-    "hardware/emulator/handlers.py": (
-        "hardware/test_emulator.py",
-        "each instruction: `PacketHandler`",
-    ),
+    "hardware/emulator/handlers.py": ("hardware/test_emulator.py", "via `PacketHandler`"),
     "hardware/emulator/transport.py": ("hardware/test_emulator.py", "bytes through a `pty`"),
     "hardware/emulator/faults.py": ("hardware/test_faults.py", "each fault an `Emulator` injects"),
     "hardware/emulator/physics.py": ("hardware/test_emulator_effects.py", "the `Emulator` plant"),

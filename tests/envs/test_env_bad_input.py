@@ -413,22 +413,31 @@ def test_a_bool_is_not_an_angle(kwargs, options, message):
 
 # issue 20, fresh probe: a reset refused on its q installed its disturbance option first, and
 # every later episode ran with that disturbance
-@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
-def test_a_refused_reset_changes_nothing(vector):
-    pulse = {"joint": 0, "start": 0.0, "duration": 5.0, "torque": 5.0}
+def _refusal_leaves_no_trace(env_id: str, vector: bool, steps: int) -> tuple:
+    """(a run of ``steps`` zero-torque steps from seed 3 as a function, that run on a fresh env,
+    an env reset once): a refused reset must leave the next run equal to the fresh one."""
     make = (
-        (lambda: gym.make_vec("softrigid/Finger-v0", num_envs=2))
+        (lambda: gym.make_vec(env_id, num_envs=2))
         if vector
-        else (lambda: gym.make("softrigid/Finger-v0", disable_env_checker=True))
+        else (lambda: gym.make(env_id, disable_env_checker=True))
     )
-    action = np.zeros((2, 2)) if vector else np.zeros(2)
+    probe = make()
+    m = probe.action_space.shape[-1]
+    action = np.zeros((2, m)) if vector else np.zeros(m)
 
     def run(env):
         env.reset(seed=3)
-        return [env.step(action)[0] for _ in range(5)][-1]
+        return [env.step(action)[0] for _ in range(steps)][-1]
 
-    clean, env = run(make()), make()
+    env = make()
     env.reset(seed=0)
+    return run, run(probe), env
+
+
+@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
+def test_a_refused_reset_changes_nothing(vector):
+    pulse = {"joint": 0, "start": 0.0, "duration": 5.0, "torque": 5.0}
+    run, clean, env = _refusal_leaves_no_trace("softrigid/Finger-v0", vector, 5)
     for bad in ({"q": [9.0, 0.0, 0.0]}, {"random_start": 1}, {"target": [0.0, 4.0]}):
         with pytest.raises(ValueError):
             env.reset(seed=7, options={"disturbance": pulse, **bad})
@@ -500,19 +509,7 @@ def test_fresh_probe_construction(env_id, kwargs, message):
 
 @pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
 def test_a_force_target_no_pose_presses_with_is_refused_at_reset_and_changes_nothing(vector):
-    make = (
-        (lambda: gym.make_vec("softrigid/TestbedForce-v0", num_envs=2))
-        if vector
-        else (lambda: gym.make("softrigid/TestbedForce-v0", disable_env_checker=True))
-    )
-    action = np.zeros((2, 1)) if vector else np.zeros(1)
-
-    def run(env):
-        env.reset(seed=3)
-        return [env.step(action)[0] for _ in range(3)][-1]
-
-    clean, env = run(make()), make()
-    env.reset(seed=0)
+    run, clean, env = _refusal_leaves_no_trace("softrigid/TestbedForce-v0", vector, 3)
     with pytest.raises(ValueError, match=r"options\['target'\]=\[1000000000.0\]: no pose presses"):
         env.reset(seed=7, options={"target": [1e9]})
     np.testing.assert_array_equal(run(env), clean)
