@@ -6,7 +6,6 @@ import argparse
 import os
 import sys
 
-from ..checks import UsageError
 from ..reproduce import PARTS, reproduce
 from ..reproduce.summary import format_ours
 from .common import FOLDER_FORCE, add_force, add_number, add_out_folder, add_seed, argv_of
@@ -58,21 +57,9 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def check_only(only: str | None) -> str | None:
-    """``--only`` as given, if it names at least one part (the names themselves are checked by
-    ``reproduce``); an empty list (``''``, ``','``, blanks) is a :class:`~.checks.UsageError`."""
-    if only is not None and not any(name.strip() for name in only.split(",")):
-        raise UsageError(
-            f"argument --only {only!r}: expected at least one part of {', '.join(PARTS)} "
-            "(comma-separated, e.g. --only finger,flipper; leave --only out for all)"
-        )
-    return only
-
-
 def run(args: argparse.Namespace) -> int:
     """The ``reproduce`` command: 0 when every part ran, 1 when one failed (reported in the
     summary); a refusal of the options is a :class:`~.checks.UsageError` (the CLI's status 2)."""
-    check_only(args.only)
     argv = argv_of(args)
     summary = reproduce(
         args.out,
