@@ -136,19 +136,18 @@ def _parse_only(only: str | Sequence[str] | None) -> list[str]:
         return list(PARTS)
     items = only.split(",") if isinstance(only, str) else list(only)
     names = [n.strip() for n in items if n.strip()]
-    if not names:  # the command's words, for a library caller too (was "no part is not a part")
-        shown = only if isinstance(only, str) else ",".join(map(str, items))
-        raise UsageError(
-            f"argument --only {shown!r}: expected at least one part of {', '.join(PARTS)} "
-            "(comma-separated, e.g. --only finger,flipper; leave --only out for all)"
-        )
     unknown = [n for n in names if n not in PARTS]
-    if unknown:
-        raise UsageError(
-            f"--only {','.join(items)}: {', '.join(map(repr, unknown))} is not a part; "
-            f"choose from: {', '.join(PARTS)}"
-        )
-    return [n for n in PARTS if n in names]
+    if names and not unknown:
+        return [n for n in PARTS if n in names]
+    parts = ", ".join(PARTS)
+    if names:
+        problem = f"--only {','.join(items)}: {', '.join(map(repr, unknown))} is not a part; "
+        problem += f"choose from: {parts}"
+    else:  # the command's words, for a library caller too (was "no part is not a part")
+        shown = only if isinstance(only, str) else ",".join(map(str, items))
+        problem = f"argument --only {shown!r}: expected at least one part of {parts} "
+        problem += "(comma-separated, e.g. --only finger,flipper; leave --only out for all)"
+    raise UsageError(problem)
 
 
 def reproduce(
