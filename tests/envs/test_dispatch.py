@@ -11,14 +11,18 @@ import numpy as np
 import pytest
 
 
-@pytest.fixture
-def uncached_size(monkeypatch):
-    """``_kernels._size`` with numba's disk cache turned off, so a new signature compiles."""
-    from numba.core.caching import NullCache
+def fresh_size():
+    """A new dispatcher of ``_kernels._size`` (the same function, no disk cache): its first call
+    of each signature compiles whatever earlier tests of this process compiled."""
+    from numba import njit
     from softrigid.envs import _kernels
 
-    monkeypatch.setattr(_kernels._size, "_cache", NullCache())
-    return _kernels._size
+    return njit(cache=False, error_model="numpy")(_kernels._size.py_func)
+
+
+@pytest.fixture
+def uncached_size():
+    return fresh_size()
 
 
 def test_a_compile_is_announced_once_with_the_tree_size(uncached_size):

@@ -1232,18 +1232,19 @@ def test_a_kernel_compile_is_said_once_on_stderr(
     the commands now say so once, at once, with the tree size."""
     import importlib
 
-    from numba.core.caching import NullCache
+    from numba import njit
     from softrigid.envs import _kernels
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(_kernels._size, "_cache", NullCache())  # not in the cache: compiles
+    # a new dispatcher of a kernel, no disk cache: it compiles, whatever this process ran before
+    size = njit(cache=False, error_model="numpy")(_kernels._size.py_func)
     module, name = target.split(".")
     dims = iter(range(3, 9))  # with dtype: a signature not compiled before in this process
 
     def work(*args, **kwargs):
         n = next(dims)
-        _kernels._size(np.empty((0,) * n), np.zeros(2, dtype))
-        _kernels._size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
+        size(np.empty((0,) * n), np.zeros(2, dtype))
+        size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
         raise UsageError(f"stopped after a compile of a {n}-link tree")
 
     monkeypatch.setattr(importlib.import_module(f"softrigid.experiments.{module}"), name, work)
@@ -1296,18 +1297,19 @@ def test_every_command_that_steps_envs_says_a_kernel_compile_once(
     and reproduce stayed silent through it; ``main`` says it for them, once, and stops after."""
     import importlib
 
-    from numba.core.caching import NullCache
+    from numba import njit
     from softrigid.envs import _kernels
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(_kernels._size, "_cache", NullCache())  # not in the cache: compiles
+    # a new dispatcher of a kernel, no disk cache: it compiles, whatever this process ran before
+    size = njit(cache=False, error_model="numpy")(_kernels._size.py_func)
     module, name = target.rsplit(".", 1)
     dims = iter(range(3, 9))
 
     def work(*args, **kwargs):
         n = next(dims)
-        _kernels._size(np.empty((0,) * n), np.zeros(2, dtype))
-        _kernels._size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
+        size(np.empty((0,) * n), np.zeros(2, dtype))
+        size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
         raise UsageError(f"stopped after a compile of a {n}-link tree")
 
     monkeypatch.setattr(importlib.import_module(f"softrigid.{module}"), name, work)
