@@ -538,8 +538,13 @@ def test_reward_weights_are_the_step_contracts(emulator, tmp_path):
     ("weights", "error", "message"),
     [
         ({"speed": 1.0}, ValueError, "unknown term 'speed'"),
-        ({"error": -1.0}, ValueError, r"reward_weights\['error'\]=-1.0: expected a number >= 0"),
-        ({"torque": float("nan")}, ValueError, "expected a number >= 0"),
+        (
+            {"error": -1.0},
+            ValueError,
+            r"reward_weights\['error'\]=-1.0 is out of range; expected a finite number >= 0",
+        ),
+        ({"torque": float("nan")}, ValueError, r"reward_weights\['torque'\]=nan is not finite"),
+        ({"error": 1e300}, ValueError, r"reward_weights\['error'\]=1e\+300 is out of range"),
         ([1.0, 0.01], TypeError, "expected a dict"),
     ],
 )
