@@ -21,6 +21,9 @@ import pytest
 from softrigid.envs import dispatch
 from tolerances import SAME_FORMULA
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("install")
+
 ROOT = Path(__file__).resolve().parent.parent
 # Where tools keep their own state; anything else new after a build is the build's doing.
 _NOT_SOURCE = {
@@ -77,10 +80,17 @@ def built(tmp_path_factory) -> tuple[Path, list[str]]:
     return path, new_paths
 
 
+#: where a build would write into the tree: setuptools' build/ and dist/, an egg-info, or the
+#: package folders (a compiled kernel cache); tests running beside this one (pytest-xdist) may
+#: write elsewhere in the tree (a command's default runs/ folder), which is not the build's doing
+_PACKAGE_DIRS = ("envs", "controllers", "hardware", "experiments", "build", "dist")
+
+
 def test_the_build_writes_nothing_into_the_source_tree(built):
     wheel, new_paths = built
     assert wheel.exists()
-    assert new_paths == []  # no build/, no *.egg-info
+    by_build = [p for p in new_paths if Path(p).parts[0] in _PACKAGE_DIRS or ".egg-info" in p]
+    assert by_build == []  # no build/, no *.egg-info, nothing in the packages
 
 
 def test_the_wheel_holds_what_a_user_runs(built):

@@ -16,6 +16,9 @@ from softrigid.controllers.stability import (
 )
 from softrigid.envs.equilibrium import unactuated_equilibrium
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("stability")
+
 PAPER_TARGET = np.array([-1.1, 0.7])  # the paper's finger reference, rad
 K_P, K_D = 1.0, 0.5  # the paper's finger gains
 

@@ -14,6 +14,9 @@ import softrigid.envs  # noqa: F401
 from softrigid.controllers import RandomPolicy, ZeroPolicy
 from softrigid.experiments.evaluate import episode_metrics, load_agent, rollout
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("agents")
+
 AGENTS = pathlib.Path(__file__).resolve().parents[2] / "experiments" / "agents"
 
 # name: (env id, metric, the agent's mean return measured on seeds 0..9 (random targets), the

@@ -28,6 +28,9 @@ from softrigid.hardware.trial_log import (
     load_trials,
 )
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("identify")
+
 MODELS = ("linear", "distance", "rejection", "neo_hookean")
 NEGATIVE_SPRING = "ignore:.*negative spring:softrigid.experiments.identify.IdentificationWarning"
 

@@ -24,6 +24,9 @@ from softrigid.experiments.leaderboard import (
     write_leaderboard,
 )
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("leaderboard")
+
 pytest.importorskip("rliable", reason="the evaluation protocol needs rliable (the rl extra)")
 
 SHORT = {"random_target": True, "max_episode_steps": 200}

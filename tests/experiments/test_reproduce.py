@@ -17,6 +17,9 @@ from softrigid.experiments.checks import UsageError
 from softrigid.experiments.claims import CLAIMS
 from softrigid.experiments.evaluate import EvaluationJob, evaluate, rollout
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("reproduce")
+
 QUICK = rp.Settings(quick=True, seed=0)
 
 EXPECTED_FILES = {

@@ -24,6 +24,9 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
     VecNormalize,
 )
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("sb3-vec-env")
+
 FINGER = "softrigid/Finger-v0"
 RANDOM = {"random_start": True, "random_target": True}
 # A pulse on the unactuated joint that drives the neo-Hookean coupling out of its valid range

@@ -30,6 +30,10 @@ from softrigid.experiments.sweep import (
     validate_sweep,
 )
 
+# one worker runs every Ray test (the head fixture's `ray stop --force` stops every Ray
+# instance on the machine, a local sweep's of another worker too): pytest-xdist's loadgroup
+pytestmark = pytest.mark.xdist_group("ray")
+
 ENV_KW = {"random_target": True, "max_episode_steps": 150}
 SWEEP = {
     "name": "t",

@@ -21,6 +21,9 @@ from softrigid.experiments.train import (
     saved_steps,
 )
 
+# its module-scoped fixture is built once: pytest-xdist's loadgroup keeps the file on one worker
+pytestmark = pytest.mark.xdist_group("train-bad-input")
+
 COMMON = [
     "--timesteps", "128", "--n-envs", "2", "--env-kwargs", "max_episode_steps=40",
     "--eval-episodes", "1", "--no-progress",
