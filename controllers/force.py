@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import holding_angle, static_contact_force
 from softrigid.envs.multibody import MultibodyModel
-from softrigid.envs.validation import check_number
+from softrigid.envs.validation import check_bool, check_number
 
 from .gains import ForceGains, gain_view
 from .model import controller_model
@@ -84,7 +84,7 @@ class SensorlessForcePID(Policy):
         self.gains = ForceGains(K_P, K_I, K_D, integral_limit)
         #: ``(gain, offset N)`` of ``F_k,cal = gain F_k + offset``, or None (uncalibrated)
         self.calibration = _calibration(calibration)
-        self.clip = clip
+        self.clip = check_bool("clip", clip)
         self.obs_dim = layout.dim
         self._a, self._u = layout.actuated[0], layout.unactuated[0]
         self._limit = float(layout.torque_limit[0])
@@ -206,6 +206,11 @@ class SensorlessForcePID(Policy):
             self._integral[rows] = 0.0
 
 
+#: The accepted range of the calibration gain (dimensionless) and bound of |offset| in N.
+CALIBRATION_GAIN_RANGE = (1e-3, 1e3)
+CALIBRATION_OFFSET_LIMIT = 100.0
+
+
 def _calibration(value: Any) -> tuple[float, float] | None:
     """``calibration`` checked: None, or ``(gain > 0, offset)`` as two floats."""
     if value is None:
@@ -215,6 +220,12 @@ def _calibration(value: Any) -> tuple[float, float] | None:
             f"calibration={value!r} is not a (gain, offset) pair; expected two finite numbers, "
             "gain > 0 and offset in N (F_k,cal = gain F_k + offset), or None"
         )
-    gain = check_number("calibration gain", value[0], low=0, low_open=True)
-    offset = check_number("calibration offset", value[1])
+    # Bounds of plausibility: a gain or an offset outside them is a unit or typing slip (a 1e300
+    # gain turns every estimate into a clipped bang-bang command).
+    gain = check_number(
+        "calibration gain", value[0], low=CALIBRATION_GAIN_RANGE[0], high=CALIBRATION_GAIN_RANGE[1]
+    )
+    offset = check_number(
+        "calibration offset", value[1], low=-CALIBRATION_OFFSET_LIMIT, high=CALIBRATION_OFFSET_LIMIT
+    )
     return gain, offset

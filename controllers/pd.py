@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import unactuated_equilibrium
 from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.validation import check_bool
 
 from .gains import PDGains, gain_view
 from .model import controller_model
@@ -75,7 +76,7 @@ class CollocatedPD(Policy):
         self.gains = PDGains.of(layout.m, K_P, K_D)
         self.compensation = compensation
         self.reference = reference
-        self.clip = clip
+        self.clip = check_bool("clip", clip)
         self.obs_dim = layout.dim
         # The "none" law is the same law on a model without the coupling elements.
         self.compensation_model = replace(model, couplings=()) if compensation == "none" else model

@@ -81,7 +81,7 @@ def test_bad_force_gains_and_wrong_env():
         ({"contact_radius": np.bool_(True)}, r"contact_radius=.*True.* is not a number"),
         (
             {"calibration": (0.0, 0.1)},
-            r"calibration gain=0.0 is out of range; expected a finite number > 0",
+            r"calibration gain=0.0 is out of range; expected a finite number >= 0.001",
         ),
         ({"calibration": (-1.5, 0.0)}, r"calibration gain=-1.5 is out of range"),
         ({"calibration": (float("nan"), 0.0)}, r"calibration gain=nan is not finite"),
@@ -92,6 +92,15 @@ def test_bad_force_gains_and_wrong_env():
         ({"calibration": [1.2, 0.0, 0.1]}, r"is not a \(gain, offset\) pair; expected two"),
         ({"calibration": "1.2,0"}, r"calibration='1.2,0' is not a \(gain, offset\) pair"),
         ({"calibration": {"gain": 1.2}}, r"is not a \(gain, offset\) pair"),
+        # probe 4 row 5: a gain or an offset beyond plausibility (a unit or typing slip)
+        ({"calibration": (1e300, 0.0)}, r"calibration gain=1e\+300 is out of range.*<= 1000"),
+        ({"calibration": (1e-300, 0.0)}, r"calibration gain=1e-300 is out of range.*>= 0.001"),
+        ({"calibration": (1.0, 1e300)}, r"calibration offset=1e\+300 is out of range.*<= 100"),
+        ({"calibration": (1.0, -1e300)}, r"calibration offset=-1e\+300 is out of range"),
+        # probe 4 row 6: a flag written as a string is refused, not taken as truthy
+        ({"clip": "False"}, r"clip='False' is not a bool; expected True or False"),
+        ({"clip": "no"}, r"clip='no' is not a bool"),
+        ({"clip": 1}, r"clip=1 is not a bool"),
     ],
 )
 def test_force_pid_refuses_bad_gains_by_name(kwargs, message):
@@ -99,6 +108,19 @@ def test_force_pid_refuses_bad_gains_by_name(kwargs, message):
     env = gym.make("softrigid/TestbedForce-v0")
     with pytest.raises(ValueError, match=message):
         SensorlessForcePID.for_env(env, **kwargs)
+
+
+def test_force_pid_keeps_valid_calibrations_and_clip_flags():
+    """Probe 4 rows 5-6: the bounds' ends, the paper's calibration and NumPy bools still accepted;
+    clip=False still lets a large command through."""
+    env = gym.make("softrigid/TestbedForce-v0")
+    for calibration in [(1e-3, -100.0), (1e3, 100.0), (1.79, -0.46)]:
+        assert SensorlessForcePID.for_env(env, calibration=calibration).calibration == calibration
+    obs, _ = env.reset(seed=0)
+    clipped = SensorlessForcePID.for_env(env, K_P=1e3, clip=np.bool_(True))
+    free = SensorlessForcePID.for_env(env, K_P=1e3, clip=False)
+    assert clipped.clip is True and free.clip is False
+    assert abs(free(obs)[0]) > abs(clipped(obs)[0])
 
 
 def test_force_pid_takes_numpy_scalar_gains():

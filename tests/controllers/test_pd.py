@@ -106,6 +106,10 @@ def test_tracking_with_a_callable_reference_equals_the_observed_reference():
             {"compensation": "full"},
             r"compensation='full' is not one of feedforward, feedback, none, no_kau",
         ),
+        # probe 4 row 6: a flag written as a string was truthy (clipped as clip=True)
+        ({"clip": "False"}, r"clip='False' is not a bool; expected True or False"),
+        ({"clip": "no"}, r"clip='no' is not a bool"),
+        ({"clip": None}, r"clip=None is not a bool"),
     ],
 )
 def test_bad_gains_fail_with_a_clear_message(kwargs, message):
@@ -113,3 +117,14 @@ def test_bad_gains_fail_with_a_clear_message(kwargs, message):
     args = {"K_P": 1.0, "K_D": 0.5} | kwargs
     with pytest.raises(ValueError, match=message):
         CollocatedPD.for_env(env, **args)
+
+
+def test_clip_flag_takes_bools_and_numpy_bools():
+    """Probe 4 row 6: True, False and a NumPy bool keep their meaning (False lets 1e3 gains through)."""
+    env = gym.make("softrigid/Finger-v0")
+    obs, _ = env.reset(seed=0)
+    clipped = CollocatedPD.for_env(env, K_P=1e3, clip=np.bool_(True))
+    free = CollocatedPD.for_env(env, K_P=1e3, clip=False)
+    assert clipped.clip is True and free.clip is False
+    assert np.max(np.abs(free(obs))) > np.max(np.abs(clipped(obs)))
+    assert np.all(np.abs(clipped(obs)) <= clipped._limit + 1e-12)
