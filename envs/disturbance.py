@@ -54,6 +54,12 @@ def as_schedule(value: Any, n: int) -> Schedule:
                 ) from err
         if not isinstance(item, Pulse):
             raise TypeError(f"disturbance item {item!r} is not a Pulse or a dict")
+        # bool is an int subclass, but joint=True indexed the torques as a mask over joints.
+        if isinstance(item.joint, (bool, np.bool_)):
+            raise ValueError(
+                f"disturbance pulse joint={item.joint!r} is not an integer joint index; "
+                f"expected 0 <= joint < {n}"
+            )
         if not (isinstance(item.joint, (int, np.integer)) and 0 <= item.joint < n):
             raise ValueError(f"disturbance pulse joint={item.joint!r}: expected 0 <= joint < {n}")
         for name in ("start", "duration", "torque"):
