@@ -32,6 +32,7 @@ __all__ = [
     "agent_path",
     "committed_agents",
     "split_agent_spec",
+    "MissingAgentPathError",
     "UnknownAlgorithmError",
 ]
 
@@ -327,6 +328,12 @@ class UnknownAlgorithmError(ValueError):
     """``sb3:ALGO:PATH`` names an algorithm that is not one of :data:`ALGORITHMS`."""
 
 
+class MissingAgentPathError(UnknownAlgorithmError):
+    """``sb3:`` or ``sb3:ALGO:`` with an empty path (which would load ``./model.zip``). A
+    subclass of :class:`UnknownAlgorithmError` so that the callers that turn a malformed spec into
+    a usage error (experiments/evaluate.py ``parse_agent_spec``) turn this one too."""
+
+
 def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` as ``(algorithm key or None, path)``
     (:func:`agent_path`: a committed agent's name becomes its folder). A ValueError naming the
@@ -334,6 +341,10 @@ def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     algorithm, not a missing path ``bogus:RUN``), or the path when it is neither a file, a
     folder nor a committed agent."""
     rest = spec[len("sb3:") :] if spec.startswith("sb3:") else spec
+    accepted = "expected sb3:PATH, sb3:ALGO:PATH or sb3:NAME (a committed agent)"
+    if not rest.strip():
+        # an empty path is "." to pathlib: a model.zip in the working folder would be evaluated
+        raise MissingAgentPathError(f"{spec!r}: sb3: needs a path; {accepted}")
     head, sep, tail = rest.partition(":")
     if sep and not pathlib.Path(rest).exists():
         try:
@@ -345,6 +356,8 @@ def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
                     f"{', '.join(ALGORITHMS)} (or sb3:{tail}: the algorithm is read from the run)"
                 ) from None
         else:
+            if not tail.strip():
+                raise MissingAgentPathError(f"{spec!r}: sb3:{head}: needs a path; {accepted}")
             return algo, agent_path(tail)
     return None, agent_path(rest)
 

@@ -252,3 +252,34 @@ def test_no_committed_config_names_a_machine_path():
             continue  # the earlier run records keep the command lines they were made with
         text = f.read_text()
         assert repo not in text and "/tmp/" not in text, f
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        # probe 4 row 13: an empty path was "." (a model.zip in the working folder was evaluated)
+        ("sb3:", r"'sb3:': sb3: needs a path; expected sb3:PATH, sb3:ALGO:PATH or sb3:NAME"),
+        ("sb3:   ", r"sb3: needs a path"),
+        ("sb3:ppo:", r"'sb3:ppo:': sb3:ppo: needs a path"),
+        ("sb3:sac: ", r"sb3:sac: needs a path"),
+    ],
+)
+def test_sb3_spec_without_a_path_is_refused(spec, message, tmp_path, monkeypatch, capsys):
+    from softrigid.controllers.sb3_agent import MissingAgentPathError, split_agent_spec
+    from softrigid.experiments.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "model.zip").write_bytes(b"")  # what "." would have picked up
+    with pytest.raises(MissingAgentPathError, match=message):
+        split_agent_spec(spec)
+    assert main(["evaluate", "softrigid/Finger-v0", "--policy", spec, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "needs a path" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]  # nothing written
+
+
+def test_sb3_spec_with_a_path_still_splits(tmp_path):
+    from softrigid.controllers.sb3_agent import split_agent_spec
+
+    assert split_agent_spec(f"sb3:ppo:{tmp_path}") == ("ppo", tmp_path)
+    assert split_agent_spec(f"sb3:{tmp_path}") == (None, tmp_path)
