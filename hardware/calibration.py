@@ -53,6 +53,16 @@ class CalibrationError(ValueError):
     """A calibration file that cannot be used, and why."""
 
 
+#: (key, (low, high), unit): the ranges a calibration value of this robot can have. The torque
+#: constant around the XM430's 1.78 N m/A; friction at most half the stall torque (4.1 N m) at
+#: 1 rad/s, as compensating more would drive the link instead of freeing it.
+PLAUSIBLE_RANGES = (
+    ("torque_constant", (0.1, 10.0), "N m/A"),
+    ("friction_viscous", (0.0, 2.0), "N m s/rad"),
+    ("friction_coulomb", (0.0, 2.0), "N m"),
+)
+
+
 @dataclass(frozen=True)
 class Calibration:
     """How raw device units map to the model's angles (rad) and torques (N m)."""
@@ -85,10 +95,16 @@ class Calibration:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise CalibrationError(f"{name}={v!r}: expected a finite number")
-        if self.torque_constant <= 0:
-            raise CalibrationError(f"torque_constant={self.torque_constant!r}: expected N m/A > 0")
-        if self.friction_viscous < 0 or self.friction_coulomb < 0:
-            raise CalibrationError("friction_viscous and friction_coulomb must be >= 0")
+        # Plausible ranges (as ZERO_RANGE for the zeros): a value outside is a unit or typing slip
+        # that would otherwise run (a 1e300 torque constant writes 0 current for every command).
+        for name, (lo, hi), unit in PLAUSIBLE_RANGES:
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise CalibrationError(
+                    f"{name}={v!r} {unit} is not plausible for this robot: expected {lo}..{hi} "
+                    f"{unit} (the XM430-W350 has 1.78 N m/A and a stall torque of 4.1 N m); "
+                    "run `softrigid calibrate` again"
+                )
 
     # ------------------------------------------------------------------ conversions
     # Device units to the model's (what the env reads) and back (what the emulator reports).
@@ -170,6 +186,12 @@ class Calibration:
         except tomllib.TOMLDecodeError as err:
             raise CalibrationError(f"calibration file {path} is not valid TOML: {err}") from err
         names = {f.name for f in fields(cls)}
+        if not data:
+            # an empty file would silently be the datasheet defaults (calibration=None warns)
+            raise CalibrationError(
+                f"calibration file {path} holds no calibration keys; expected some of: "
+                f"{', '.join(sorted(names))} (or calibration=None for the datasheet defaults)"
+            )
         unknown = sorted(set(data) - names)
         if unknown:
             raise CalibrationError(

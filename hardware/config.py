@@ -296,6 +296,16 @@ class HardwareConfig:
             )
         if force and value < 0:
             raise ValueError(f"target={target!r}: expected a force >= 0 N")
+        if force:
+            # as sim TestbedForce-v0: a force no pose presses the wall with (1e9 N) ran with
+            # q_u_eq = nan and a reward of -1e18 a step; refused here, before any port is opened
+            from softrigid.envs.equilibrium import EquilibriumError, wall_holding_pose
+
+            try:
+                model = self.model.build(self.coupling, walls=(self.model.force_wall(),))
+                wall_holding_pose(model, np.array([value]))
+            except EquilibriumError as err:
+                raise ValueError(f"target={target!r}: {err}") from None
         return value
 
 

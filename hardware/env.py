@@ -600,8 +600,17 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             )
         if self._bus is None and not self._connect_later:
             raise HardwareError("the env is closed (its port too); make a new one")
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":
+            # as the sim envs: a bool is not a torque (True was taken as 1 N m), nor is a string
+            err = ValueError(
+                f"action {action!r} has dtype {raw.dtype}; expected one finite torque in N m: "
+                "torque is off and the env stopped; call reset() to go on"
+            )
+            self._fail(err)
+            raise err
         try:
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            a = np.asarray(raw, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             a = np.array([])
         if a.shape != (1,) or not math.isfinite(a[0]):

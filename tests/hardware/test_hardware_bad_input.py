@@ -433,6 +433,45 @@ def _calibration_file(tmp_path, **values):
             ValueError,
             r"target=True is not a number \(a bool\); expected one finite number in N",
         ),
+        # probe 4 row 1: a force no pose presses the wall with ran (q_u_eq nan, -1e18 a step)
+        (
+            lambda tmp: {"task": "force", "target": 1e9},
+            ValueError,
+            r"target=1000000000.0: no pose presses the wall with F_d=1e\+09 N",
+        ),
+        (lambda tmp: {"task": "force", "target": 100.0}, ValueError, r"F_d=100 N"),
+        # probe 4 row 3 (and 20): a calibration value no XM430 has
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, torque_constant=1e300)},
+            CalibrationError,
+            r"torque_constant=1e\+300 N m/A is not plausible for this robot: expected 0.1..10.0",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, torque_constant=0.01)},
+            CalibrationError,
+            r"torque_constant=0.01 N m/A is not plausible",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, friction_viscous=1e300)},
+            CalibrationError,
+            r"friction_viscous=1e\+300 N m s/rad is not plausible .* expected 0.0..2.0",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, friction_coulomb=5.0)},
+            CalibrationError,
+            r"friction_coulomb=5.0 N m is not plausible",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, friction_coulomb=-0.1)},
+            CalibrationError,
+            r"friction_coulomb=-0.1 N m is not plausible",
+        ),
+        # probe 4 row 4: an empty file was the datasheet defaults without the warning
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp)},
+            CalibrationError,
+            r"calibration file .*calibration.toml holds no calibration keys; expected some of: ",
+        ),
     ],
     ids=[
         "S11-log-empty",
@@ -452,6 +491,14 @@ def _calibration_file(tmp_path, **values):
         "S13-target-true",
         "S13-target-bool-array",
         "S13-force-target-true",
+        "P4-1-force-target-1e9",
+        "P4-1-force-target-100",
+        "P4-3-torque-constant-1e300",
+        "P4-3-torque-constant-tiny",
+        "P4-3-friction-viscous-1e300",
+        "P4-3-friction-coulomb-5",
+        "P4-3-friction-coulomb-negative",
+        "P4-4-empty-calibration",
     ],
 )
 def test_bad_env_arguments_are_refused_before_the_bus_and_any_file(
@@ -690,3 +737,66 @@ def test_emulates_options_inside_the_bounds_make_an_emulator(argv):
 def test_the_emulators_own_fault_and_step_arguments_are_checked(make, message):
     with pytest.raises(ValueError, match=message):
         make()
+
+
+# ---------------------------------------------------------------------------- the fourth probe
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"torque_constant": 1e300}, r"torque_constant=1e\+300 N m/A is not plausible"),
+        ({"friction_viscous": 3.0}, r"friction_viscous=3.0 N m s/rad is not plausible"),
+        ({}, r"holds no calibration keys"),
+    ],
+    ids=["P4-3-torque-constant", "P4-3-friction", "P4-4-empty"],
+)
+def test_p4_an_implausible_or_empty_calibration_is_refused_by_the_emulator_too(
+    tmp_path, values, message
+):
+    """Probe 4 rows 3-4: `softrigid emulate --calibration` loads the file the same way."""
+    with pytest.raises(CalibrationError, match=message):
+        Emulator(calibration=_calibration_file(tmp_path, **values))
+
+
+def test_p4_calibration_values_inside_the_ranges_load(tmp_path):
+    """Probe 4 rows 3-4: the bounds' ends, one key alone, and the datasheet's values load."""
+    path = _calibration_file(tmp_path, torque_constant=0.1, friction_viscous=2.0)
+    assert Calibration.load(path) == Calibration(torque_constant=0.1, friction_viscous=2.0)
+    assert Calibration.load(_calibration_file(tmp_path, torque_constant=10.0)).torque_constant == 10
+    assert Calibration(friction_coulomb=2.0).friction_coulomb == 2.0
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.array([True]), r"action array\(\[ True\]\) has dtype bool; expected one finite torque"),
+        ([False], r"has dtype bool"),
+        (np.array(["0.5"]), r"has dtype <U3"),
+    ],
+    ids=["P4-2-bool-array", "P4-2-bool-list", "P4-2-string"],
+)
+def test_p4_a_bool_action_is_refused_with_torque_off(emulator, tmp_path, action, message):
+    """Probe 4 row 2: True was taken as 1 N m; now refused as the sim envs refuse it."""
+    env = _env(emulator, tmp_path)
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match=message):
+            env.step(action)
+        assert env.unwrapped.fault is not None  # stopped with torque off, as for a NaN action
+    finally:
+        env.close()
+
+
+def test_p4_a_force_target_no_pose_holds_is_refused_at_reset(emulator, tmp_path):
+    """Probe 4 row 1: reset(options={"target": [1e9]}) is refused before anything moves; a valid
+    force target still resets."""
+    env = _env(emulator, tmp_path, task="force", target=0.5)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs[4] == 0.5
+        with pytest.raises(ValueError, match=r"no pose presses the wall with F_d=1e\+09 N"):
+            env.reset(options={"target": [1e9]})
+        assert env.unwrapped.target == 0.5
+        obs, _ = env.reset(options={"target": 1.0})
+        assert obs[4] == 1.0
+    finally:
+        env.close()
