@@ -128,6 +128,11 @@ def parse_set(items: Sequence[str]) -> dict[str, Any]:
             raise TrainError(f"--set {item!r}: the value is not valid YAML: {err}") from err
         if isinstance(parsed, str) and yaml_float(parsed) is not None:
             parsed = float(parsed)
+        if key in out:  # the last would win without a word, as YAML keeps a key's last value
+            raise TrainError(
+                f"--set {key} given twice ({key}={out[key]!r}, {key}={parsed!r}); give each "
+                "hyperparameter once"
+            )
         out[key] = parsed
     return out
 
@@ -314,6 +319,9 @@ def resolve_hyperparams(
     return out
 
 
+#: ``n_epochs``: at most this many gradient passes over one rollout (the zoo uses 1 to 20)
+MAX_EPOCHS = 1000
+
 #: Ranges of the algorithms' numeric hyperparameters: (low, high, low_open, integer). A value out
 #: of range (a NaN gamma, a negative learning rate) trains into NaN weights or nonsense silently.
 _RANGES: dict[str, tuple[float | None, float | None, bool, bool]] = {
@@ -322,7 +330,8 @@ _RANGES: dict[str, tuple[float | None, float | None, bool, bool]] = {
     "learning_rate": (0.0, None, True, False),
     "batch_size": (1, None, False, True),
     "n_steps": (1, None, False, True),
-    "n_epochs": (1, None, False, True),
+    # gradient passes over each rollout: 1e9 hung in the first update without a word
+    "n_epochs": (1, MAX_EPOCHS, False, True),
     "clip_range": (0.0, None, True, False),
     "clip_range_vf": (0.0, None, True, False),
     "vf_coef": (0.0, None, False, False),
@@ -732,6 +741,24 @@ def rollout_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> int:
     return int(n) * n_envs if kind == "step" else n_envs
 
 
+def check_batch_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> None:
+    """A :class:`TrainError` when an on-policy ``batch_size`` is above one rollout
+    (``n_steps x n_envs``, :func:`rollout_size`): SB3 warns and trains on the whole rollout, while
+    config.yml would record the batch size asked."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    if not issubclass(cls, OnPolicyAlgorithm) or algo_kwargs.get("batch_size") is None:
+        return
+    batch = int(algo_kwargs["batch_size"])
+    unit = rollout_size(cls, algo_kwargs, n_envs)
+    if batch > unit:
+        n_steps = unit // n_envs
+        raise TrainError(
+            f"batch_size={batch:,} is above one {cls.__name__} rollout (n_steps {n_steps:,} x "
+            f"n_envs {n_envs} = {unit:,} steps); expected a batch_size <= {unit:,}"
+        )
+
+
 def run_length(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int, timesteps: int) -> int:
     """The env steps that ``learn(timesteps)`` really runs: whole rollouts
     (:func:`rollout_size`), so the first multiple of a rollout at or past ``timesteps``."""
@@ -906,6 +933,7 @@ def train(
         if complete is not None:  # nothing to train: every file stays as it is
             _note(complete_message(out, *complete))
             return out
+    check_batch_size(cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"])
     if not resume:  # before n_envs copies of the env are made
         check_run_length(
             cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"], n_timesteps

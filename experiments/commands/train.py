@@ -24,8 +24,8 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``softrigid train``."""
-    parser.add_argument("env_id", metavar="ENV_ID", nargs="?", default="softrigid/Finger-v0",
-                   help="an id of `softrigid list`")  # fmt: skip
+    parser.add_argument("env_id", metavar="ENV_ID", nargs="?",
+                   help=f"an id of `softrigid list` (default: {DEFAULT_ENV})")  # fmt: skip
     parser.add_argument("--algo", default="ppo", help="ppo, sac, td3, a2c, ddpg, tqc, recurrentppo")
     parser.add_argument(
         "--timesteps",
@@ -38,7 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="copies stepped together (default: the file's n_envs)",
     )
     parser.add_argument(
-        "--seed", type=number_type(0, integer=True), default=0, help="the run's seed"
+        "--seed",
+        type=number_type(0, MAX_SEED, integer=True),
+        default=0,
+        help=f"the run's seed, 0 to {MAX_SEED} (SB3 seeds numpy with it)",
     )
     parser.add_argument(
         "--hyperparams",
@@ -123,6 +126,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_force(parser, "write into an --out folder that holds files")
 
 
+#: ENV_ID when none is given
+DEFAULT_ENV = "softrigid/Finger-v0"
+
+#: What ``--resume`` takes beside its folder; every other option is the run's own config.yml
+RESUME_OPTIONS = (
+    "--resume", "--timesteps", "--device", "--eval-freq", "--eval-episodes", "--no-progress",
+)  # fmt: skip
+
+
+def _check_resume_options(args: argparse.Namespace, run_env_id: str) -> None:
+    """Refuse, one line, the options ``--resume`` does not take (it continues with the run's
+    config.yml): they were ignored without a word (``--set gamma=0.5``, ``--algo sac``). An
+    ENV_ID is taken only as the run's own (``run_env_id``)."""
+    given = []
+    argv = argv_of(args)
+    parser = getattr(args, "_parser", None)
+    for action in parser._actions if parser is not None else ():
+        if not action.option_strings:  # the positional ENV_ID
+            if args.env_id is not None and args.env_id != run_env_id:
+                given.append(f"ENV_ID {args.env_id} (the run's is {run_env_id})")
+            continue
+        if action.option_strings[0] in RESUME_OPTIONS or action.dest == "help":
+            continue
+        value = getattr(args, action.dest, action.default)
+        named = any(a == o or a.startswith(o + "=") for a in argv for o in action.option_strings)
+        if named or value != action.default:  # `--seed 0` is ignored as well as `--seed 7`
+            given.append(action.option_strings[0])
+    if given:
+        raise UsageError(
+            f"--resume continues the run with its own config.yml: {', '.join(given)} "
+            f"{'is' if len(given) == 1 else 'are'} not taken; with --resume give only "
+            f"{', '.join(RESUME_OPTIONS[1:])}"
+        )
+
+
+#: ``--seed``: numpy's seeds are 32-bit (SB3 refused a larger one as a hyperparameter)
+MAX_SEED = 2**32 - 1
+
 #: ``--seeds``: at most this many runs in one command (each is a whole training run)
 MAX_SEEDS = 1000
 
@@ -176,6 +217,18 @@ def _check_randomize(env_id: str, env_kwargs: dict, randomize: dict, items: list
             raise UsageError(f"--randomize {item}: {problem}")
 
 
+def _run_env_id(folder: pathlib.Path, default: str) -> str:
+    """The env id a run folder's config.yml records (the closing hint names it); ``default``
+    when it cannot be read (train then says why)."""
+    import yaml
+
+    try:
+        env_id = yaml.safe_load((folder / "config.yml").read_text(encoding="utf-8"))["env_id"]
+    except Exception:  # noqa: BLE001 - train refuses the folder with its own message
+        return default
+    return env_id if isinstance(env_id, str) else default
+
+
 def run(args: argparse.Namespace) -> int:
     import importlib.util
 
@@ -201,8 +254,9 @@ def run(args: argparse.Namespace) -> int:
         folder = pathlib.Path(args.resume)
         if not (folder / "config.yml").is_file():
             raise UsageError(f"--resume {folder}: not a softrigid train run folder (no config.yml)")
+        env_id = _run_env_id(folder, args.env_id or DEFAULT_ENV)
+        _check_resume_options(args, env_id)
         out = folder
-        env_id = args.env_id
         from ..train import complete_message, resume_complete
 
         complete = resume_complete(folder, args.timesteps)
@@ -210,7 +264,7 @@ def run(args: argparse.Namespace) -> int:
             print(complete_message(folder, *complete))
             return 0
     else:
-        env_id = args.env_id
+        env_id = args.env_id or DEFAULT_ENV
         check_env_id(env_id, command="train")
         algorithm_class(args.algo)  # an unknown name, or sb3-contrib missing: say so now
         overrides = parse_set(args.set or [])

@@ -496,6 +496,24 @@ def evaluation_job(job: Mapping[str, Any]) -> Any:
     )
 
 
+def _check_gains(gains: Mapping[str, Any] | None) -> None:
+    """A :class:`UsageError` when a gain (``gains.K_P``, a number or its diagonal) is above
+    the bound evaluate's ``--kp``/``--kd``/``--ki`` take: a K_P of 1e300 ran as a bang-bang law
+    and reported its error as the PD law's."""
+    from softrigid.controllers.stability import MAX_GAIN
+
+    for key, value in (gains or {}).items():
+        try:
+            values = np.abs(np.asarray(value, dtype=float)).ravel()
+        except (TypeError, ValueError):  # not numbers: the policy's own check says so
+            continue
+        if values.size and np.nanmax(values) > MAX_GAIN:
+            raise UsageError(
+                f"gains.{key}={value!r} is above {MAX_GAIN:g}; expected gains <= {MAX_GAIN:g} "
+                "in magnitude, as evaluate's --kp, --kd and --ki"
+            )
+
+
 def _check_job(
     kind: str, job: Mapping[str, Any], where: str, made: dict[str, Any] | None = None
 ) -> None:
@@ -509,6 +527,7 @@ def _check_job(
     try:
         if kind == "evaluate":
             evaluation_job(job)  # the checks of EvaluationJob, as evaluate makes them
+            _check_gains(job["gains"])
             check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
             _check_configuration(job, made)
         else:
@@ -520,6 +539,7 @@ def _check_job(
                 TrainError,
                 _algo_kwargs,
                 check_algo_kwargs,
+                check_batch_size,
                 check_run_length,
                 load_hyperparams,
                 resolve_hyperparams,
@@ -532,7 +552,8 @@ def _check_job(
                     f"algo={job['algo']!r} is not an algorithm; choose one of: "
                     + ", ".join(ALGORITHMS)
                 )
-            check_number("seed", job["seed"], low=0, integer=True)
+            # numpy's seeds are 32-bit: SB3 refused a larger one as a hyperparameter, on Ray
+            check_number("seed", job["seed"], low=0, high=2**32 - 1, integer=True)
             for key in ("timesteps", "n_envs", "torch_threads", "eval_episodes", "eval_freq"):
                 if job.get(key) is not None:
                     # the evaluation's copies: as train bounds them (else refused below as an
@@ -553,6 +574,7 @@ def _check_job(
                 # what the algorithm would refuse, or take silently (a NaN gamma), as train checks it
                 cls = algorithm_class(algo)
                 check_algo_kwargs(cls, resolved["algo_kwargs"])
+                check_batch_size(cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"])
                 # a rollout far past the trial's timesteps: refused as train refuses it
                 check_run_length(
                     cls,

@@ -110,6 +110,28 @@ REFUSED_FILES = [
         SWEEP_TEXT.replace("values: [1, 2]", "values: [1e300, 0.1]"),
         "'1e300' is text to YAML; write 1.0e+300",
     ),
+    # issue 20, probe 4. Row 8: a gain evaluate's --kp refuses (<= 1e9) ran as a bang-bang law
+    (
+        SWEEP_TEXT.replace("values: [1, 2]", "values: [1.0e+300, 1.0]"),
+        "(gains.K_P=1e+300): gains.K_P=1e+300 is above 1e+09; expected gains <= 1e+09",
+    ),
+    (
+        SWEEP_TEXT.replace("gains.K_P, values: [1, 2]", "gains.K_D, values: [[1.0, 2.0e+9]]"),
+        "gains.K_D=[1.0, 2000000000.0] is above 1e+09",
+    ),
+    # row 14: a seed numpy cannot take failed its trial on Ray (after t0000 trained)
+    (
+        "job:\n" + TRAIN_JOB + _axes("{field: seed, values: [0, 18446744073709551616]}"),
+        "(seed=18446744073709551616): seed=18446744073709551616 is out of range; expected an "
+        "integer >= 0 and <= ",
+    ),
+    # row 11 in a sweep: a mini-batch above the rollout (SB3 warned and used the rollout)
+    (
+        "job:\n"
+        + TRAIN_JOB.replace("batch_size: 64", "batch_size: 1000000000")
+        + _axes("{field: seed, values: [0, 1]}"),
+        "hyperparams: batch_size=1,000,000,000 is above one PPO rollout (n_steps 64 x n_envs 2",
+    ),
 ]
 
 

@@ -86,13 +86,38 @@ REFUSED = [
     (["--eval-episodes", "1000000000"], "argument --eval-episodes: '1000000000' is out of range"),
     # M3: make_vec's own "got multiple values for keyword argument 'num_envs'"
     (["--env-kwargs", "num_envs=4"], "--env-kwargs num_envs=4: the copies are --n-envs"),
+    # issue 20, probe 4. Row 10: a hyperparameter set twice (the last won without a word)
+    (
+        ["--set", "gamma=0.9", "--set", "gamma=0.8"],
+        "--set gamma given twice (gamma=0.9, gamma=0.8)",
+    ),
+    # row 11: a mini-batch above the rollout (SB3 warned in its words and used the rollout)
+    (
+        ["--set", "batch_size=1000000000"],
+        "batch_size=1,000,000,000 is above one PPO rollout (n_steps 64 x n_envs 2 = 128 steps); "
+        "expected a batch_size <= 128",
+    ),
+    # row 12: gradient passes over each rollout (1e9 hung in the first update)
+    (["--set", "n_epochs=1000000000"], "n_epochs=1000000000 is out of range; expected an integer"),
+    # row 15: a seed numpy cannot take (was "PPO refuses these hyperparameters")
+    (["--seed", "18446744073709551616"], "argument --seed: '18446744073709551616' is out of range"),
 ]
+
+
+def _drops(items: list[str], i: int, keys: set[str]) -> bool:
+    """Whether ``items[i]`` is a ``--set KEY=...`` (or its value) of one of ``keys``."""
+    if items[i] == "--set":
+        return i + 1 < len(items) and items[i + 1].partition("=")[0] in keys
+    return i > 0 and items[i - 1] == "--set" and items[i].partition("=")[0] in keys
 
 
 @pytest.mark.parametrize(("args", "message"), REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
 def test_refused_before_the_first_file(tmp_path, capsys, args, message):
     out = tmp_path / "run"
     tiny = COMMON if "--algo" in args else TINY  # n_steps, batch_size, n_epochs: PPO's
+    # a key the row sets is not TINY's too (a key given twice is refused)
+    keys = {a.partition("=")[0] for a in args[1::2] if "=" in a}
+    tiny = [t for i, t in enumerate(tiny) if not _drops(tiny, i, keys)]
     try:
         status = main(["train", "softrigid/Finger-v0", "--out", str(out), *tiny, *args])
     except SystemExit as exit_:  # argparse's refusals (an option's range)
@@ -449,3 +474,41 @@ def test_a_randomization_range_is_checked_when_the_wrapper_is_made(tmp_path):
     with pytest.raises(TrainError, match="eval_episodes=1000000000 is out of range"):
         train("softrigid/Finger-v0", out=out, eval_episodes=10**9, progress=False)
     assert not out.exists()
+
+
+# issue 20, probe 4, row 9: options --resume ignored without a word (config.yml kept its own)
+IGNORED_BY_RESUME = [
+    (["--set", "gamma=0.5"], "--set"),
+    (["--algo", "sac"], "--algo"),
+    (["--env-kwargs", "coupling='neo_hookean'"], "--env-kwargs"),
+    (["--n-envs", "2"], "--n-envs"),
+    (["--randomize", "link_mass=0.9:1.1"], "--randomize"),
+    (["--seed", "7"], "--seed"),
+    (["--seed", "0"], "--seed"),  # the default, given: ignored as well
+    (["--out", "x"], "--out"),
+    (["softrigid/Finger-v0"], "ENV_ID softrigid/Finger-v0 (the run's is softrigid/Testbed-v0)"),
+]
+
+
+def test_resume_refuses_the_options_it_does_not_take(tmp_path, capsys):
+    """Each option is named, one line, nothing touched; ``--resume DIR`` (with ``--no-progress``,
+    ``--timesteps``) still continues, and its closing hint names the run's env, not the default."""
+    out = tmp_path / "run"
+    assert main(["train", "softrigid/Testbed-v0", "--out", str(out), *TINY]) == 0
+    before = _files(out)
+    capsys.readouterr()
+    for extra, named in IGNORED_BY_RESUME:
+        assert main(["train", "--resume", str(out), "--timesteps", "256", *extra]) == 2, extra
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        assert f"--resume continues the run with its own config.yml: {named}" in err, err
+        assert "not taken; with --resume give only --timesteps" in err, err
+        assert _files(out) == before
+    assert not (tmp_path / "x").exists()
+    args = ["train", "softrigid/Testbed-v0", "--resume", str(out), "--timesteps", "256"]
+    assert main([*args, "--no-progress"]) == 0
+    said = capsys.readouterr()
+    assert "--resume: continuing from" in said.err, said.err
+    assert f"evaluate it: softrigid evaluate softrigid/Testbed-v0 --policy sb3:{out}" in said.out
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 0  # complete: exit 0
+    assert "the run is complete (256 steps trained" in capsys.readouterr().out
