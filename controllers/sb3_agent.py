@@ -33,6 +33,7 @@ __all__ = [
     "committed_agents",
     "split_agent_spec",
     "MissingAgentPathError",
+    "AgentSpecError",
     "UnknownAlgorithmError",
 ]
 
@@ -324,14 +325,17 @@ def agent_path(path: str | pathlib.Path) -> pathlib.Path:
     )
 
 
-class UnknownAlgorithmError(ValueError):
+class AgentSpecError(ValueError):
+    """An ``sb3:`` spec that is malformed whatever the files on disk (callers turn it into a usage
+    error: experiments/evaluate.py ``parse_agent_spec``)."""
+
+
+class UnknownAlgorithmError(AgentSpecError):
     """``sb3:ALGO:PATH`` names an algorithm that is not one of :data:`ALGORITHMS`."""
 
 
-class MissingAgentPathError(UnknownAlgorithmError):
-    """``sb3:`` or ``sb3:ALGO:`` with an empty path (which would load ``./model.zip``). A
-    subclass of :class:`UnknownAlgorithmError` so that the callers that turn a malformed spec into
-    a usage error (experiments/evaluate.py ``parse_agent_spec``) turn this one too."""
+class MissingAgentPathError(AgentSpecError):
+    """``sb3:`` or ``sb3:ALGO:`` with an empty path (which would load ``./model.zip``)."""
 
 
 def split_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:

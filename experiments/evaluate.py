@@ -179,11 +179,11 @@ def parse_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     (:func:`softrigid.controllers.sb3_agent.split_agent_spec`); an unknown ``ALGO`` is a
     :class:`~.checks.UsageError` naming it, and a path that is neither a file, a folder nor a
     committed agent comes back as given (the check refuses it)."""
-    from softrigid.controllers.sb3_agent import ALGORITHMS, UnknownAlgorithmError, split_agent_spec
+    from softrigid.controllers.sb3_agent import ALGORITHMS, AgentSpecError, split_agent_spec
 
     try:
         return split_agent_spec(spec)
-    except UnknownAlgorithmError as err:
+    except AgentSpecError as err:  # malformed whatever is on disk
         raise UsageError(str(err)) from None
     except ValueError:
         rest = spec[len("sb3:") :]
