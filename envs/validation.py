@@ -33,11 +33,15 @@ def expected_number(
     integer: bool = False,
 ) -> str:
     """What :func:`check_number` accepts, in words: ``"a finite number > 0"``, ``"an integer >= 1"``."""
+
+    def shown(bound: float) -> str:  # an integer bound exactly (2**32 - 1 is not 4.29497e+09)
+        return str(int(bound)) if integer and float(bound).is_integer() else f"{bound:g}"
+
     bounds = []
     if low is not None:
-        bounds.append(f"{'>' if low_open else '>='} {low:g}")
+        bounds.append(f"{'>' if low_open else '>='} {shown(low)}")
     if high is not None:
-        bounds.append(f"<= {high:g}")
+        bounds.append(f"<= {shown(high)}")
     return ("an integer" if integer else "a finite number") + (
         " " + " and ".join(bounds) if bounds else ""
     )
