@@ -741,21 +741,28 @@ def rollout_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> int:
     return int(n) * n_envs if kind == "step" else n_envs
 
 
+#: how many rollouts an on-policy batch_size may span before it is refused (:func:`check_batch_size`)
+BATCH_OVER_ROLLOUT = 10
+
+
 def check_batch_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> None:
-    """A :class:`TrainError` when an on-policy ``batch_size`` is above one rollout
-    (``n_steps x n_envs``, :func:`rollout_size`): SB3 warns and trains on the whole rollout, while
-    config.yml would record the batch size asked."""
+    """A :class:`TrainError` when an on-policy ``batch_size`` is more than
+    :data:`BATCH_OVER_ROLLOUT` rollouts (``n_steps x n_envs``, :func:`rollout_size`). Up to that,
+    SB3 warns and trains on the whole rollout as one batch (a shipped entry's batch with fewer
+    ``--n-envs`` or a shorter ``n_steps`` than it was written for); far above it the number is a
+    mistake (``batch_size=1e9``)."""
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
     if not issubclass(cls, OnPolicyAlgorithm) or algo_kwargs.get("batch_size") is None:
         return
     batch = int(algo_kwargs["batch_size"])
     unit = rollout_size(cls, algo_kwargs, n_envs)
-    if batch > unit:
+    if batch > BATCH_OVER_ROLLOUT * unit:
         n_steps = unit // n_envs
         raise TrainError(
             f"batch_size={batch:,} is above one {cls.__name__} rollout (n_steps {n_steps:,} x "
-            f"n_envs {n_envs} = {unit:,} steps); expected a batch_size <= {unit:,}"
+            f"n_envs {n_envs} = {unit:,} steps); expected a batch_size <= {unit:,} (SB3 trains "
+            f"on the whole rollout when the batch is larger; above {BATCH_OVER_ROLLOUT}x it is refused)"
         )
 
 

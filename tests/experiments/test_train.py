@@ -386,3 +386,15 @@ def test_set_reads_a_number_yaml_keeps_as_text_as_that_number():
     got = parse_set(["learning_rate=1e-3", "n_timesteps=3E5", "ent_coef=auto", "lr=lin_1e-3"])
     assert got == {"learning_rate": 1e-3, "n_timesteps": 3e5, "ent_coef": "auto", "lr": "lin_1e-3"}
     assert isinstance(got["learning_rate"], float)
+
+
+def test_a_batch_above_one_rollout_is_sb3s_until_ten_rollouts():
+    """SB3 trains on the whole rollout when batch_size is larger (a shipped entry's batch with
+    fewer copies); only a batch of more than BATCH_OVER_ROLLOUT rollouts is refused."""
+    from softrigid.experiments.train import BATCH_OVER_ROLLOUT, TrainError, check_batch_size
+    from stable_baselines3 import PPO, SAC
+
+    check_batch_size(PPO, {"n_steps": 128, "batch_size": 2048}, 2)  # 8 rollouts: SB3's warning
+    with pytest.raises(TrainError, match=r"batch_size=2,561 is above one PPO rollout"):
+        check_batch_size(PPO, {"n_steps": 128, "batch_size": BATCH_OVER_ROLLOUT * 256 + 1}, 2)
+    check_batch_size(SAC, {"batch_size": 10**9}, 1)  # off-policy: a batch of the replay buffer
