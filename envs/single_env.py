@@ -81,6 +81,7 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
         try:
             if seed is not None:  # as the vector env: 1.7 or True refused, named, not truncated
                 check_number("seed", seed, low=0, integer=True)
+                seed = int(seed)  # a NumPy integer, as the vector env takes it (Gymnasium does not)
             # every option checked before the generator is reseeded or a disturbance installed
             check_reset(self._sim.starts, options, self._sim.n)
             super().reset(seed=seed)

@@ -525,3 +525,12 @@ def test_valid_clamps_weights_and_force_ranges_stay_accepted():
         assert np.isfinite(info["q_a_eq"]).all() and np.isfinite(info["q_u_eq"]).all()
     info = env.reset(seed=0, options={"target": [2.0]})[1]
     assert np.isfinite(info["q_a_eq"]).all()
+
+
+@pytest.mark.parametrize("seed", [np.int64(3), np.uint8(3), np.int32(3)])
+def test_a_numpy_integer_seed_is_a_seed_on_the_single_env_as_on_the_vector_env(seed):
+    """Issue 20, probe 4 row 19: reset(seed=np.int64(3)) got Gymnasium's "Seed must be a python
+    integer" while the vector env took it."""
+    env = gym.make("softrigid/Finger-v0")
+    obs, _ = env.reset(seed=seed)
+    np.testing.assert_array_equal(obs, env.reset(seed=3)[0])
