@@ -101,7 +101,13 @@ class Policy(ABC):
         """Actions (B, m) for observations (B, d)."""
 
     def _as_batch(self, obs: ArrayLike) -> tuple[NDArray[np.float64], bool]:
-        arr = np.asarray(obs, dtype=np.float64)
+        raw = np.asarray(obs)
+        if raw.dtype == np.bool_ or not np.issubdtype(raw.dtype, np.number):
+            raise ValueError(
+                f"{type(self).__name__} got an observation of dtype {raw.dtype} ({obs!r:.60}); "
+                f"expected numbers, shape ({self.obs_dim},) or (B, {self.obs_dim})"
+            )
+        arr = raw.astype(np.float64, copy=False)
         single = arr.ndim == 1
         batch = arr[None] if single else arr
         if batch.ndim != 2 or (self.obs_dim is not None and batch.shape[1] != self.obs_dim):

@@ -67,3 +67,14 @@ def test_a_non_finite_observation_is_refused_and_leaves_the_state_alone(policy_k
     with pytest.raises(ValueError, match="non-finite observation"):
         policy.predict(np.vstack([obs, bad * np.inf]))
     np.testing.assert_array_equal(policy(obs), fresh(obs))  # the refused calls changed nothing
+
+
+@pytest.mark.parametrize("bad", ["abc", [True] * 8, np.array(["1"] * 8)])
+def test_an_observation_that_is_not_numbers_is_refused_in_our_words(bad):
+    """Issue 20, probe 4 row 23: a string observation got numpy's "could not convert string to
+    float"; a bool one was read as 0/1 rad."""
+    policy = CollocatedPD.for_env(gym.make("softrigid/Finger-v0"))
+    with pytest.raises(
+        ValueError, match=r"CollocatedPD got an observation of dtype .*expected numbers"
+    ):
+        policy(bad)
