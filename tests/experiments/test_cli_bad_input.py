@@ -1217,6 +1217,35 @@ def test_a_full_disk_in_a_folder_of_an_earlier_run_leaves_no_record_of_that_run(
 
 
 # ------------------------------------------------------------------ a compile is not a hang
+def _compile_note(monkeypatch, capsys, argv, module, name, dtype):
+    """Run ``argv`` with ``softrigid.<module>.<name>`` replaced by work that compiles a new
+    dispatcher of a kernel twice; return the note's line and the work's error line."""
+    import importlib
+
+    from numba import njit
+    from softrigid.envs import _kernels
+
+    # a new dispatcher of a kernel, no disk cache: it compiles, whatever this process ran before
+    size = njit(cache=False, error_model="numpy")(_kernels._size.py_func)
+    dims = iter(range(3, 9))
+
+    def work(*args, **kwargs):
+        n = next(dims)
+        size(np.empty((0,) * n), np.zeros(2, dtype))
+        size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
+        raise UsageError(f"stopped after a compile of a {n}-link tree")
+
+    monkeypatch.setattr(importlib.import_module(f"softrigid.{module}"), name, work)
+    rc, err = _run(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 2, err
+    n = lines[1].split("compile of a ")[1].split("-link")[0]
+    assert lines[0] == (
+        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (15-30 s on an idle "
+        "machine, minutes under load; once: numba caches them)"
+    )
+
+
 @pytest.mark.parametrize(
     ("argv", "target", "dtype"),
     [
@@ -1230,32 +1259,9 @@ def test_a_kernel_compile_is_said_once_on_stderr(
 ):
     """Issue 20 (probe 1 C2): a specialization numba had to compile took 99 s without a word;
     the commands now say so once, at once, with the tree size."""
-    import importlib
-
-    from numba import njit
-    from softrigid.envs import _kernels
-
     monkeypatch.chdir(tmp_path)
-    # a new dispatcher of a kernel, no disk cache: it compiles, whatever this process ran before
-    size = njit(cache=False, error_model="numpy")(_kernels._size.py_func)
     module, name = target.split(".")
-    dims = iter(range(3, 9))  # with dtype: a signature not compiled before in this process
-
-    def work(*args, **kwargs):
-        n = next(dims)
-        size(np.empty((0,) * n), np.zeros(2, dtype))
-        size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
-        raise UsageError(f"stopped after a compile of a {n}-link tree")
-
-    monkeypatch.setattr(importlib.import_module(f"softrigid.experiments.{module}"), name, work)
-    rc, err = _run(argv, capsys)
-    lines = err.strip().splitlines()
-    assert rc == 2 and len(lines) == 2, err
-    n = lines[1].split("compile of a ")[1].split("-link")[0]
-    assert lines[0] == (
-        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (15-30 s on an idle "
-        "machine, minutes under load; once: numba caches them)"
-    )
+    _compile_note(monkeypatch, capsys, argv, f"experiments.{module}", name, dtype)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -1295,32 +1301,9 @@ def test_every_command_that_steps_envs_says_a_kernel_compile_once(
 ):
     """Issue 20, fresh probe: evaluate and collect said a kernel compile, train, certify, sweep
     and reproduce stayed silent through it; ``main`` says it for them, once, and stops after."""
-    import importlib
-
-    from numba import njit
-    from softrigid.envs import _kernels
-
     monkeypatch.chdir(tmp_path)
-    # a new dispatcher of a kernel, no disk cache: it compiles, whatever this process ran before
-    size = njit(cache=False, error_model="numpy")(_kernels._size.py_func)
     module, name = target.rsplit(".", 1)
-    dims = iter(range(3, 9))
-
-    def work(*args, **kwargs):
-        n = next(dims)
-        size(np.empty((0,) * n), np.zeros(2, dtype))
-        size(np.empty((0,) * next(dims)), np.zeros(2, dtype))  # said once only
-        raise UsageError(f"stopped after a compile of a {n}-link tree")
-
-    monkeypatch.setattr(importlib.import_module(f"softrigid.{module}"), name, work)
-    rc, err = _run(argv, capsys)
-    lines = err.strip().splitlines()
-    assert rc == 2 and len(lines) == 2, err
-    n = lines[1].split("compile of a ")[1].split("-link")[0]
-    assert lines[0] == (
-        f"softrigid {argv[0]}: note: compiling the kernels for a {n}-link tree (15-30 s on an idle "
-        "machine, minutes under load; once: numba caches them)"
-    )
+    _compile_note(monkeypatch, capsys, argv, module, name, dtype)
 
 
 def test_main_stops_the_compile_note_after_the_command_and_lists_without_one(monkeypatch, capsys):
