@@ -209,7 +209,10 @@ def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Poli
         resolved = run["resolved"]
         for name, kwargs in resolved.get("env_wrapper", []):
             if name.endswith("rl_wrappers.ResidualAction"):
-                base = make_policy((kwargs or {}).get("base", "pd:none"), env, gains)
+                kwargs = kwargs or {}  # the base's own model (mismatch) as it was trained
+                base = make_policy(
+                    kwargs.get("base", "pd:none"), env, gains, controller=kwargs.get("controller")
+                )
         # the torque range its [-1, 1] was rescaled to: that of the env it was trained on
         kwargs = {
             k: v for k, v in resolved.get("env_kwargs", {}).items() if k != "max_episode_steps"

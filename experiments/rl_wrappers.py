@@ -48,12 +48,15 @@ __all__ = [
 ]
 
 
-def _base_policy(spec: str, env: Any, gains: dict[str, Any] | None) -> Any:
-    from .evaluate import make_policy
+def _base_policy(
+    spec: str, env: Any, gains: dict[str, Any] | None, controller: dict[str, Any] | None
+) -> Any:
+    from .evaluate import check_controller, make_policy
 
     if spec.startswith("sb3:"):
         raise ValueError(f"base={spec!r}: a residual base is a controller spec, not an agent")
-    return make_policy(spec, env, gains)
+    check_controller(controller)
+    return make_policy(spec, env, gains, controller=controller)
 
 
 class _Residual:
@@ -68,10 +71,11 @@ class _Residual:
         base: str = "pd:none",
         gains: dict[str, Any] | None = None,
         scale: float | None = None,
+        controller: dict[str, Any] | None = None,
     ):
         super().__init__(env)  # the Gymnasium wrapper's
         self.base_spec = base
-        self.base = _base_policy(base, env, gains)
+        self.base = _base_policy(base, env, gains, controller)
         self._obs: NDArray[np.float64] | None = None
         if scale is not None:
             self._scale_actions(scale)
@@ -95,7 +99,10 @@ class ResidualAction(_Residual, gym.Wrapper):
     """``tau = action + base(obs)``: the agent's torque on top of the controller ``base`` (a policy
     spec such as ``"pd:none"``, with optional ``gains``). The action space is the env's, or
     ``±scale`` N m with ``scale`` (a residual whose range is its own: the base does the large
-    moves, the agent corrects within ``scale``); the env clips the sum to its torque limit."""
+    moves, the agent corrects within ``scale``); the env clips the sum to its torque limit.
+    ``controller``: the base's own model where it differs from the plant's, ``{"coupling": name,
+    "model": {param: value}}`` as ``softrigid evaluate``'s jobs take it (coupling-law mismatch:
+    a neo-Hookean plant under a law that assumes a linear coupling)."""
 
     def _scale_actions(self, scale: float) -> None:
         self.action_space = _scaled_space(self.env.action_space, scale)

@@ -2,19 +2,15 @@
 # format): Finger-v0's plant is neo-Hookean, the law `pd:feedforward` keeps its linear model, and the
 # agent's torque (+-0.1 N m) is added to it, as the leaderboard's "mismatch" condition sets it up:
 #   softrigid train softrigid/Finger-v0 --hyperparams THIS_FILE --seed 0
-# (the same as `softrigid train softrigid/Finger-v0 --hyperparams
-# experiments/config/ppo-finger-residual.yml --residual pd:feedforward --residual-scale 0.1
-# --observation error integral --error-reward 2 --randomize coupling=neo_hookean --set
-# 'policy_kwargs=dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))' --timesteps
-# 300000`, the command of the committed agent). Results: docs/rl-where-it-pays.md.
+# (the command line has no option for the base's own model; this file gives it).
+# Results: docs/rl-where-it-pays.md.
 #
-# How the mismatch is made: the residual's base is built once, from the env as made (linear
-# coupling), and DomainRandomization, the innermost wrapper, rebuilds the plant neo-Hookean at every
-# reset; so the law's model stays linear while the plant is not (checked step by step against
-# CollocatedPD.for_env(env, coupling="linear") on a neo-Hookean env: the same trajectory). The
-# randomization makes it train on single envs (each its own plant), and its periodic evaluations
-# run on the nominal, linear plant: judge it on the leaderboard's mismatch condition, not on
-# evaluations.csv. (ResidualAction has no model option of its own: docs/rl-where-it-pays.md.)
+# How the mismatch is made: the plant is built neo-Hookean (env_kwargs coupling), and the residual's
+# base keeps a linear model of its own (ResidualAction's `controller: {coupling: linear}`, what
+# the leaderboard's mismatch condition gives its controllers), so it trains on the native vector
+# env and its periodic evaluations run on the mismatched plant too. (The first seed, agent _16,
+# was trained before the base had a model option: a DomainRandomization wrapper rebuilt the plant
+# neo-Hookean at every reset on single envs, 27 min at load 15; the same law and plant.)
 #
 # How it was chosen (one seed): on 20 random targets with the plant neo-Hookean, pd:feedforward with
 # its exact model and with the linear one hold their set points with torques 0.017/0.013 N m apart
@@ -39,11 +35,11 @@ softrigid/Finger-v0:
   env_kwargs:
     random_target: true
     random_start: true
+    coupling: neo_hookean
   env_wrapper:
-    - softrigid.experiments.rl_wrappers.DomainRandomization:
-        coupling: [neo_hookean]
     - softrigid.experiments.rl_wrappers.ResidualAction:
         base: "pd:feedforward"
+        controller: {coupling: linear}
         scale: 0.1
     - softrigid.experiments.rl_wrappers.ErrorReward:
         weight: 2.0

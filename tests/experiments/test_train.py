@@ -11,6 +11,7 @@ import pytest
 import softrigid.envs  # noqa: F401
 import yaml
 from softrigid.controllers import CollocatedPD, SB3Agent
+from softrigid.experiments.checks import UsageError
 from softrigid.experiments.rl_wrappers import (
     DomainRandomization,
     ResidualAction,
@@ -60,6 +61,40 @@ def test_vector_residual_equals_single_residual():
         obs, *_ = venv.step(a)
         obs_s = np.array([e.step(a[i])[0] for i, e in enumerate(singles)])
     np.testing.assert_allclose(obs, obs_s, atol=1e-12)
+
+
+def test_residual_base_with_its_own_model_is_the_mismatched_law():
+    """``controller=``: the base keeps a linear model on a neo-Hookean plant (the mismatch
+    residual on the native vector env); without it the base would use the plant's own law."""
+    kw = dict(coupling="neo_hookean", random_target=True)
+    mismatched = {"coupling": "linear"}
+    venv = VectorResidualAction(
+        gym.make_vec(
+            "softrigid/Finger-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw
+        ),
+        base="pd:feedforward",
+        controller=mismatched,
+    )
+    single = ResidualAction(
+        gym.make("softrigid/Finger-v0", **kw), base="pd:feedforward", controller=mismatched
+    )
+    exact = ResidualAction(gym.make("softrigid/Finger-v0", **kw), base="pd:feedforward")
+    plain = gym.make("softrigid/Finger-v0", **kw)
+    law = CollocatedPD.for_env(plain, compensation="feedforward", coupling="linear")
+    obs_v, _ = venv.reset(seed=7)
+    obs, _ = single.reset(seed=7)
+    exact.reset(seed=7)
+    obs2, _ = plain.reset(seed=7)
+    for _ in range(100):
+        obs_v, *_ = venv.step(np.zeros((2, 2)))
+        obs, _, _, _, info = single.step(np.zeros(2))
+        _, _, _, _, info_exact = exact.step(np.zeros(2))
+        obs2, *_ = plain.step(law(obs2))
+    np.testing.assert_array_equal(obs, obs2)
+    np.testing.assert_allclose(obs_v[0], obs, atol=1e-12)
+    assert np.abs(info["base_tau"] - info_exact["base_tau"]).max() > 1e-4  # the models differ
+    with pytest.raises(UsageError, match="controller.coupling='linaer'"):
+        ResidualAction(plain, base="pd:feedforward", controller={"coupling": "linaer"})
 
 
 def test_domain_randomization_is_seeded_and_changes_the_plant():
