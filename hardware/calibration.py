@@ -54,12 +54,17 @@ class CalibrationError(ValueError):
 
 
 #: (key, (low, high), unit): the ranges a calibration value of this robot can have. The torque
-#: constant around the XM430's 1.78 N m/A; friction at most half the stall torque (4.1 N m) at
-#: 1 rad/s, as compensating more would drive the link instead of freeing it.
+#: constant around the XM430's 1.78 N m/A. The torque offset and the Coulomb friction within about
+#: twice the gear train's loss the XM430's torque-current graph shows (0.13 A, 0.23 N m at the
+#: output): a larger offset is most of the torque a small command gives. The viscous friction at
+#: most 0.2 N m s/rad, a fifth of the stall torque (4.1 N m) at the no-load speed (46 rpm, 4.8
+#: rad/s): compensating more (``compensate_friction=True``) is a negative damping no homing or
+#: controller gain of this robot outweighs, so the link is driven instead of freed.
 PLAUSIBLE_RANGES = (
     ("torque_constant", (0.1, 10.0), "N m/A"),
-    ("friction_viscous", (0.0, 2.0), "N m s/rad"),
-    ("friction_coulomb", (0.0, 2.0), "N m"),
+    ("torque_offset", (-0.5, 0.5), "N m"),
+    ("friction_viscous", (0.0, 0.2), "N m s/rad"),
+    ("friction_coulomb", (0.0, 0.5), "N m"),
 )
 
 
@@ -102,7 +107,8 @@ class Calibration:
             if not lo <= v <= hi:
                 raise CalibrationError(
                     f"{name}={v!r} {unit} is not plausible for this robot: expected {lo}..{hi} "
-                    f"{unit} (the XM430-W350 has 1.78 N m/A and a stall torque of 4.1 N m); "
+                    f"{unit} (the XM430-W350 has 1.78 N m/A, a stall torque of 4.1 N m and about "
+                    "0.23 N m lost in its gears); "
                     "run `softrigid calibrate` again"
                 )
 

@@ -189,10 +189,19 @@ class HardwareConfig:
         given = self.torque_limit
         if given is None:
             if capacity <= 0:
+                highest = XM430["current_limit"].high
+                # at the highest Current Limit raising it is no remedy: the calibration is at fault
+                remedy = (
+                    f"raise current_limit (at most {highest})"
+                    if self.current_limit < highest
+                    else "check torque_constant and torque_offset (run `softrigid calibrate` again)"
+                )
                 raise ValueError(
                     f"current_limit={self.current_limit} ({self.current_limit * CURRENT_UNIT_A:.3f} "
-                    f"A) gives no torque with this calibration (torque_offset="
-                    f"{self.calibration.torque_offset} N m); raise current_limit"
+                    f"A) gives no torque with this calibration (torque constant "
+                    f"{self.calibration.torque_constant} N m/A, torque_offset="
+                    f"{self.calibration.torque_offset} N m: the offset is larger than the torque "
+                    f"the current gives); {remedy}"
                 )
             limit = min(float(self.model.torque_limit[0]), capacity)
         else:

@@ -358,6 +358,10 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
             c = self.calibration
             command += c.friction_viscous * qd1 + c.friction_coulomb * np.sign(qd1)
             command = min(max(command, -self.torque_limit), self.torque_limit)
+            if (q1 >= hi and command > 0) or (q1 <= lo and command < 0):
+                # the compensation pushes along the motion: past a limit it alone drove the
+                # link turns beyond it (a calibration's friction larger than the joint's)
+                command = 0.0
         self._last_write = time.perf_counter()
         units = self._bus.write_goal_current(self.calibration.current_units(command))
         return tau, self.calibration.torque(units, self.config.motor_curve), units
@@ -555,9 +559,21 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
                     return
             else:
                 quiet = 0
+        c = self.calibration
+        # the compensation is a negative damping and a push along the motion: larger than the
+        # joint's real friction it drives the link, whatever the zero and direction are
+        suspects = (
+            f"the friction compensation first (compensate_friction=True adds friction_viscous="
+            f"{c.friction_viscous} N m s/rad * q1' + friction_coulomb={c.friction_coulomb} N m * "
+            "sign(q1'): more than the joint's real friction drives the link; try "
+            "compensate_friction=False), then the calibration (zero, direction, torque constant)"
+            if self.compensate_friction and (c.friction_viscous or c.friction_coulomb)
+            else "the calibration (zero, direction, torque constant)"
+        )
         raise HardwareError(
-            f"reset: link 1 did not settle at {angle:.3f} rad within {timeout_s} s (q = {self._state[:2].round(3).tolist()}); "
-            "check the calibration (zero, direction, torque constant) and that nothing blocks the links"
+            f"reset: link 1 did not settle at {angle:.3f} rad within {timeout_s} s "
+            f"(q = {self._state[:2].round(3).tolist()}); check {suspects} and that nothing blocks "
+            "the links"
         )
 
     def _open_log(self) -> None:

@@ -454,7 +454,7 @@ def _calibration_file(tmp_path, **values):
         (
             lambda tmp: {"calibration": _calibration_file(tmp, friction_viscous=1e300)},
             CalibrationError,
-            r"friction_viscous=1e\+300 N m s/rad is not plausible .* expected 0.0..2.0",
+            r"friction_viscous=1e\+300 N m s/rad is not plausible .* expected 0.0..0.2",
         ),
         (
             lambda tmp: {"calibration": _calibration_file(tmp, friction_coulomb=5.0)},
@@ -465,6 +465,39 @@ def _calibration_file(tmp_path, **values):
             lambda tmp: {"calibration": _calibration_file(tmp, friction_coulomb=-0.1)},
             CalibrationError,
             r"friction_coulomb=-0.1 N m is not plausible",
+        ),
+        # probe 4 row 20: friction the XM430 cannot have; compensated, it drove the link
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, friction_viscous=1.0)},
+            CalibrationError,
+            r"friction_viscous=1.0 N m s/rad is not plausible for this robot: expected 0.0..0.2",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, friction_coulomb=1.0)},
+            CalibrationError,
+            r"friction_coulomb=1.0 N m is not plausible for this robot: expected 0.0..0.5",
+        ),
+        # probe 4 row 21: "raise current_limit" at the highest one, the offset at fault
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, torque_offset=1e300)},
+            CalibrationError,
+            r"torque_offset=1e\+300 N m is not plausible for this robot: expected -0.5..0.5 N m",
+        ),
+        (
+            lambda tmp: {"calibration": _calibration_file(tmp, torque_offset=-0.6)},
+            CalibrationError,
+            r"torque_offset=-0.6 N m is not plausible",
+        ),
+        (
+            lambda tmp: {"calibration": Calibration(torque_constant=0.1, torque_offset=0.5)},
+            ValueError,
+            r"current_limit=1193 \(3.209 A\) gives no torque .*torque_offset=0.5 N m: the offset is "
+            r"larger .*; check torque_constant and torque_offset",
+        ),
+        (
+            lambda tmp: {"calibration": Calibration(torque_offset=0.1), "current_limit": 10},
+            ValueError,
+            r"current_limit=10 \(0.027 A\) gives no torque .*; raise current_limit \(at most 1193\)",
         ),
         # probe 4 row 4: an empty file was the datasheet defaults without the warning
         (
@@ -498,6 +531,12 @@ def _calibration_file(tmp_path, **values):
         "P4-3-friction-viscous-1e300",
         "P4-3-friction-coulomb-5",
         "P4-3-friction-coulomb-negative",
+        "P4-20-friction-viscous-1",
+        "P4-20-friction-coulomb-1",
+        "P4-21-torque-offset-1e300",
+        "P4-21-torque-offset-negative",
+        "P4-21-offset-beyond-the-highest-current-limit",
+        "P4-21-offset-beyond-a-low-current-limit",
         "P4-4-empty-calibration",
     ],
 )
@@ -759,10 +798,11 @@ def test_p4_an_implausible_or_empty_calibration_is_refused_by_the_emulator_too(
 
 def test_p4_calibration_values_inside_the_ranges_load(tmp_path):
     """Probe 4 rows 3-4: the bounds' ends, one key alone, and the datasheet's values load."""
-    path = _calibration_file(tmp_path, torque_constant=0.1, friction_viscous=2.0)
-    assert Calibration.load(path) == Calibration(torque_constant=0.1, friction_viscous=2.0)
+    path = _calibration_file(tmp_path, torque_constant=0.1, friction_viscous=0.2)
+    assert Calibration.load(path) == Calibration(torque_constant=0.1, friction_viscous=0.2)
     assert Calibration.load(_calibration_file(tmp_path, torque_constant=10.0)).torque_constant == 10
-    assert Calibration(friction_coulomb=2.0).friction_coulomb == 2.0
+    assert Calibration(friction_coulomb=0.5).friction_coulomb == 0.5
+    assert Calibration(torque_offset=-0.5).torque_offset == -0.5
 
 
 @pytest.mark.parametrize(
@@ -798,5 +838,30 @@ def test_p4_a_force_target_no_pose_holds_is_refused_at_reset(emulator, tmp_path)
         assert env.unwrapped.target == 0.5
         obs, _ = env.reset(options={"target": 1.0})
         assert obs[4] == 1.0
+    finally:
+        env.close()
+
+
+def test_p4_a_reset_that_fails_with_the_friction_compensation_on_names_it(emulator, tmp_path):
+    """Probe 4 row 20: a compensation larger than the emulator's joint friction (0.2 N m s/rad
+    against its 0.02 damping) drives link 1 during the homing; the reset's error blamed the zero,
+    the direction and the torque constant. Now it names the compensation and its terms; without
+    the compensation the same calibration homes."""
+    calibration = Calibration(friction_viscous=0.2)
+    env = _env(emulator, tmp_path, calibration=calibration, compensate_friction=True, start=1.0)
+    try:
+        with pytest.raises(
+            HardwareError,
+            match=r"did not settle at 1.000 rad .*check the friction compensation first "
+            r"\(compensate_friction=True adds friction_viscous=0.2 N m s/rad \* q1' \+ "
+            r"friction_coulomb=0.0 N m \* sign\(q1'\).*try compensate_friction=False\)",
+        ):
+            env.reset(seed=0)
+    finally:
+        env.close()
+    env = _env(emulator, tmp_path, calibration=calibration, start=1.0)
+    try:
+        env.reset(seed=0)
+        assert abs(env.unwrapped._state[0] - 1.0) < 0.05
     finally:
         env.close()
