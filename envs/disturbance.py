@@ -5,6 +5,11 @@ unactuated joint of its testbed this way) or a callable ``f(t) -> (n,)`` torque 
 ``t`` in s since reset. The torque is sampled at the start of each control step and held over it.
 Given at construction it applies to every episode; given as ``reset(options={"disturbance": ...})``
 it replaces that schedule from then on.
+
+A pulse's torque, and every torque a callable returns, is bounded by :data:`TORQUE_FACTOR` times
+the robot's largest actuator torque limit: a push far beyond what the actuators can answer is
+not a disturbance a controller could reject, and at about 100 times it the fixed-step
+integration diverges on the first step (docs/models.md, "Units and signs").
 """
 
 from __future__ import annotations
@@ -17,7 +22,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Pulse", "Schedule", "as_schedule", "disturbance_torque"]
+__all__ = ["Pulse", "Schedule", "TORQUE_FACTOR", "as_schedule", "disturbance_torque"]
+
+#: A disturbance torque may be at most this many times the largest actuator torque limit (N m):
+#: 100 N m on Finger-v0 (10 N m actuators), 50 on Flipper-v0, 20 on Testbed-v0. Torques of 200
+#: to 300 times it diverged (Flipper-v0 on the first step at 3000 N m; Finger-v0 at 0.36 s).
+TORQUE_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -33,8 +43,27 @@ class Pulse:
 Schedule = tuple[Pulse, ...] | Callable[[float], Any] | None
 
 
-def as_schedule(value: Any, n: int) -> Schedule:
-    """Validate a disturbance given as None, a Pulse, dicts or Pulses, or a callable ``f(t)``."""
+def _torque_bound(torque_limit: Any) -> float | None:
+    """The largest disturbance torque (N m) for actuators limited to ``torque_limit`` (N m, a
+    number or one per actuator), or None without a limit."""
+    if torque_limit is None:
+        return None
+    return TORQUE_FACTOR * float(np.max(np.abs(np.asarray(torque_limit, dtype=np.float64))))
+
+
+def _too_large(what: str, torque: float, bound: float) -> ValueError:
+    return ValueError(
+        f"{what} torque={torque!r} N m is more than {TORQUE_FACTOR:g} times the actuators' torque "
+        f"limit ({bound / TORQUE_FACTOR:g} N m): expected |torque| <= {bound:g} N m (a push "
+        "no actuator could answer; far larger ones make the integration diverge)"
+    )
+
+
+def as_schedule(value: Any, n: int, torque_limit: Any = None) -> Schedule:
+    """Validate a disturbance given as None, a Pulse, dicts or Pulses, or a callable ``f(t)``,
+    for ``n`` joints. With ``torque_limit`` (N m: a number or the (m,) actuator limits) each
+    pulse's ``|torque|`` must be at most :data:`TORQUE_FACTOR` times the largest limit (a
+    callable's torques are checked by :func:`disturbance_torque` as they come)."""
     if value is None or callable(value):
         return value
     items = [value] if isinstance(value, (Pulse, dict)) else value
@@ -68,12 +97,18 @@ def as_schedule(value: Any, n: int) -> Schedule:
                 raise ValueError(f"disturbance pulse {name}={v!r}: expected a finite number")
         if item.duration < 0:
             raise ValueError(f"disturbance pulse duration={item.duration!r}: expected >= 0 s")
+        bound = _torque_bound(torque_limit)
+        if bound is not None and abs(item.torque) > bound:
+            raise _too_large("disturbance pulse", item.torque, bound)
         pulses.append(item)
     return tuple(pulses)
 
 
-def disturbance_torque(schedule: Schedule, t: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """Torques (B, n) in N m of ``schedule`` at times ``t`` (B,) in s."""
+def disturbance_torque(
+    schedule: Schedule, t: NDArray[np.float64], n: int, torque_limit: Any = None
+) -> NDArray[np.float64]:
+    """Torques (B, n) in N m of ``schedule`` at times ``t`` (B,) in s; a callable's torques
+    bounded as :func:`as_schedule` bounds a pulse's (``torque_limit`` N m, None: unbounded)."""
     out = np.zeros((t.shape[0], n))
     if schedule is None:
         return out
@@ -85,6 +120,10 @@ def disturbance_torque(schedule: Schedule, t: NDArray[np.float64], n: int) -> ND
                     f"disturbance callable returned {value!r} at t={tb}; expected {n} finite "
                     "torques in N m"
                 )
+            bound = _torque_bound(torque_limit)
+            if bound is not None and np.max(np.abs(value)) > bound:
+                big = float(value[np.argmax(np.abs(value))])
+                raise _too_large(f"disturbance callable at t={tb}: its", big, bound)
             out[b] = value
         return out
     for p in schedule:

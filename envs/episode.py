@@ -97,16 +97,19 @@ def check_reset_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     return dict(options)
 
 
-def check_reset(starts: EpisodeStarts, options: Mapping[str, Any] | None, n: int) -> None:
-    """Refuse bad reset ``options`` of an env with ``n`` joints before the reset changes anything
-    (its disturbance, its generator, its state): what :func:`check_reset_options`,
-    :meth:`EpisodeStarts.check_options` and the disturbance's own check refuse."""
+def check_reset(
+    starts: EpisodeStarts, options: Mapping[str, Any] | None, n: int, torque_limit: Any = None
+) -> None:
+    """Refuse bad reset ``options`` of an env with ``n`` joints (actuators limited to
+    ``torque_limit`` N m) before the reset changes anything (its disturbance, its generator, its
+    state): what :func:`check_reset_options`, :meth:`EpisodeStarts.check_options` and the
+    disturbance's own check refuse."""
     from .disturbance import as_schedule
 
     checked = check_reset_options(options)
     starts.check_options(checked, n)
     if "disturbance" in checked:
-        as_schedule(checked["disturbance"], n)
+        as_schedule(checked["disturbance"], n, torque_limit)
 
 
 @dataclass(frozen=True)

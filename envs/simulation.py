@@ -128,7 +128,7 @@ class Simulation:
         self.unactuated = list(model.unactuated)
         self.torque_limit = np.array(params.torque_limit)
         self.dt, self.substeps = params.dt, params.substeps
-        self.schedule: Schedule = as_schedule(disturbance, n)
+        self.schedule: Schedule = as_schedule(disturbance, n, self.torque_limit)
         self.episode_schedule: Schedule = self.schedule
         self.starts = EpisodeStarts.from_options(
             task, n, self.m, params.joint_rest, **start_options
@@ -289,7 +289,7 @@ class Simulation:
         """Reset the copies ``rows`` with their generators ``rngs`` (one per row)."""
         options = check_reset_options(options)
         if "disturbance" in options:
-            self.episode_schedule = as_schedule(options["disturbance"], self.n)
+            self.episode_schedule = as_schedule(options["disturbance"], self.n, self.torque_limit)
         q, qd, target = self.starts.draw(rngs, options)
         if self.clamp is not None:
             q[:, self.clamp_joint] = self.clamp
@@ -326,7 +326,7 @@ class Simulation:
                 a = self._checked_action(action)
         ext = self._ext
         if self.episode_schedule is not None:
-            ext = disturbance_torque(self.episode_schedule, self.t, self.n)
+            ext = disturbance_torque(self.episode_schedule, self.t, self.n, self.torque_limit)
         t_next = self.t + self.dt
         if self.task.kind == "track":
             goal, ref = self.task.goal_and_reference(self.target, t_next)

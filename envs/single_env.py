@@ -83,7 +83,7 @@ class SoftRigidEnv(RobotView, gym.Env[NDArray[np.float64], NDArray[np.float64]])
                 check_number("seed", seed, low=0, integer=True)
                 seed = int(seed)  # a NumPy integer, as the vector env takes it (Gymnasium does not)
             # every option checked before the generator is reseeded or a disturbance installed
-            check_reset(self._sim.starts, options, self._sim.n)
+            check_reset(self._sim.starts, options, self._sim.n, self._sim.torque_limit)
             super().reset(seed=seed)
             self._sim.reset_rows(self._rows, [self.np_random], options)
         except (ValueError, TypeError) as err:

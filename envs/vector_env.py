@@ -108,7 +108,7 @@ class SoftRigidVectorEnv(RobotView, VectorEnv):
         options = dict(options or {})
         rows = self._mask_rows(options.pop("reset_mask", None))
         # every option checked before a seed is taken or a disturbance installed
-        check_reset(self._sim.starts, options, self._sim.n)
+        check_reset(self._sim.starts, options, self._sim.n, self._sim.torque_limit)
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"seed has {len(seed)} entries, expected num_envs={self.num_envs}")

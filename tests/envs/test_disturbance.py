@@ -3,6 +3,8 @@ or as a callable."""
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -55,3 +57,62 @@ def test_disturbance_pulse_takes_numpy_integer_joints():
         return np.array([env.step(np.zeros(1))[0][:2] for _ in range(10)])
 
     np.testing.assert_array_equal(run(np.int64(1)), run(1))
+
+
+def _pulse(torque, joint=0):
+    return [{"joint": joint, "start": 0, "duration": 1, "torque": torque}]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "torque", "bound"),
+    [
+        ("softrigid/Finger-v0", 1e300, "100"),
+        ("softrigid/Finger-v0", 1e6, "100"),
+        ("softrigid/Finger-v0", -101.0, "100"),
+        ("softrigid/Flipper-v0", 3000.0, "50"),
+        ("softrigid/Testbed-v0", 21.0, "20"),
+    ],
+    ids=["P4-22-finger-1e300", "P4-22-finger-1e6", "finger-negative", "flipper", "testbed"],
+)
+def test_a_pulse_beyond_ten_torque_limits_is_refused_at_construction_and_reset(
+    env_id, torque, bound
+):
+    """Probe 4 row 22: 1e300 (and 1e6) N m was accepted and the first step terminated blaming dt
+    and substeps. Now refused when the env is made and at reset, naming the bound."""
+    message = (
+        rf"disturbance pulse torque={re.escape(repr(torque))} N m is more than 10 times the "
+        rf"actuators' torque limit .*: expected \|torque\| <= {bound} N m"
+    )
+    with pytest.raises(ValueError, match=message):
+        gym.make(env_id, disturbance=_pulse(torque))
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.reset(seed=0, options={"disturbance": _pulse(torque)})
+    with pytest.raises(ValueError, match=message):
+        gym.make_vec(env_id, num_envs=2).reset(seed=0, options={"disturbance": _pulse(torque)})
+
+
+def test_a_callable_disturbance_beyond_the_bound_is_refused_when_it_returns_it():
+    """The same bound on a schedule f(t): checked at the step where it returns the torque."""
+    env = gym.make("softrigid/Finger-v0", disturbance=lambda t: [0.0, 0.0, 1e6 if t > 0.005 else 0])
+    env.reset(seed=0)
+    env.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(
+        ValueError, match=r"disturbance callable at t=0.01: its torque=1000000.0 N m"
+    ):
+        env.step(np.zeros(2, dtype=np.float32))
+
+
+def test_a_pulse_at_the_bound_runs_and_pushes():
+    """100 N m on Finger-v0 (10 times its 10 N m actuators) is accepted, stays finite and moves
+    the joint it names."""
+    still = gym.make("softrigid/Finger-v0")
+    pushed = gym.make("softrigid/Finger-v0", disturbance=_pulse(100.0, joint=2))
+    a, _ = still.reset(seed=0)
+    b, _ = pushed.reset(seed=0)
+    for _ in range(3):
+        a, *_ = still.step(np.zeros(2, dtype=np.float32))
+        b, _, terminated, _, _ = pushed.step(np.zeros(2, dtype=np.float32))
+        assert not terminated
+    assert np.all(np.isfinite(b)) and abs(b[2] - a[2]) > 0.01
