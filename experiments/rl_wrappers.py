@@ -198,6 +198,10 @@ class DomainRandomization(gym.Wrapper):
             for name in coupling:
                 make_coupling(name, 1.0, 1.0)  # a clear error for an unknown name, now
         self.couplings = coupling
+        if seed is not None:  # numpy's "expected non-negative integer" named no argument
+            from softrigid.envs.validation import check_number
+
+            seed = check_number("seed", seed, low=0, integer=True)
         self._rng = np.random.default_rng(seed)
         self._seeded = seed is not None
         spec_kwargs = dict(base.spec.kwargs) if base.spec is not None else {}
@@ -296,9 +300,20 @@ def parse_randomize(items: Sequence[str]) -> dict[str, Any]:
         if key in ("coupling_stiffness", "link_mass"):
             lo, sep, hi = value.partition(":")
             try:
-                out[key] = (float(lo), float(hi if sep else lo))
+                lo_hi = (float(lo), float(hi if sep else lo))
             except ValueError:
                 raise ValueError(f"--randomize {item!r}: expected {key}=LOW:HIGH") from None
+            # said here, as given: DomainRandomization's words named the tuple, and train's
+            # prefix the internal wrapper classes
+            if not all(np.isfinite(lo_hi)):
+                raise ValueError(f"--randomize {item}: LOW and HIGH must be finite numbers")
+            if lo_hi[0] > lo_hi[1]:
+                raise ValueError(f"--randomize {item}: expected LOW <= HIGH")
+            if key == "link_mass" and lo_hi[0] <= 0:
+                raise ValueError(f"--randomize {item}: expected factors LOW > 0 (LOW <= HIGH)")
+            if key == "coupling_stiffness" and lo_hi[0] < 0:
+                raise ValueError(f"--randomize {item}: expected N m/rad LOW >= 0 (LOW <= HIGH)")
+            out[key] = lo_hi
         elif key == "coupling":
             out[key] = [c for c in value.split(",") if c]
         elif key == "seed":
@@ -306,6 +321,8 @@ def parse_randomize(items: Sequence[str]) -> dict[str, Any]:
                 out[key] = int(value)
             except ValueError:
                 raise ValueError(f"--randomize {item!r}: expected seed=INTEGER") from None
+            if out[key] < 0:  # numpy's "expected non-negative integer" before
+                raise ValueError(f"--randomize {item}: expected an integer >= 0")
         else:
             raise ValueError(
                 f"--randomize {key!r} is not understood; accepted: coupling_stiffness=LOW:HIGH, "

@@ -425,6 +425,64 @@ def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
     log_std = kw["policy_kwargs"].get("log_std_init")
     if log_std is not None:
         check_number("policy_kwargs.log_std_init", log_std, error=TrainError)
+    if "net_arch" in kw["policy_kwargs"]:
+        check_net_arch(cls, kw["policy_kwargs"]["net_arch"])
+
+
+#: ``policy_kwargs.net_arch``: the widest hidden layer (the zoo's are 64 to 400; a 10,000-wide
+#: layer is 400 MB of weights a pair) and the most hidden layers of one network
+MAX_LAYER_WIDTH = 10_000
+MAX_LAYERS = 100
+
+
+def check_net_arch(cls: Any, net_arch: Any) -> None:
+    """A :class:`TrainError` unless ``net_arch`` is what ``cls`` builds its networks from: a list
+    of layer sizes (integers 1 to :data:`MAX_LAYER_WIDTH`, at most :data:`MAX_LAYERS`), or a
+    mapping of such lists, ``pi`` and ``vf`` for the on-policy algorithms (either may be left
+    out: a linear head), ``pi`` and ``qf`` (both) for the off-policy ones. A negative size was
+    torch's "negative dimension", a 0 trained a network of empty layers without a word."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    on_policy = issubclass(cls, OnPolicyAlgorithm)
+    keys = ("pi", "vf") if on_policy else ("pi", "qf")
+    forms = (
+        f"a list of layer sizes (integers 1 to {MAX_LAYER_WIDTH:,}), e.g. [64, 64], or "
+        f"dict({keys[0]}=[...], {keys[1]}=[...])"
+    )
+
+    def layers(name: str, value: Any) -> None:
+        if not isinstance(value, (list, tuple)):
+            raise TrainError(f"{name}={value!r}: expected {forms}")
+        if len(value) > MAX_LAYERS:
+            raise TrainError(
+                f"{name} has {len(value)} layers; at most {MAX_LAYERS} (expected {forms})"
+            )
+        for size in value:
+            if number_problem(size, 1, MAX_LAYER_WIDTH, integer=True):
+                raise TrainError(
+                    f"{name}={list(value)!r}: the layer size {size!r} is not an integer 1 to "
+                    f"{MAX_LAYER_WIDTH:,}; expected {forms}"
+                )
+
+    name = "policy_kwargs net_arch"
+    if not isinstance(net_arch, dict):
+        layers(name, net_arch)
+        return
+    for key in net_arch:
+        if key not in keys:
+            raise TrainError(
+                f"{name}: unknown network {key!r}; {cls.__name__} takes {keys[0]} (the actor) and "
+                f"{keys[1]} (the {'value function' if on_policy else 'Q-functions'}): {forms}"
+            )
+    if not on_policy:
+        missing = [k for k in keys if k not in net_arch]
+        if missing:
+            raise TrainError(
+                f"{name}: {cls.__name__} needs both {keys[0]} and {keys[1]}; {missing[0]} is "
+                f"missing (expected {forms})"
+            )
+    for key, value in net_arch.items():
+        layers(f"{name} {key}", value)
 
 
 def _float(text: str) -> float:
@@ -845,6 +903,24 @@ def _signals_as_interrupt() -> Any:
             signal.signal(getattr(signal, n), old)
 
 
+#: What ``--resume`` reads of a run's ``config.yml``
+RESUME_KEYS = ("env_id", "algo", "seed", "resolved")
+
+
+def check_train_env_id(env_id: str, *, error: type[Exception] = ValueError) -> None:
+    """``error`` when ``env_id`` is the hardware env: training steps many copies of a simulated
+    env at once (gymnasium's "no vector entry point defined" before); its simulated twin is
+    ``Testbed-v0``, and the trained agent runs on the hardware through ``sb3:RUN``."""
+    import softrigid.envs as se
+
+    if env_id == se.HARDWARE_ENV_ID:
+        raise error(
+            f"train does not serve {env_id}: it trains on many simulated copies at once; train on "
+            "its twin softrigid/Testbed-v0 (--env-kwargs coupling=neo_hookean effects=testbed for "
+            f"the testbed's effects), then evaluate the agent on {env_id} with --policy sb3:RUN"
+        )
+
+
 def _note(text: str) -> None:
     print(f"softrigid train: {text}", file=sys.stderr, flush=True)
 
@@ -896,6 +972,7 @@ def train(
     ran_on = _check_device(device)
     if env_id not in gym.registry:
         raise TrainError(f"{env_id!r} is not a registered env id; see `softrigid list`")
+    check_train_env_id(env_id, error=TrainError)
     # the evaluation env is a vector env of eval_episodes copies: bounded as evaluate's episodes
     check_number(
         "eval_episodes", eval_episodes, low=1, high=MAX_EPISODES, integer=True, error=TrainError
@@ -907,6 +984,12 @@ def train(
     if resume:
         try:
             config = yaml.safe_load((out / "config.yml").read_text(encoding="utf-8"))
+            missing = [k for k in RESUME_KEYS if not isinstance(config, dict) or k not in config]
+            if missing:  # was "(KeyError: 'env_id')"
+                raise TrainError(
+                    f"--resume {out}: its config.yml lacks {', '.join(missing)}; expected the "
+                    f"config.yml softrigid train writes (keys {', '.join(RESUME_KEYS)}, ...)"
+                )
             env_id, algo, seed = config["env_id"], config["algo"], int(config["seed"])
             resolved = config["resolved"]
             resolved["env_wrapper"] = [tuple(w) for w in resolved["env_wrapper"]]

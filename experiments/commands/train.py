@@ -217,6 +217,25 @@ def _check_randomize(env_id: str, env_kwargs: dict, randomize: dict, items: list
             raise UsageError(f"--randomize {item}: {problem}")
 
 
+def _check_residual_for_env(spec: str, env_id: str, env_kwargs: dict) -> None:
+    """A :class:`UsageError` naming ``--residual`` when its base cannot run on the env
+    (``force-pid`` serves the force task only, ``pd:*`` every other task): the base's own check
+    named ``--policy``, an option train does not have."""
+    from ..checks import FORCE_ENV_ID, is_force_task
+
+    force = is_force_task(env_id, env_kwargs)
+    if spec == "force-pid" and not force:
+        raise UsageError(
+            f"--residual force-pid serves the force task ({FORCE_ENV_ID}); {env_id} is not a "
+            "force task: use --residual pd:feedforward, pd:feedback or pd:none there"
+        )
+    if spec.startswith("pd:") and force:
+        raise UsageError(
+            f"--residual {spec} regulates joint angles; {env_id} is the force task: use "
+            "--residual force-pid there"
+        )
+
+
 def _run_env_id(folder: pathlib.Path, default: str) -> str:
     """The env id a run folder's config.yml records (the closing hint names it); ``default``
     when it cannot be read (train then says why)."""
@@ -237,7 +256,7 @@ def run(args: argparse.Namespace) -> int:
     from softrigid.controllers.sb3_agent import algorithm_class
 
     from ..rl_wrappers import parse_randomize
-    from ..train import parse_set, train
+    from ..train import check_train_env_id, parse_set, train
 
     seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     given_seed = any(a == "--seed" or a.startswith("--seed=") for a in argv_of(args))
@@ -266,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         env_id = args.env_id or DEFAULT_ENV
         check_env_id(env_id, command="train")
+        check_train_env_id(env_id, error=UsageError)
         algorithm_class(args.algo)  # an unknown name, or sb3-contrib missing: say so now
         overrides = parse_set(args.set or [])
         randomize = parse_randomize(args.randomize or [])
@@ -284,6 +304,8 @@ def run(args: argparse.Namespace) -> int:
                 f"--residual {args.residual!r}: expected a controller spec (pd:none, "
                 "pd:feedforward, pd:feedback, force-pid)"
             )
+        if args.residual is not None:
+            _check_residual_for_env(args.residual, env_id, env_kwargs)
         out = out_dir(args, default_out("train", f"{env_id.split('/')[-1]}-{args.algo}"))
     runs = [(args.seed, out)] if seeds is None else [(s, out / f"seed-{s}") for s in seeds]
     for seed, folder in runs:

@@ -149,11 +149,23 @@ def test_parse_randomize(items, expected):
         (["mass=1:2"], "'mass' is not understood"),
         (["link_mass=a:b"], "LOW:HIGH"),
         (["seed"], "NAME=VALUE"),
+        # issue 20, probe 4 row 17: numpy's "expected non-negative integer" at the first reset
+        (["seed=-1"], "--randomize seed=-1: expected an integer >= 0"),
+        (["coupling_stiffness=2:1"], "--randomize coupling_stiffness=2:1: expected LOW <= HIGH"),
+        (["coupling_stiffness=-1:1"], "expected N m/rad LOW >= 0"),
+        (["link_mass=0:1"], "expected factors LOW > 0"),
+        (["link_mass=1:inf"], "LOW and HIGH must be finite numbers"),
     ],
 )
 def test_parse_randomize_refuses(items, message):
     with pytest.raises(ValueError, match=message):
         parse_randomize(items)
+
+
+def test_domain_randomization_names_a_negative_seed():
+    """Was numpy's "expected non-negative integer", which named no argument."""
+    with pytest.raises(ValueError, match=r"seed=-1 is out of range; expected an integer >= 0"):
+        DomainRandomization(gym.make("softrigid/Finger-v0"), link_mass=(0.9, 1.1), seed=-1)
 
 
 # ----------------------------------------------------------------------------- hyperparameters

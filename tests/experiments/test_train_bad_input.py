@@ -49,7 +49,7 @@ REFUSED = [
     (["--set", "seed=3"], "'seed' is set by softrigid train itself"),
     (["--env-kwargs", "not_a_kwarg=1"], "the training env cannot be made"),
     (["--env-kwargs", "coupling=rubber"], "the training env cannot be made"),
-    (["--randomize", "coupling_stiffness=4:1"], "coupling_stiffness=(4.0, 1.0)"),
+    (["--randomize", "coupling_stiffness=4:1"], "--randomize coupling_stiffness=4:1: expected LOW"),
     (["--randomize", "coupling=rubber"], "not a coupling model"),
     (["--residual", "pd:bogus"], "the training env cannot be made"),
     (["--algo", "sac", "--set", "tau=2"], "tau=2 is out of range"),
@@ -101,6 +101,31 @@ REFUSED = [
     (["--set", "n_epochs=1000000000"], "n_epochs=1000000000 is out of range; expected an integer"),
     # row 15: a seed numpy cannot take (was "PPO refuses these hyperparameters")
     (["--seed", "18446744073709551616"], "argument --seed: '18446744073709551616' is out of range"),
+    # row 16: a layer size torch refused in its words ("negative dimension -1"), or that trained
+    # an empty layer (0) or a linear network (a key the algorithm ignores) without a word
+    (
+        ["--set", "policy_kwargs=dict(net_arch=[-1])"],
+        "policy_kwargs net_arch=[-1]: the layer size -1 is not an integer 1 to 10,000",
+    ),
+    (
+        ["--set", "policy_kwargs=dict(net_arch=dict(pi=[0], vf=[8]))"],
+        "policy_kwargs net_arch pi=[0]: the layer size 0 is not an integer 1 to 10,000",
+    ),
+    (["--set", "policy_kwargs=dict(net_arch=[8.5])"], "net_arch=[8.5]: the layer size 8.5 is"),
+    (["--set", "policy_kwargs=dict(net_arch=[100000])"], "the layer size 100000 is not an"),
+    (
+        ["--set", "policy_kwargs=dict(net_arch=dict(pi=[8], qf=[8]))"],
+        "policy_kwargs net_arch: unknown network 'qf'; PPO takes pi (the actor) and vf",
+    ),
+    (
+        ["--algo", "sac", "--set", "policy_kwargs=dict(net_arch=dict(pi=[8]))"],
+        "SAC needs both pi and qf; qf is missing",
+    ),
+    # row 17: numpy's words and the wrapper's internal class paths; a --policy not given
+    (["--randomize", "seed=-1", "link_mass=0.9:1.1"], "--randomize seed=-1: expected an integer"),
+    (["--randomize", "coupling_stiffness=2:1"], "--randomize coupling_stiffness=2:1: expected LOW"),
+    (["--randomize", "link_mass=nan:1"], "--randomize link_mass=nan:1: LOW and HIGH must be"),
+    (["--residual", "force-pid"], "--residual force-pid serves the force task"),
 ]
 
 
@@ -512,3 +537,32 @@ def test_resume_refuses_the_options_it_does_not_take(tmp_path, capsys):
     assert f"evaluate it: softrigid evaluate softrigid/Testbed-v0 --policy sb3:{out}" in said.out
     assert main(["train", "--resume", str(out), "--no-progress"]) == 0  # complete: exit 0
     assert "the run is complete (256 steps trained" in capsys.readouterr().out
+
+
+def test_the_hardware_env_is_refused_with_its_twin_named(tmp_path, capsys):
+    """Probe 4 row 18: gymnasium's "doesn't have a vector entry point defined" before."""
+    out = tmp_path / "run"
+    assert main(["train", "softrigid/TestbedHardware-v0", "--out", str(out), *TINY]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "train does not serve softrigid/TestbedHardware-v0" in err, err
+    assert "train on its twin softrigid/Testbed-v0" in err and "vector entry point" not in err
+    assert not out.exists()
+    from softrigid.experiments.train import TrainError, train
+
+    with pytest.raises(TrainError, match="train does not serve softrigid/TestbedHardware-v0"):
+        train("softrigid/TestbedHardware-v0", out=out, progress=False)
+    assert not out.exists()
+
+
+def test_resume_names_what_config_yml_lacks(tmp_path, capsys):
+    """Probe 4, low: a config.yml without env_id said "(KeyError: 'env_id')"."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.yml").write_text("algo: ppo\nseed: 0\n")
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"--resume {out}: its config.yml lacks env_id, resolved; expected the config.yml" in err
+    assert "KeyError" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["config.yml"]
