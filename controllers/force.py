@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.equilibrium import holding_angle, static_contact_force
 from softrigid.envs.multibody import MultibodyModel
+from softrigid.envs.robot_params import BOUNDS
 from softrigid.envs.validation import check_bool, check_number
 
 from .gains import ForceGains, gain_view
@@ -50,7 +51,8 @@ class SensorlessForcePID(Policy):
     Args:
         model: the controller's robot model (its coupling law is the "sensor").
         layout: the env's observation layout; its goal is ``F_d`` in N.
-        contact_radius: m, where on the unactuated link the contact is.
+        contact_radius: m, where on the unactuated link the contact is (1e-4..10 m, the robot
+            parameters' bound).
         K_P: N m/N. K_I: N m/(N s). K_D: N m s/rad. integral_limit: N m.
         calibration: ``(gain, offset)``, ``gain > 0`` and ``offset`` in N, the linear calibration
             ``F_k,cal = gain F_k + offset`` fitted against a force sensor (module docstring); None:
@@ -80,7 +82,9 @@ class SensorlessForcePID(Policy):
         self.model = model
         self.layout = layout
         #: m, the contact's radius on the unactuated link
-        self.r_c = check_number("contact_radius", contact_radius, low=0, low_open=True)
+        # the robot parameters' own bound (TestbedParams refuses a contact_radius outside it)
+        lo, hi = BOUNDS["contact_radius"]
+        self.r_c = check_number("contact_radius", contact_radius, low=lo, high=hi)
         self.gains = ForceGains(K_P, K_I, K_D, integral_limit)
         #: ``(gain, offset N)`` of ``F_k,cal = gain F_k + offset``, or None (uncalibrated)
         self.calibration = _calibration(calibration)

@@ -9,9 +9,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.validation import check_number
 
-from .policy import as_gain_matrix
+from .policy import MAX_GAIN, as_gain_matrix
 
-__all__ = ["PDGains", "ForceGains", "gain_view"]
+__all__ = ["MAX_GAIN", "PDGains", "ForceGains", "gain_view"]
 
 
 def gain_view(name: str, doc: str) -> Any:
@@ -49,7 +49,8 @@ class PDGains:
 @dataclass(frozen=True)
 class ForceGains:
     """Gains of the sensorless force PID: ``K_P`` (N m/N), ``K_I`` (N m/(N s)), ``K_D``
-    (N m s/rad), and the anti-windup bound ``integral_limit`` on ``K_I int e_f`` (N m); all >= 0."""
+    (N m s/rad), and the anti-windup bound ``integral_limit`` on ``K_I int e_f`` (N m); all >= 0
+    and at most :data:`MAX_GAIN`, the bound every gain of the project shares."""
 
     K_P: float = 0.02
     K_I: float = 0.2
@@ -58,4 +59,5 @@ class ForceGains:
 
     def __post_init__(self) -> None:
         for name in ("K_P", "K_I", "K_D", "integral_limit"):
-            object.__setattr__(self, name, check_number(name, getattr(self, name), low=0))
+            value = check_number(name, getattr(self, name), low=0, high=MAX_GAIN)
+            object.__setattr__(self, name, value)

@@ -17,7 +17,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.observation_layout import ObservationLayout
 
-__all__ = ["Policy", "ObservationLayout", "as_gain_matrix"]
+__all__ = ["MAX_GAIN", "Policy", "ObservationLayout", "as_gain_matrix"]
+
+#: The largest gain any controller, the command line and the stability check take (a matrix
+#: gain's largest eigenvalue): beyond it a torque limit of 10 N m is reached at an error of 1e-8
+#: rad, a bang-bang law rather than a PD, and the closed loop's eigenvalues overflow double
+#: precision long before a robot could use it. Re-exported as ``controllers.gains.MAX_GAIN``.
+MAX_GAIN = 1e9
 
 
 def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = False) -> NDArray:
@@ -44,10 +50,16 @@ def as_gain_matrix(name: str, value: ArrayLike, m: int, *, allow_zero: bool = Fa
         arr = np.diag(arr)
     if arr.shape != (m, m) or not np.all(np.isfinite(arr)) or not np.allclose(arr, arr.T):
         raise ValueError(f"{name}={value!r} (shape {arr.shape}) is invalid: expected {what}")
-    low = np.linalg.eigvalsh(arr).min()
+    eigenvalues = np.linalg.eigvalsh(arr)
+    low = eigenvalues.min()
     if low < 0 or (low == 0 and not allow_zero):
         raise ValueError(
             f"{name}={value!r} is invalid: expected {what} (smallest eigenvalue {low:g})"
+        )
+    if eigenvalues.max() > MAX_GAIN:
+        raise ValueError(
+            f"{name}={value!r} is out of range (largest eigenvalue {eigenvalues.max():g}): "
+            f"expected {what}, at most {MAX_GAIN:g} (a larger gain is a bang-bang law, not a PD)"
         )
     return arr
 

@@ -23,7 +23,7 @@ from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.validation import check_number
 
 from .pd import CollocatedPD
-from .policy import ObservationLayout, as_gain_matrix
+from .policy import MAX_GAIN, ObservationLayout, as_gain_matrix  # noqa: F401 (sweep reads MAX_GAIN here)
 
 __all__ = [
     "StabilityReport",
@@ -52,11 +52,10 @@ BASIN_HORIZON_LIMITS = (2.0, 60.0)  # s
 #: limit the simulation takes about 30 s on this project's 2-core machine.
 BASIN_SUBSTEP_LIMIT = 200_000
 #: the check's argument bounds: configurations sampled (the arrays are samples x n x n floats),
-#: the range's half-width (rad; starts drawn in rest +- q_range), a gain's largest eigenvalue (beyond
-#: it the closed loop's eigenvalues overflow double precision long before any robot could use it)
+#: the range's half-width (rad; starts drawn in rest +- q_range); a gain's largest eigenvalue is
+#: at most the controllers' own MAX_GAIN (``controllers.policy``)
 MAX_SAMPLES = 1_000_000
 MAX_Q_RANGE = 2 * math.pi
-MAX_GAIN = 1e9
 
 
 @dataclass(frozen=True)
@@ -617,8 +616,9 @@ def check_stability(
     model = _plain(model)
     n, m = model.n, model.m
     a, u = list(model.actuated), list(model.unactuated)
-    K_P = _bounded_gain("K_P", as_gain_matrix("K_P", K_P, m))
-    K_D = _bounded_gain("K_D", as_gain_matrix("K_D", K_D, m, allow_zero=True))
+    # as_gain_matrix bounds a gain's eigenvalues by MAX_GAIN: beyond it this check overflows
+    K_P = as_gain_matrix("K_P", K_P, m)
+    K_D = as_gain_matrix("K_D", K_D, m, allow_zero=True)
     check_number("samples", samples, low=1, high=MAX_SAMPLES, integer=True)
     check_number("basin_samples", basin_samples, low=1, high=MAX_SAMPLES, integer=True)
     check_number("seed", seed, low=0, integer=True)
@@ -780,14 +780,3 @@ def certify(
     finally:
         if own:
             made.close()
-
-
-def _bounded_gain(name: str, K: NDArray) -> NDArray:
-    """``K`` if its largest eigenvalue is at most :data:`MAX_GAIN`; else a ValueError."""
-    top = float(np.linalg.eigvalsh(K).max())
-    if top > MAX_GAIN:
-        raise ValueError(
-            f"{name} has an eigenvalue {top:.3g}: above {MAX_GAIN:g} the check's numbers overflow "
-            "double precision; expected a gain of a robot's scale"
-        )
-    return K

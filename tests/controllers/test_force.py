@@ -76,8 +76,17 @@ def test_bad_force_gains_and_wrong_env():
         ({"integral_limit": -1}, r"integral_limit=-1 is out of range"),
         (
             {"contact_radius": 0.0},
-            r"contact_radius=0.0 is out of range; expected a finite number > 0",
+            r"contact_radius=0.0 is out of range; expected a finite number >= 0.0001 and <= 10",
         ),
+        # probe 4 (low): the API took what the command line and the robot parameters refuse
+        ({"contact_radius": 1e9}, r"contact_radius=1000000000.0 is out of range.*<= 10"),
+        (
+            {"K_P": 1e300},
+            r"K_P=1e\+300 is out of range; expected a finite number >= 0 and <= 1e\+09",
+        ),
+        ({"K_I": 1e300}, r"K_I=1e\+300 is out of range.*<= 1e\+09"),
+        ({"K_D": 2e9}, r"K_D=2000000000.0 is out of range.*<= 1e\+09"),
+        ({"integral_limit": 1e300}, r"integral_limit=1e\+300 is out of range.*<= 1e\+09"),
         ({"contact_radius": np.bool_(True)}, r"contact_radius=.*True.* is not a number"),
         (
             {"calibration": (0.0, 0.1)},

@@ -106,6 +106,16 @@ def test_tracking_with_a_callable_reference_equals_the_observed_reference():
             {"compensation": "full"},
             r"compensation='full' is not one of feedforward, feedback, none, no_kau",
         ),
+        # probe 4 (low): 1e300 was a bang-bang law; the command line refused it above 1e9
+        (
+            {"K_P": 1e300},
+            r"K_P=1e\+300 is out of range \(largest eigenvalue 1e\+300\): expected .*, at most "
+            r"1e\+09 \(a larger gain is a bang-bang law, not a PD\)",
+        ),
+        (
+            {"K_D": [1.0, 2e9]},
+            r"K_D=\[1.0, 2000000000.0\] is out of range \(largest eigenvalue 2e\+09",
+        ),
         # probe 4 row 6: a flag written as a string was truthy (clipped as clip=True)
         ({"clip": "False"}, r"clip='False' is not a bool; expected True or False"),
         ({"clip": "no"}, r"clip='no' is not a bool"),
@@ -117,6 +127,16 @@ def test_bad_gains_fail_with_a_clear_message(kwargs, message):
     args = {"K_P": 1.0, "K_D": 0.5} | kwargs
     with pytest.raises(ValueError, match=message):
         CollocatedPD.for_env(env, **args)
+
+
+def test_the_largest_gain_is_one_bound_shared_with_the_command_line_and_the_check():
+    """One MAX_GAIN (controllers.policy): the gains module re-exports it, the stability check
+    reads it, and a gain at it is still a gain."""
+    from softrigid.controllers import gains, policy, stability
+
+    assert gains.MAX_GAIN is policy.MAX_GAIN is stability.MAX_GAIN
+    env = gym.make("softrigid/Finger-v0")
+    assert CollocatedPD.for_env(env, K_P=policy.MAX_GAIN, K_D=0.5).K_P[0, 0] == 1e9
 
 
 def test_clip_flag_takes_bools_and_numpy_bools():

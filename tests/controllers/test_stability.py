@@ -204,7 +204,11 @@ CERTIFY_REFUSALS = [
     ({"seed": -1}, ValueError, r"seed=-1 is out of range"),
     ({"q_range": -1.0}, ValueError, r"q_range=-1.0 is out of range; expected a finite number > 0"),
     ({"q_range": 1e6}, ValueError, r"q_range=1000000.0 is out of range.*<= 6.28"),
-    ({"K_P": 1e300}, ValueError, r"K_P has an eigenvalue 1e\+300: above 1e\+09"),
+    (
+        {"K_P": 1e300},
+        ValueError,
+        r"K_P=1e\+300 is out of range \(largest eigenvalue 1e\+300\).*at most 1e\+09",
+    ),
     ({"env": None}, TypeError, r"env=None: expected a softrigid env id"),
 ]
 
