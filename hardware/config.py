@@ -107,6 +107,12 @@ class HardwareConfig:
                 f"port={self.port!r}: expected the serial port's path, e.g. /dev/ttyUSB0"
             )
         put("port", os.fspath(self.port))
+        if not self.port.strip():
+            # the bus's "serial port  does not exist" hid the empty name between two spaces
+            raise ValueError(
+                f"port={self.port!r} is an empty name; expected the serial port's path, e.g. "
+                "/dev/ttyUSB0 (the U2D2), or the path `softrigid emulate` prints"
+            )
         if self.task not in TESTBED_TASKS:
             raise ValueError(
                 f"task={self.task!r}: expected {' or '.join(map(repr, TESTBED_TASKS))}"
@@ -161,6 +167,21 @@ class HardwareConfig:
                 "velocity_cutoff_hz", self.velocity_cutoff_hz, low=0.0, open_low=True, what="Hz > 0"
             ),
         )
+        # the filter runs once a step: a cutoff above half the loop's rate filters nothing
+        loop_hz = self.control_hz if self.control_hz > 0 else fastest
+        nyquist = loop_hz / 2
+        if self.velocity_cutoff_hz > nyquist:
+            rate = (
+                f"control_hz={self.control_hz:g}"
+                if self.control_hz > 0
+                else f"control_hz=0, at most {fastest:.0f} Hz at {self.baudrate} baud"
+            )
+            raise ValueError(
+                f"velocity_cutoff_hz={self.velocity_cutoff_hz:g} is above the Nyquist rate of the "
+                f"control loop ({nyquist:.4g} Hz, half of {rate}): the link-2 velocity filter runs "
+                f"once a step, so it could not filter anything there; give velocity_cutoff_hz <= "
+                f"{nyquist:.4g} (default 20) or a faster control_hz"
+            )
         put("start", self.checked_start(self.start))
         put(
             "compensate_friction",

@@ -14,6 +14,7 @@ import math
 import re
 import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import softrigid.envs  # noqa: F401
@@ -499,6 +500,18 @@ def _calibration_file(tmp_path, **values):
             ValueError,
             r"current_limit=10 \(0.027 A\) gives no torque .*; raise current_limit \(at most 1193\)",
         ),
+        # probe 4 (low): a cutoff above the loop's Nyquist rate filters nothing
+        (
+            lambda tmp: {"velocity_cutoff_hz": 1e9, "encoder_velocity": "filter"},
+            ValueError,
+            r"velocity_cutoff_hz=1e\+09 is above the Nyquist rate of the control loop \(251.3 Hz, "
+            r"half of control_hz=0, at most 503 Hz at 1000000 baud\).*<= 251.3 \(default 20\)",
+        ),
+        (
+            lambda tmp: {"velocity_cutoff_hz": 101, "control_hz": 200},
+            ValueError,
+            r"velocity_cutoff_hz=101 is above the Nyquist rate .*\(100 Hz, half of control_hz=200\)",
+        ),
         # probe 4 row 4: an empty file was the datasheet defaults without the warning
         (
             lambda tmp: {"calibration": _calibration_file(tmp)},
@@ -537,6 +550,8 @@ def _calibration_file(tmp_path, **values):
         "P4-21-torque-offset-negative",
         "P4-21-offset-beyond-the-highest-current-limit",
         "P4-21-offset-beyond-a-low-current-limit",
+        "P4-low-velocity-cutoff-1e9",
+        "P4-low-velocity-cutoff-above-nyquist",
         "P4-4-empty-calibration",
     ],
 )
@@ -865,3 +880,11 @@ def test_p4_a_reset_that_fails_with_the_friction_compensation_on_names_it(emulat
         assert abs(env.unwrapped._state[0] - 1.0) < 0.05
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("port", ["", "  "], ids=["P4-low-port-empty", "P4-low-port-blank"])
+def test_p4_an_empty_port_name_is_called_out(tmp_path, port):
+    """Probe 4 (low): port='' read "serial port  does not exist", the name an empty gap."""
+    with pytest.raises(ValueError, match=rf"port={port!r} is an empty name; expected the serial"):
+        gym.make(HW, port=port, calibration=Calibration(), log=tmp_path / "logs")
+    assert not (tmp_path / "logs").exists()
