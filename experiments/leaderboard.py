@@ -167,6 +167,7 @@ def _config(run: pathlib.Path) -> dict[str, Any]:
         "error_reward": shaped.get("weight") if shaped else None,
         "randomize": randomized or None,
         "env_kwargs": dict(resolved.get("env_kwargs") or {}),
+        "base_model": None if residual is None else residual.get("controller"),
     }
 
 
@@ -177,10 +178,14 @@ def _label(c: Mapping[str, Any]) -> str:
     name = algo if base is None else f"residual {algo} on {base}"
     if base is not None and c["residual_scale"] is not None:
         name += f" (+-{c['residual_scale']:g} N m)"
+    if base is not None and (c.get("base_model") or {}).get("coupling"):
+        name += f", its model {c['base_model']['coupling']}"
     parts = []
-    if c["randomize"]:
-        drawn = {k: v for k, v in c["randomize"].items() if k != "seed"}
-        parts.append("trained on " + ", ".join(f"{k}={_short(v)}" for k, v in drawn.items()))
+    # the plant it trained on where that is not the env's default: drawn per episode, or fixed
+    trained = {k: v for k, v in (c["randomize"] or {}).items() if k != "seed"}
+    trained.update({k: v for k, v in c["env_kwargs"].items() if k in ("coupling", "effects")})
+    if trained:
+        parts.append("trained on " + ", ".join(f"{k}={_short(v)}" for k, v in trained.items()))
     if c["observation"]:
         parts.append("obs " + "+".join(c["observation"]))
     if c["error_reward"] is not None:

@@ -4,7 +4,7 @@ algo: ppo
 seed: 0
 device: cpu
 device_requested: cpu
-hyperparams_file: experiments/config/ppo-finger-residual.yml
+hyperparams_file: experiments/config/ppo-finger-mismatch-residual.yml
 hyperparams:
   n_envs: 16
   n_timesteps: 300000.0
@@ -18,18 +18,27 @@ hyperparams:
   ent_coef: 0.0
   learning_rate: lin_3e-4
   clip_range: 0.2
-  policy_kwargs: dict(log_std_init=-4.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
+  policy_kwargs: dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
   env_kwargs:
     random_target: true
     random_start: true
+    coupling: neo_hookean
   env_wrapper:
   - softrigid.experiments.rl_wrappers.ResidualAction:
-      base: pd:none
+      base: pd:feedforward
+      controller:
+        coupling: linear
+      scale: 0.1
+  - softrigid.experiments.rl_wrappers.ErrorReward:
+      weight: 2.0
+  - softrigid.experiments.rl_wrappers.AgentObservation:
+      kinds:
+      - error
+      - integral
   - gymnasium.wrappers.RescaleAction:
       min_action: -1.0
       max_action: 1.0
-overrides:
-  policy_kwargs: dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
+overrides: {}
 resolved:
   n_envs: 16
   n_timesteps: 300000
@@ -37,12 +46,12 @@ resolved:
   env_kwargs:
     random_target: true
     random_start: true
+    coupling: neo_hookean
   env_wrapper:
-  - - softrigid.experiments.rl_wrappers.DomainRandomization
-    - coupling:
-      - neo_hookean
   - - softrigid.experiments.rl_wrappers.ResidualAction
     - base: pd:feedforward
+      controller:
+        coupling: linear
       scale: 0.1
   - - softrigid.experiments.rl_wrappers.ErrorReward
     - weight: 2.0

@@ -6,34 +6,20 @@ argv:
 - train
 - softrigid/Finger-v0
 - --hyperparams
-- experiments/config/ppo-finger-residual.yml
-- --residual
-- pd:feedforward
-- --residual-scale
-- '0.1'
-- --observation
-- error
-- integral
-- --error-reward
-- '2'
-- --randomize
-- coupling=neo_hookean
-- --set
-- policy_kwargs=dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
-- --timesteps
-- '300000'
-- --seed
-- '0'
-- --no-progress
+- experiments/config/ppo-finger-mismatch-residual.yml
+- --seeds
+- 0-4
 - --out
-- experiments/agents/ppo/softrigid-Finger-v0_16
-cwd: experiments/agents/ppo
-time: '2026-12-18T15:20:15+00:00'
-duration_s: 1624.505
+- experiments/agents/ppo
+- --no-progress
+cwd: (a folder outside the repository)
+time: '2026-12-18T18:09:33+00:00'
+duration_s: 67.583
 env_id: softrigid/Finger-v0
 env_kwargs:
   random_target: true
   random_start: true
+  coupling: neo_hookean
 gains: null
 seed: 0
 seeds:
@@ -47,21 +33,17 @@ args:
   timesteps: 300000
   n_envs: 16
   device: cpu
-  residual: pd:feedforward
-  residual_scale: 0.1
-  observation:
-  - error
-  - integral
-  error_reward: 2.0
-  randomize:
-    coupling:
-    - neo_hookean
+  residual: null
+  residual_scale: null
+  observation: []
+  error_reward: null
+  randomize: {}
   resume: false
   interrupted: false
   signal: null
   trained_timesteps: 303104
   evaluations: 10
-  wall_time_s: 1624.504
+  wall_time_s: 67.583
 outputs:
 - best_model.zip
 - best_vecnormalize.pkl
@@ -72,8 +54,8 @@ outputs:
 - progress.csv
 - training.png
 - vecnormalize.pkl
-git_commit: 2cccaac59abe6e4a87598073f553de6357e3bfc1
-git_dirty: true
+git_commit: 35d77063d86675be09840081b406e855ec5c4b72
+git_dirty: false
 versions:
   python: 3.11.7
   softrigid: 0.1.0

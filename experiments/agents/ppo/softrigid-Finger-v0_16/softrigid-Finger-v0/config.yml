@@ -2,14 +2,14 @@ batch_size: 1024
 clip_range: 0.2
 ent_coef: 0.0
 env_kwargs:
+  coupling: neo_hookean
   random_start: true
   random_target: true
 env_wrapper:
-- softrigid.experiments.rl_wrappers.DomainRandomization:
-    coupling:
-    - neo_hookean
 - softrigid.experiments.rl_wrappers.ResidualAction:
     base: pd:feedforward
+    controller:
+      coupling: linear
     scale: 0.1
 - softrigid.experiments.rl_wrappers.ErrorReward:
     weight: 2.0
