@@ -26,6 +26,7 @@ from .effects import kernel_senses, load_effects, sense, sensing_params
 from .episode import ANGLE_LIMIT, EpisodeStarts, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
+from .physics_step import check_physics_step
 from .robot_params import RobotParams
 from .step_contract import STATUS_OK, StepLayout, termination_reason
 from .step_contract import reward_weights as contract_weights
@@ -128,6 +129,7 @@ class Simulation:
         self.unactuated = list(model.unactuated)
         self.torque_limit = np.array(params.torque_limit)
         self.dt, self.substeps = params.dt, params.substeps
+        check_physics_step(model, self.dt, self.substeps, type(params).__name__)
         self.schedule: Schedule = as_schedule(disturbance, n, self.torque_limit)
         self.episode_schedule: Schedule = self.schedule
         self.starts = EpisodeStarts.from_options(

@@ -500,6 +500,30 @@ FRESH_CONSTRUCTION = [
 ]
 
 
+# probe 4 (low): a physics step RK4 cannot resolve diverged on the first step ("reduce dt or
+# raise substeps" only then); now refused at construction with the substeps and dt that do
+FRESH_CONSTRUCTION += [
+    (
+        "softrigid/Finger-v0",
+        {"model": {"dt": 1.0}},
+        r"FingerParams.dt=1 s with substeps=10 is a physics step of 0.1 s, too long for this "
+        r"robot: its fastest mode at the rest pose \(120.9 1/s.*grows by 657 per RK4 step.*give "
+        r"substeps >= 44 \(at most 10000\) or dt <= 0.23 s",
+    ),
+    (
+        "softrigid/Finger-v0",
+        {"model": {"dt": 1.0, "substeps": 1, "joint_stiffness": 500.0}},
+        r"FingerParams.dt=1 s with substeps=1 .*give substeps >= 124",
+    ),
+    (
+        "softrigid/TestbedForce-v0",
+        {"model": {"dt": 0.05}},
+        r"TestbedParams.dt=0.05 s with substeps=10 .*\(688.1 1/s, the couplings, joint springs and "
+        r"walls",
+    ),
+]
+
+
 @pytest.mark.parametrize(("env_id", "kwargs", "message"), FRESH_CONSTRUCTION)
 def test_fresh_probe_construction(env_id, kwargs, message):
     with pytest.raises(ValueError, match=message) as err:
@@ -534,3 +558,25 @@ def test_a_numpy_integer_seed_is_a_seed_on_the_single_env_as_on_the_vector_env(s
     env = gym.make("softrigid/Finger-v0")
     obs, _ = env.reset(seed=seed)
     np.testing.assert_array_equal(obs, env.reset(seed=3)[0])
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("softrigid/Finger-v0", {"model": {"dt": 0.2}}),  # h |lambda| = 2.4, inside RK4's region
+        ("softrigid/Finger-v0", {"model": {"dt": 1.0, "substeps": 44}}),  # what the refusal says
+        ("softrigid/TestbedForce-v0", {"model": {"dt": 0.05, "substeps": 13}}),
+        ("softrigid/Testbed-v0", {"clamp": 0.3, "model": {"dt": 0.05}}),  # link 2 held: no mode
+        (
+            "softrigid/Testbed-v0",
+            {"model": {"coupling_stiffness": 1e-6, "dt": 0.05, "substeps": 1}},
+        ),
+    ],
+)
+def test_a_physics_step_inside_rk4s_region_is_accepted_and_stays_finite(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    for _ in range(20):
+        obs, _, terminated, _, info = env.step(env.action_space.sample() * 0)
+        assert not terminated, info.get("termination_reason")
+    assert np.all(np.isfinite(obs))

@@ -149,11 +149,10 @@ def test_batched_equals_single_including_autoreset(env_id):
 
 
 def test_non_finite_state_terminates_with_a_reason_and_no_nan():
-    # A 1 s control step with one RK4 step on a stiff finger diverges.
-    env = gym.make(
-        "softrigid/Finger-v0", model={"dt": 1.0, "substeps": 1, "joint_stiffness": 500.0}
-    )
-    env.reset(seed=0)
+    # A physics step near RK4's limit at rest (accepted at construction: envs/physics_step.py)
+    # diverges from a fast start, where the Coriolis terms make the modes faster.
+    env = gym.make("softrigid/Finger-v0", model={"dt": 0.2, "substeps": 10})
+    env.reset(seed=0, options={"qd": [100.0, -100.0, 100.0]})
     for _ in range(50):
         obs, reward, terminated, truncated, info = env.step(np.array([10.0, -10.0]))
         assert np.all(np.isfinite(obs)) and np.isfinite(reward)
