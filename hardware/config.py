@@ -64,6 +64,11 @@ def checked_log_target(log: Any) -> pathlib.Path | None:
     return target
 
 
+#: Hz, the link-2 velocity filter's cutoff for ``velocity_cutoff_hz=None`` (or the loop's
+#: Nyquist rate, half of its rate, if that is lower).
+DEFAULT_VELOCITY_CUTOFF_HZ = 20.0
+
+
 @dataclass(frozen=True)
 class HardwareConfig:
     """Every argument of ``TestbedHardware-v0``, checked (``ValueError``/``TypeError`` naming the
@@ -89,7 +94,7 @@ class HardwareConfig:
     watchdog_ms: int = 100
     retries: int = 3
     encoder_velocity: str = "board"
-    velocity_cutoff_hz: float = 20.0
+    velocity_cutoff_hz: Any = None
     log: Any = "runs/hardware"
     start: float = 0.0
     model: Any = None
@@ -161,15 +166,22 @@ class HardwareConfig:
             ),
         )
         put("angle_limits", _angle_limits(self.angle_limits))
-        put(
-            "velocity_cutoff_hz",
-            _number(
-                "velocity_cutoff_hz", self.velocity_cutoff_hz, low=0.0, open_low=True, what="Hz > 0"
-            ),
-        )
         # the filter runs once a step: a cutoff above half the loop's rate filters nothing
         loop_hz = self.control_hz if self.control_hz > 0 else fastest
         nyquist = loop_hz / 2
+        if self.velocity_cutoff_hz is None:
+            put("velocity_cutoff_hz", min(DEFAULT_VELOCITY_CUTOFF_HZ, nyquist))
+        else:
+            put(
+                "velocity_cutoff_hz",
+                _number(
+                    "velocity_cutoff_hz",
+                    self.velocity_cutoff_hz,
+                    low=0.0,
+                    open_low=True,
+                    what="Hz > 0 (or None)",
+                ),
+            )
         if self.velocity_cutoff_hz > nyquist:
             rate = (
                 f"control_hz={self.control_hz:g}"
@@ -180,7 +192,8 @@ class HardwareConfig:
                 f"velocity_cutoff_hz={self.velocity_cutoff_hz:g} is above the Nyquist rate of the "
                 f"control loop ({nyquist:.4g} Hz, half of {rate}): the link-2 velocity filter runs "
                 f"once a step, so it could not filter anything there; give velocity_cutoff_hz <= "
-                f"{nyquist:.4g} (default 20) or a faster control_hz"
+                f"{nyquist:.4g}, None ({DEFAULT_VELOCITY_CUTOFF_HZ:g} Hz or that rate) or a faster "
+                "control_hz"
             )
         put("start", self.checked_start(self.start))
         put(

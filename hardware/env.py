@@ -136,7 +136,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     ``gymnasium.make("softrigid/TestbedHardware-v0", port="/dev/ttyUSB0", baudrate=1_000_000,
     motor_id=1, encoder_id=2, calibration=None, task="regulate", target=None, control_hz=200.0,
     torque_limit=None, angle_limits=(-2.5, 2.5), current_limit=1193, watchdog_ms=100, retries=3,
-    encoder_velocity="board", velocity_cutoff_hz=20.0, log="runs/hardware", start=0.0,
+    encoder_velocity="board", velocity_cutoff_hz=None, log="runs/hardware", start=0.0,
     model=None, coupling="linear", compensate_friction=False, reward_weights=None,
     motor_curve=False)``; any other keyword is a ``TypeError`` listing these.
 
@@ -158,6 +158,9 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
       or a mapping of its parameters. docs/hardware.md, "The applied torque", has the numbers.
     - ``control_hz``: at most what the bus carries at ``baudrate`` (one step's bytes per period:
       503 Hz at 1 Mbps), or 0 for no wait.
+    - ``velocity_cutoff_hz``: the low-pass of ``encoder_velocity="filter"``, Hz, at most the
+      loop's Nyquist rate (half of ``control_hz``, or of the bus's fastest rate with 0); None:
+      20 Hz, or that rate if it is lower.
     - ``watchdog_ms``: the servo's bus watchdog (0: off, with a ``WatchdogOffWarning``); with
       ``retries > 0`` it must outlast one try's wait for the replies (refused otherwise).
     - ``reward_weights``: a dict overriding any of the reward's weights ``error`` (1.0),
@@ -188,7 +191,7 @@ class TestbedHardwareEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         watchdog_ms: int = 100,
         retries: int = 3,
         encoder_velocity: str = "board",
-        velocity_cutoff_hz: float = 20.0,
+        velocity_cutoff_hz: float | None = None,
         log: str | os.PathLike | None = "runs/hardware",
         start: float = 0.0,
         model: Any = None,

@@ -505,7 +505,7 @@ def _calibration_file(tmp_path, **values):
             lambda tmp: {"velocity_cutoff_hz": 1e9, "encoder_velocity": "filter"},
             ValueError,
             r"velocity_cutoff_hz=1e\+09 is above the Nyquist rate of the control loop \(251.3 Hz, "
-            r"half of control_hz=0, at most 503 Hz at 1000000 baud\).*<= 251.3 \(default 20\)",
+            r"half of control_hz=0, at most 503 Hz at 1000000 baud\).*<= 251.3, None \(20 Hz or that rate\)",
         ),
         (
             lambda tmp: {"velocity_cutoff_hz": 101, "control_hz": 200},
@@ -888,3 +888,18 @@ def test_p4_an_empty_port_name_is_called_out(tmp_path, port):
     with pytest.raises(ValueError, match=rf"port={port!r} is an empty name; expected the serial"):
         gym.make(HW, port=port, calibration=Calibration(), log=tmp_path / "logs")
     assert not (tmp_path / "logs").exists()
+
+
+def test_p4_the_default_velocity_cutoff_follows_a_slow_loop():
+    """The default cutoff is 20 Hz, or the loop's Nyquist rate if lower (57600 baud carries at
+    most 28.9 Hz unpaced, control_hz=10 is 10 Hz): a slow loop is not refused for a default."""
+    from softrigid.hardware.config import HardwareConfig
+
+    def cutoff(**kwargs):
+        config = HardwareConfig(calibration=Calibration(), log=None, retries=0, **kwargs)
+        return config.velocity_cutoff_hz
+
+    assert cutoff(baudrate=57600, control_hz=0) == pytest.approx(28.94 / 2, abs=0.01)
+    assert cutoff(control_hz=10) == 5
+    assert cutoff() == 20
+    assert cutoff(velocity_cutoff_hz=100) == 100
