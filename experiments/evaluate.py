@@ -508,7 +508,9 @@ class EvaluationJob:
     - ``episodes`` (1 to :data:`MAX_EPISODES`) and ``seed`` (>= 0): episode ``i`` is reset
       with ``seed + i``;
     - ``env_kwargs``: the ``gymnasium.make`` arguments (``max_episode_steps``, when given, an
-      integer >= 1: an evaluation keeps every step, so an episode must end);
+      integer 1 to :data:`MAX_EPISODE_STEPS`, and at most :data:`MAX_EVALUATION_STEPS` over
+      the episodes: an evaluation keeps every step, so an episode must end;
+      :func:`check_episode_steps`);
     - ``gains``: ``{name: number >= 0 or a list of them (a diagonal), or None}`` with names of
       ``GAIN_NAMES``, over the env's defaults (:func:`policy_gains`); None for the defaults;
     - ``controller``: the model-based controllers' own model where it differs from the plant's,
@@ -534,7 +536,7 @@ class EvaluationJob:
         )
         set_("seed", check_number("seed", self.seed, low=0, integer=True))
         set_("policies", _check_policies(self.policies, self.env_id, self.env_kwargs))
-        set_("env_kwargs", _check_env_kwargs(self.env_kwargs))
+        set_("env_kwargs", _check_env_kwargs(self.env_kwargs, self.episodes))
         set_("gains", _check_gains(self.gains))
         check_policy_gains(self.env_id, self.policies, self.gains)
         check_controller(self.controller)
@@ -590,22 +592,48 @@ def _check_policies(policies: Any, env_id: str, env_kwargs: Any) -> tuple[str, .
     return tuple(policies)
 
 
-def _check_env_kwargs(env_kwargs: Any) -> dict[str, Any]:
+#: The longest episode an evaluation runs, in steps (500 times the longest registered limit,
+#: 2000 steps; 10**9 ran 30 s and more without a word, its trajectory growing)
+MAX_EPISODE_STEPS = 1_000_000
+#: The most steps one evaluation keeps, episodes x max_episode_steps (every step of every
+#: episode is kept, about 100 bytes each: this is about 2 GB, and MAX_EPISODES episodes of the
+#: longest registered limit)
+MAX_EVALUATION_STEPS = 20_000_000
+
+
+def check_episode_steps(
+    steps: Any, episodes: int = 1, *, name: str = "env_kwargs.max_episode_steps"
+) -> None:
+    """A :class:`~.checks.UsageError` unless ``steps`` (an evaluation's ``max_episode_steps``;
+    None: the env's own limit) is an integer 1 to :data:`MAX_EPISODE_STEPS` and ``episodes``
+    of them are at most :data:`MAX_EVALUATION_STEPS` steps. ``name``: the value as the caller
+    names it (``--env-kwargs max_episode_steps`` on evaluate's command line, the field of a
+    sweep file)."""
+    if steps is None:
+        return
+    problem = number_problem(steps, 1, MAX_EPISODE_STEPS, integer=True)
+    if problem is not None:
+        # gymnasium reads a negative limit as none: the episode would never end, and its
+        # trajectory (every step is kept) would grow until memory runs out
+        raise UsageError(
+            f"{name}={steps!r} is {problem}; expected an integer >= 1 and <= "
+            f"{MAX_EPISODE_STEPS:,} (steps per episode), or None for the env's own limit: an "
+            "evaluation keeps every step, so an episode must end"
+        )
+    if isinstance(episodes, int) and steps * episodes > MAX_EVALUATION_STEPS:
+        raise UsageError(
+            f"{name}={steps!r} with {episodes:,} episodes keeps up to {steps * episodes:,} steps; "
+            f"an evaluation keeps at most {MAX_EVALUATION_STEPS:,} (every step, about 100 bytes "
+            "each): lower the episodes or max_episode_steps"
+        )
+
+
+def _check_env_kwargs(env_kwargs: Any, episodes: int = 1) -> dict[str, Any]:
     if env_kwargs is None:
         return {}
     if not isinstance(env_kwargs, dict):
         raise UsageError(f"env_kwargs={env_kwargs!r}: expected a dict of gymnasium.make arguments")
-    steps = env_kwargs.get("max_episode_steps")
-    if steps is not None:
-        problem = number_problem(steps, 1, integer=True)
-        if problem is not None:
-            # gymnasium reads a negative limit as none: the episode would never end, and its
-            # trajectory (every step is kept) would grow until memory runs out
-            raise UsageError(
-                f"--env-kwargs max_episode_steps={steps!r} is {problem}; expected an integer "
-                ">= 1 (steps per episode), or None for the env's own limit: an evaluation keeps "
-                "every step, so an episode must end"
-            )
+    check_episode_steps(env_kwargs.get("max_episode_steps"), episodes)
     return _copied(env_kwargs)
 
 

@@ -1035,9 +1035,13 @@ def train(
     except TrainError:
         raise
     except (TypeError, ValueError, KeyError) as err:
+        # no wrapper list: the options add theirs (the randomization, the residual, the
+        # rescaling) under class paths the user never wrote, and a wrapper's own error names it
+        text = " ".join(str(err).split())
+        # gymnasium's suffix repeats the kwargs, which the message gives already
+        text = text.split(" was raised from the environment creator")[0]
         raise TrainError(
-            f"the training env cannot be made from env_kwargs={resolved['env_kwargs']} and "
-            f"env_wrapper={[n for n, _ in resolved['env_wrapper']]}: {err}"
+            f"the training env cannot be made from env_kwargs={resolved['env_kwargs']}: {text}"
         ) from None
     normalize = resolved["normalize"]
     vecnorm = None

@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         GAIN_OPTIONS,
         OUTPUT_NAMES,
         EvaluationJob,
+        check_episode_steps,
         check_policy_gains,
         evaluate,
         format_table,
@@ -101,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
         # the gains first, named by option; one that no chosen policy uses is refused (run.yml
         # would list it as if it had run)
         check_env_id(args.env_id, command="evaluate")
+        # named as given here (the job names its field, env_kwargs.max_episode_steps)
+        check_episode_steps(
+            env_kwargs.get("max_episode_steps"),
+            args.episodes,
+            name="--env-kwargs max_episode_steps",
+        )
         check_policy_gains(args.env_id, args.policy, gains, options=GAIN_OPTIONS, unused=True)
         job = EvaluationJob(
             args.env_id,

@@ -183,6 +183,35 @@ def _recorded_sweep(folder: pathlib.Path) -> dict[str, Any]:
     return recheck_sweep(state["sweep"], where=f"{where}: sweep")
 
 
+#: ``--num-cpus``: at most this many times the machine's cores (a local Ray instance starts a
+#: worker process per CPU it runs trials on: 1e6 started one per trial, on 2 cores)
+MAX_CPUS_PER_CORE = 4
+
+
+def check_num_cpus(num_cpus: Any, cores: int | None = None) -> int:
+    """``num_cpus`` (the local Ray instance's CPUs) if it is an integer 1 to
+    :data:`MAX_CPUS_PER_CORE` x ``cores`` (default: this machine's); a warning on stderr above
+    ``cores`` (the trials then share the cores, each slower); a
+    :class:`~..checks.UsageError` otherwise."""
+    cores = cores or os.cpu_count() or 1
+    high = MAX_CPUS_PER_CORE * cores
+    try:
+        value = check_number("--num-cpus", num_cpus, low=1, high=high, integer=True)
+    except UsageError as err:
+        raise UsageError(
+            f"{err} ({MAX_CPUS_PER_CORE} x this machine's {cores} cores: a local Ray instance "
+            "starts a worker process for each CPU it runs trials on)"
+        ) from None
+    if value > cores:
+        print(
+            f"softrigid sweep: --num-cpus {value} is more than this machine's {cores} cores: "
+            f"up to {value} trials run at once and share them (each runs slower)",
+            file=sys.stderr,
+            flush=True,
+        )
+    return value
+
+
 def run_sweep(
     sweep_file: str | os.PathLike[str] | None = None,
     *,
@@ -228,7 +257,7 @@ def run_sweep(
         else:
             out_dir = check_output_dir(out, force=force)
     if num_cpus is not None:
-        check_number("--num-cpus", num_cpus, low=1, integer=True)
+        check_num_cpus(num_cpus)
     trials = expand_trials(sweep)
     if address is not None:
         check_address(address)  # seconds, not Ray's minutes of retries, when nothing answers

@@ -64,13 +64,15 @@ def repair_results(
     folder: str | os.PathLike[str], trial_ids: Sequence[str] | None = None
 ) -> list[str]:
     """Make ``results.jsonl`` whole before lines are appended to it (``--resume``, or a run into
-    a folder that holds one): a line cut short by a crash (the last, or one that an earlier run
-    appended a record to) is dropped, its bytes kept in ``results.jsonl.torn``, and its trial
-    runs again; a record glued to such a fragment is kept; a last record that lost only its
-    newline gets it back. A record ``ok`` without metrics is torn too (its trial runs again),
-    and with ``trial_ids`` (the sweep's trials) a record of another trial is dropped (it would
-    be counted as one of this sweep's). Returns one sentence a repair (empty: the file was
-    whole)."""
+    a folder that holds one). A line that is not a record goes to ``results.jsonl.torn``: the
+    last line cut short by a crash (its trial runs again), a fragment that an earlier run
+    appended a record to (the record is kept), or a line in the middle that is not a result at
+    all (no trial lost when the trial it names, if any, is recorded elsewhere). A last record
+    that lost only its newline gets it back. A record ``ok`` without metrics is torn too (its
+    trial runs again); a second copy of a record, or a second ``ok`` record of a trial, is
+    dropped (the first stands); with ``trial_ids`` (the sweep's trials) a record of another
+    trial is dropped (it would be counted as one of this sweep's). Returns one sentence a
+    repair (empty: the file was whole)."""
     path = pathlib.Path(folder) / "results.jsonl"
     if not path.is_file():
         return []
@@ -80,7 +82,28 @@ def repair_results(
     tail = pieces.pop()  # the bytes after the last newline: b"" when the file ends whole
     keep: list[bytes] = []
     torn: list[bytes] = []
-    said: list[str] = []
+    # one entry a repair, in line order: a sentence, or a fragment whose consequence (does its
+    # trial run again?) is known only once every line was read
+    said: list[str | tuple[str, str | None, str]] = []
+    first_ok: dict[str, int] = {}  # trial id -> the line of its first ok record kept
+    copies: dict[bytes, int] = {}  # a kept record's bytes -> its line
+
+    def keep_record(number: int, raw: bytes, row: Mapping[str, Any]) -> str:
+        """Keep the record ``raw`` of line ``number``; why it is dropped instead (``""``: kept)."""
+        key = raw.strip(b" \t\r")
+        if key in copies:
+            return f"a copy of line {copies[key]} (trial {row['id']}), dropped"
+        if row["status"] == "ok" and row["id"] in first_ok:
+            return (
+                f"a second ok record of trial {row['id']} (line {first_ok[row['id']]} is the "
+                "first, which stands), dropped"
+            )
+        copies[key] = number
+        if row["status"] == "ok":
+            first_ok[row["id"]] = number
+        keep.append(raw)
+        return ""
+
     for number, raw in enumerate([*pieces, tail] if tail else pieces, start=1):
         last = number == len(pieces) + 1
         if not raw.strip(b" \t\r\0"):  # blanks, or the zeros a file system leaves
@@ -95,8 +118,10 @@ def repair_results(
                 torn.append(raw)
                 said.append(f"line {number}: {problem}; the line is in results.jsonl.torn")
                 continue
-            keep.append(raw)
-            if last:
+            dropped = keep_record(number, raw, row)
+            if dropped:
+                said.append(f"line {number}: {dropped}")
+            elif last:
                 said.append(f"line {number}: a whole record without its newline, kept")
             continue
         # a fragment, then perhaps a whole record appended to it (before the file was repaired)
@@ -106,20 +131,41 @@ def repair_results(
             glued = None
         fragment = raw[:start] if glued is not None else raw
         match = re.search(rb'"id": "([^"]+)"', fragment)
-        trial = f"trial {match.group(1).decode('utf-8', 'replace')}" if match else "a trial"
+        trial = match.group(1).decode("utf-8", "replace") if match else None
         torn.append(fragment)
-        text = f"line {number}: {len(fragment)} bytes cut short ({trial}, which runs again)"
+        # only the last write can be cut short (each record is written whole with its newline),
+        # or a fragment an earlier run appended a record to; any other line is not a result
+        cut = last or glued is not None
+        text = f"line {number}: {len(fragment)} bytes " + ("cut short" if cut else "not a result")
+        after = ""
         if glued is not None:
-            keep.append(raw[start:])
-            text += f", and the record of trial {glued['id']} after them kept"
-        said.append(text + "; the bytes are in results.jsonl.torn")
+            dropped = keep_record(number, raw[start:], glued)
+            after = f", and the record of trial {glued['id']} after them " + (
+                "kept" if not dropped else dropped.replace(", dropped", ": dropped")
+            )
+        said.append((text, trial, after))
     if not said:
         return []
+    out: list[str] = []
+    for entry in said:
+        if isinstance(entry, str):
+            out.append(entry)
+            continue
+        text, trial, after = entry
+        if trial is not None and trial in first_ok:
+            whose = f"trial {trial}, recorded ok on line {first_ok[trial]}: no trial lost"
+        elif trial is not None:
+            whose = f"trial {trial}, which runs again"
+        elif text.endswith("cut short"):
+            whose = "a trial, which runs again"
+        else:
+            whose = "it names no trial: no trial lost"
+        out.append(f"{text} ({whose}){after}; the bytes are in results.jsonl.torn")
     if torn:
         with open(path.with_name("results.jsonl.torn"), "ab") as f:
             f.write(b"\n".join(torn) + b"\n")
     atomic_write_text(path, "".join(line.decode("utf-8") + "\n" for line in keep))
-    return [f"{path}: {s}" for s in said]
+    return [f"{path}: {s}" for s in out]
 
 
 def _record_problem(row: Mapping[str, Any], trial_ids: Mapping[str, int] | None) -> str:

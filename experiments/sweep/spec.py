@@ -110,6 +110,13 @@ STATUSES = ("ok", "failed")
 MAX_TRIALS = 10_000
 
 
+#: ``retries``: reruns of a trial whose worker process died (Ray's ``max_retries``); a trial
+#: that kills its worker this often will not finish on the next try either
+MAX_RETRIES = 100
+#: ``converge_tol`` (rad): the ``converged`` metric's final-error tolerance, at most half a turn
+MAX_CONVERGE_TOL = math.pi
+
+
 class SweepError(UsageError):
     """A sweep file that cannot be run: the message names the key."""
 
@@ -234,8 +241,11 @@ def _validate_sweep(raw: Any, *, where: str, default_name: str) -> dict[str, Any
     seed = _check_type(where, "seed", raw.get("seed", 0), int)
     check_number("seed", seed, low=0, integer=True)
     retries = _check_type(where, "retries", raw.get("retries", 2), int)
-    if retries < 0:
-        raise SweepError(f"{where}: retries={retries!r} is out of range; expected an integer >= 0")
+    if not 0 <= retries <= MAX_RETRIES:
+        raise SweepError(
+            f"{where}: retries={retries!r} is out of range; expected an integer >= 0 and <= "
+            f"{MAX_RETRIES} (reruns of a trial whose worker process died)"
+        )
     plots = _check_type(where, "plots", raw.get("plots", True), bool)
     job_raw = raw.get("job")
     if not isinstance(job_raw, dict) or len(job_raw) != 1 or next(iter(job_raw)) not in JOB_KINDS:
@@ -325,6 +335,12 @@ def _validate_sweep(raw: Any, *, where: str, default_name: str) -> dict[str, Any
             n = _check_type(where, f"{at}.random.n", spec.get("n"), int)
             if low is None or high is None or n is None:
                 raise SweepError(f"{where}: {at}.random ({field}): low, high and n are required")
+            for key, end in (("low", low), ("high", high)):
+                if not math.isfinite(end):  # was "expected low <= high" for a NaN
+                    raise SweepError(
+                        f"{where}: {at}.random.{key} ({field}): {end!r} is not finite; expected "
+                        "a finite number"
+                    )
             if n < 1:
                 raise SweepError(f"{where}: {at}.random.n ({field}): the axis is empty (n={n})")
             if n > MAX_TRIALS:  # refused before the draws are made
@@ -528,13 +544,16 @@ def _check_job(
         if kind == "evaluate":
             evaluation_job(job)  # the checks of EvaluationJob, as evaluate makes them
             _check_gains(job["gains"])
-            check_number("converge_tol", job["converge_tol"], low=0, low_open=True)
+            # an angle error (rad): one of half a turn or more counts every episode converged
+            check_number(
+                "converge_tol", job["converge_tol"], low=0, low_open=True, high=MAX_CONVERGE_TOL
+            )
             _check_configuration(job, made)
         else:
             from softrigid.controllers.sb3_agent import ALGORITHMS, algorithm_class
 
             from ..checks import check_env_id
-            from ..evaluate import MAX_EPISODES, EvaluationJob
+            from ..evaluate import MAX_EPISODES, EvaluationJob, check_episode_steps
             from ..train import (
                 TrainError,
                 _algo_kwargs,
@@ -594,6 +613,13 @@ def _check_job(
                 ("env_kwargs", resolved["env_kwargs"]),
                 ("eval_env_kwargs", eval_kwargs),
             ):
+                # the field named as the file has it (EvaluationJob's own words name its
+                # env_kwargs, which an eval_env_kwargs is not)
+                check_episode_steps(
+                    (kwargs or {}).get("max_episode_steps"),
+                    job["eval_episodes"],
+                    name=f"{field_}.max_episode_steps",
+                )
                 try:
                     EvaluationJob(
                         job["env_id"], ["zero"], episodes=job["eval_episodes"], env_kwargs=kwargs

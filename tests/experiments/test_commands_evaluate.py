@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 
+import pytest
 import yaml
 from run_record_checks import assert_describes_this_install
 
@@ -132,3 +133,32 @@ def test_the_commands_episode_bound_is_the_librarys():
     from softrigid.experiments.commands import evaluate as command
 
     assert command.MAX_EPISODES == library.MAX_EPISODES
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (
+            ["--env-kwargs", "max_episode_steps=1000000000"],
+            "--env-kwargs max_episode_steps=1000000000 is out of range; expected an integer >= 1 "
+            "and <= 1,000,000",
+        ),
+        (
+            ["--episodes", "100", "--env-kwargs", "max_episode_steps=1000000"],
+            "--env-kwargs max_episode_steps=1000000 with 100 episodes keeps up to 100,000,000",
+        ),
+    ],
+    ids=["1e9 steps", "1e8 steps over the episodes"],
+)
+def test_an_evaluation_without_a_bound_on_its_steps_is_refused(tmp_path, capsys, extra, message):
+    """Issue 20, probe 4 (low): ``max_episode_steps=1e9`` ran 30 s and more with no output, its
+    trajectory growing; refused at once, named as the option, nothing written."""
+    out = tmp_path / "ev"
+    from softrigid.experiments.cli import main
+
+    args = ["evaluate", "softrigid/Finger-v0", "--policy", "zero", "--out", str(out), *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err, err
+    assert not out.exists()

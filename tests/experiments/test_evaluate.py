@@ -183,6 +183,22 @@ def test_evaluation_job_is_checked_once_copied_and_frozen():
         ({"controller": {"coupling": "nope"}}, "controller.coupling='nope'"),
         ({"env_kwargs": {"max_episode_steps": 0}}, "max_episode_steps=0 is out of range"),
         ({"env_kwargs": {"max_episode_steps": 2.5}}, "max_episode_steps=2.5 is not an integer"),
+        # issue 20, probe 4: the job names its field (a sweep has no --env-kwargs option), and
+        # an episode of 1e9 steps ran 30 s and more without a word
+        (
+            {"env_kwargs": {"max_episode_steps": -1}},
+            "env_kwargs.max_episode_steps=-1 is out of range; expected an integer >= 1",
+        ),
+        (
+            {"env_kwargs": {"max_episode_steps": 10**9}},
+            "env_kwargs.max_episode_steps=1000000000 is out of range; expected an integer >= 1 "
+            "and <= 1,000,000",
+        ),
+        (
+            {"episodes": 100, "env_kwargs": {"max_episode_steps": 10**6}},
+            "with 100 episodes keeps up to 100,000,000 steps; an evaluation keeps at most "
+            "20,000,000",
+        ),
     ]:
         with pytest.raises(UsageError) as err:
             EvaluationJob(**({"env_id": "softrigid/Finger-v0", "policies": ["zero"]} | bad))

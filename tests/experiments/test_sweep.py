@@ -200,11 +200,11 @@ def test_bad_sweep_file_names_the_key(tmp_path, change, words):
         (lambda j: j["overrides"].update(gamma=1.5), ["trial t0000", "gamma=1.5"]),
         (
             lambda j: j["env_kwargs"].update(max_episode_steps=-1),
-            ["trial t0000", "env_kwargs: ", "max_episode_steps=-1"],
+            ["trial t0000", "env_kwargs.max_episode_steps=-1 is out of range"],
         ),
         (
             lambda j: j.update(eval_env_kwargs={"max_episode_steps": 0}),
-            ["eval_env_kwargs: ", "max_episode_steps=0"],
+            ["eval_env_kwargs.max_episode_steps=0 is out of range"],
         ),
         (lambda j: j["overrides"].update(gamma=math.nan), ["trial t0000", "gamma", "not finite"]),
     ],

@@ -132,6 +132,33 @@ REFUSED_FILES = [
         + _axes("{field: seed, values: [0, 1]}"),
         "hyperparams: batch_size=1,000,000,000 is above one PPO rollout (n_steps 64 x n_envs 2",
     ),
+    # row 25: a sweep has no --env-kwargs option: the file's field is named
+    (
+        SWEEP_TEXT.replace(
+            "gains.K_P, values: [1, 2]", "env_kwargs.max_episode_steps, values: [-1, 5]"
+        ),
+        "(env_kwargs.max_episode_steps=-1): env_kwargs.max_episode_steps=-1 is out of range",
+    ),
+    (
+        SWEEP_TEXT.replace("max_episode_steps: 20", "max_episode_steps: 1000000000"),
+        "env_kwargs.max_episode_steps=1000000000 is out of range; expected an integer >= 1 and "
+        "<= 1,000,000",
+    ),
+    # the low list: NaN said "expected low <= high"; bounds on retries and converge_tol
+    (
+        SWEEP_TEXT.replace("values: [1, 2]", "random: {low: .nan, high: 2.0, n: 2}"),
+        "axes[0].random.low (gains.K_P): nan is not finite; expected a finite number",
+    ),
+    (
+        SWEEP_TEXT + "retries: 1000000000\n",
+        "retries=1000000000 is out of range; expected an integer >= 0 and <= 100",
+    ),
+    (
+        SWEEP_TEXT.replace(
+            "    trial_plots: false\n", "    trial_plots: false\n    converge_tol: 1.0e+300\n"
+        ),
+        "converge_tol=1e+300 is out of range; expected a finite number > 0 and <= 3.14159",
+    ),
 ]
 
 
@@ -147,6 +174,35 @@ def test_a_bad_sweep_file_is_one_line_exit_2(tmp_path, capsys, text, message):
     assert len(err.splitlines()) == 1, err
     assert message in err, err
     assert str(path) in err, err  # the file is named
+    assert not out.exists()
+
+
+def test_num_cpus_is_bounded_by_the_machine(capsys):
+    """Probe 4 (low): ``--num-cpus 1000000`` on 2 cores was taken ("Ray (local, 1e+06 CPUs)"): a
+    local instance starts a worker a CPU. Up to the cores: silent; above: a warning; above 4x
+    the cores: refused, the bound and its reason named."""
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.sweep.engine import check_num_cpus
+
+    assert check_num_cpus(2, cores=2) == 2
+    assert capsys.readouterr().err == ""
+    assert check_num_cpus(3, cores=2) == 3
+    assert "--num-cpus 3 is more than this machine's 2 cores" in capsys.readouterr().err
+    with pytest.raises(UsageError, match=r"--num-cpus=9 is out of range; expected an integer >= 1 "
+                       r"and <= 8 \(4 x this machine's 2 cores"):  # fmt: skip
+        check_num_cpus(9, cores=2)
+    with pytest.raises(UsageError, match="--num-cpus=1000000 is out of range"):
+        check_num_cpus(1_000_000)
+
+
+def test_a_sweep_with_too_many_cpus_is_refused_before_ray(tmp_path, capsys):
+    path = tmp_path / "s.yml"
+    path.write_text(SWEEP_TEXT)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--num-cpus", "1000000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "--num-cpus=1000000 is out of range; expected an integer >= 1 and <= " in err, err
     assert not out.exists()
 
 
@@ -250,6 +306,72 @@ def test_resume_drops_records_that_are_not_finished_trials(tmp_path, record, wor
     assert list(read_results(out)) == ["t0000"]
     assert json.loads((out / "results.jsonl.torn").read_text()) == record
     assert repair_results(out, ["t0000", "t0001"]) == []  # whole now
+
+
+def _failed(trial_id):
+    return {"id": trial_id, "status": "failed", "metrics": {}, "error": "E", "wall_time_s": 1.0}
+
+
+def _line(record):
+    return json.dumps(record) + "\n"
+
+
+# issue 20, probe 4 row 24 and its low list: (results.jsonl's text, the sentence said, the
+# trials read after the repair). A line in the middle was "cut short (a trial, which runs
+# again)" though nothing was cut short and nothing ran again; a duplicated line was kept.
+MIDDLE_LINES = [
+    (
+        _line(_ok("t0000")) + "{not json\n" + _line(_ok("t0001")),
+        "line 2: 9 bytes not a result (it names no trial: no trial lost); the bytes are in",
+        ["t0000", "t0001"],
+    ),
+    (
+        _line(_ok("t0000")) + '{"id": "t0001", "sta\n' + _line(_ok("t0001")),
+        "line 2: 20 bytes not a result (trial t0001, recorded ok on line 3: no trial lost)",
+        ["t0000", "t0001"],
+    ),
+    (
+        _line(_ok("t0000")) + '{"id": "t0001", "sta\n' + _line(_failed("t0001")),
+        "line 2: 20 bytes not a result (trial t0001, which runs again)",
+        ["t0000", "t0001"],
+    ),
+    (
+        _line(_ok("t0000")) + _line(_ok("t0000")) + _line(_ok("t0001")),
+        "line 2: a copy of line 1 (trial t0000), dropped",
+        ["t0000", "t0001"],
+    ),
+    (
+        _line(_ok("t0000")) + _line(_ok("t0000", {"pd:feedforward": {"x": 1}})),
+        "line 2: a second ok record of trial t0000 (line 1 is the first, which stands), dropped",
+        ["t0000"],
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("text", "words", "ids"),
+    MIDDLE_LINES,
+    ids=["not json", "a fragment of a recorded trial", "a fragment of a failed trial", "a copy",
+         "a second ok record"],
+)  # fmt: skip
+def test_a_bad_middle_line_is_told_from_a_torn_last_one(tmp_path, text, words, ids):
+    out = _folder(tmp_path, [])
+    (out / "results.jsonl").write_text(text)
+    first = json.loads(text.splitlines()[0])
+    said = repair_results(out, ["t0000", "t0001"])
+    assert len(said) == 1, said
+    assert words in said[0], said
+    assert "cut short" not in said[0]
+    assert sorted(read_results(out)) == ids
+    assert read_results(out)["t0000"] == first  # the first record stands
+    assert repair_results(out, ["t0000", "t0001"]) == []  # whole now
+
+
+def test_a_failed_record_and_its_rerun_are_both_kept(tmp_path):
+    """A trial that failed and ran again (--resume) has two records: neither is a duplicate."""
+    out = _folder(tmp_path, [_failed("t0000"), _ok("t0000"), _ok("t0001")])
+    assert repair_results(out, ["t0000", "t0001"]) == []
+    assert read_results(out)["t0000"]["status"] == "ok"
 
 
 def test_resume_reruns_the_torn_trial_and_counts_the_sweeps_own(tmp_path, capsys):

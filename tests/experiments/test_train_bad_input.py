@@ -566,3 +566,22 @@ def test_resume_names_what_config_yml_lacks(tmp_path, capsys):
     assert f"--resume {out}: its config.yml lacks env_id, resolved; expected the config.yml" in err
     assert "KeyError" not in err
     assert sorted(p.name for p in out.iterdir()) == ["config.yml"]
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--randomize", "link_mass=0.9:1.1", "--env-kwargs", "not_a_kwarg=1"],
+        ["--residual", "pd:none", "--env-kwargs", "max_episode_steps=-1"],
+    ],
+    ids=["randomized", "residual"],
+)
+def test_an_env_refusal_names_no_internal_wrapper(tmp_path, capsys, args):
+    """Probe 4 row 17: the prefix listed the wrappers the options add by their class paths
+    (``softrigid.experiments.rl_wrappers.DomainRandomization``), which the user never wrote."""
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), *TINY, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "the training env cannot be made from env_kwargs=" in err, err
+    assert "rl_wrappers" not in err and "gymnasium.wrappers" not in err, err
+    assert not out.exists() or not any(out.iterdir())
