@@ -514,8 +514,9 @@ def _check_no_repeats(data: TrialData) -> None:
 def _check_trials(data: TrialData) -> None:
     """An :class:`IdentificationError` for a log no collect run writes, each named with its row's
     trial: a negative ``t`` or trial id, ``t`` going back within a trial (rows out of order, or two
-    trials under one id), or a trial with rows held and free (link 2 is held or free for a whole
-    trial: mixed, its samples would be split between the two balances)."""
+    trials under one id) or never advancing over it, a ``set_point`` that changes within a trial,
+    or a trial with rows held and free (link 2 is held or free for a whole trial: mixed, its
+    samples would be split between the two balances)."""
     where = data.path
     if np.any(data.t < 0):
         i = int(np.flatnonzero(data.t < 0)[0])
@@ -540,6 +541,29 @@ def _check_trials(data: TrialData) -> None:
             f"{where}: trial {int(trial[mixed[0]])} has rows with held=0 and held=1; a trial is "
             "free or held throughout (give the held and the free runs their own trial ids)"
         )
+    # a coarse clock may repeat a t, but a trial whose t never moves has no clock at all (every
+    # row at t = 0.01 was accepted and fitted); np.unique over (trial, t) pairs, one pass
+    ids, rows = np.unique(trial, return_counts=True)
+    first = np.searchsorted(trial, ids)
+    spans = np.maximum.reduceat(t, first) - np.minimum.reduceat(t, first)
+    frozen = np.flatnonzero((rows > 1) & (spans == 0))
+    if frozen.size:
+        k = int(frozen[0])
+        raise IdentificationError(
+            f"{where}: all {int(rows[k])} rows of trial {int(ids[k])} have t = "
+            f"{float(t[first[k]]):g} s; expected the time since the trial began, advancing over "
+            "the trial (collect writes one row per control step)"
+        )
+    if data.set_point is not None:
+        sp = data.set_point[order]
+        moved = np.flatnonzero(same & (sp[1:] != sp[:-1]))
+        if moved.size:
+            j = int(moved[0])
+            raise IdentificationError(
+                f"{where}: in trial {int(trial[j])}, set_point changes from {float(sp[j]):g} to "
+                f"{float(sp[j + 1]):g} rad at t = {float(t[j + 1]):g} s; a trial holds one set "
+                "point (collect writes one per trial): give each set point its own trial id"
+            )
     back = np.flatnonzero(same & (t[1:] < t[:-1]))
     if back.size:
         j = int(back[0])
@@ -554,6 +578,9 @@ def _partial_log_warnings(path: str | pathlib.Path) -> list[str]:
     """A warning when ``path`` is the partial log of a ``softrigid collect`` run that did not
     finish (its record, written as the run started, has no ``duration_s``; or, without a record,
     it is named ``<stem>.partial-<hex>.csv``): whole rows, but not every trial of the protocol."""
+    problem = _unreadable_record(path)
+    if problem is not None:
+        return [problem]
     record = _source_record(path)
     if record:
         unfinished = record.get("command") == "collect" and record.get("duration_s") is None
@@ -760,6 +787,25 @@ def _write_outputs(
                 started=started,
             )
         )
+
+
+def _unreadable_record(path: str | pathlib.Path) -> str | None:
+    """A warning when a run record lies beside the trial log ``path`` but cannot be read (bad
+    YAML, not a record, a newer format): it was skipped without a word, so neither whether the
+    collect run finished nor the log's provenance was known."""
+    where = record_path(path)
+    if not where.exists():
+        return None
+    try:
+        read_run_record(path)
+    except (OSError, ValueError) as err:  # RunRecordError is a ValueError
+        why = " ".join(str(err).split())  # a YAML error's lines, on one
+        return (
+            f"the run record beside {path} cannot be read ({why}); fitted without it: whether "
+            f"the collect run finished is not known and identify's run.yml does not name it; "
+            f"fix or remove {where}"
+        )
+    return None
 
 
 def _source_record(path: str | pathlib.Path) -> dict[str, Any]:

@@ -30,6 +30,8 @@ from numpy.typing import NDArray
 __all__ = ["COLUMNS", "TrialLog", "TrialData", "TrialLogError", "load_trials"]
 
 COLUMNS = ("t", "q1", "q2", "dq1", "dq2", "tau", "held", "trial")
+#: Extra columns read (as finite numbers) when a log has them: ``set_point`` rad (collect's).
+OPTIONAL_COLUMNS = ("set_point",)
 
 
 class TrialLogError(ValueError):
@@ -134,13 +136,16 @@ class TrialData:
     tau: NDArray
     held: NDArray
     trial: NDArray
+    #: rad, the ``set_point`` column ``softrigid collect`` adds (one per trial), or None without one
+    set_point: NDArray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
 
     def select(self, mask: NDArray) -> TrialData:
         """The samples where ``mask`` (bool (N,), or indices) selects."""
-        return TrialData(self.path, *(getattr(self, c)[mask] for c in COLUMNS))
+        set_point = None if self.set_point is None else self.set_point[mask]
+        return TrialData(self.path, *(getattr(self, c)[mask] for c in COLUMNS), set_point)
 
 
 def _number(cell: str | None) -> float | None:
@@ -186,7 +191,8 @@ def _trial_id(cell: str | None, where: str) -> int:
 
 
 def load_trials(path: str | pathlib.Path) -> TrialData:
-    """Read a trial-log CSV; extra columns are allowed and ignored.
+    """Read a trial-log CSV; extra columns are allowed and ignored, but for
+    :data:`OPTIONAL_COLUMNS` (``set_point``), read as numbers into :class:`TrialData`.
 
     Raises :class:`TrialLogError` (a ``ValueError``) naming the file, row and column when the file
     is missing or empty, lacks a standard column or names a column twice, or holds a cell that is
@@ -223,12 +229,14 @@ def load_trials(path: str | pathlib.Path) -> TrialData:
             raise TrialLogError(
                 f"{path}: missing column(s) {', '.join(missing)}; a trial log needs {', '.join(COLUMNS)} (extra columns are allowed)"
             )
-        index = {c: header.index(c) for c in COLUMNS}
-        values: dict[str, list[Any]] = {c: [] for c in COLUMNS}
+        # the optional columns identify checks (a set point is one per trial) are read as numbers
+        read = COLUMNS + tuple(c for c in OPTIONAL_COLUMNS if c in header)
+        index = {c: header.index(c) for c in read}
+        values: dict[str, list[Any]] = {c: [] for c in read}
         for row_number, row in enumerate(reader, start=2):
             if not row or all(not cell.strip() for cell in row):
                 continue
-            for c in COLUMNS:
+            for c in read:
                 cell = row[index[c]] if index[c] < len(row) else None
                 where = f"{path}, row {row_number}, column {c}"
                 if c == "trial":
@@ -245,4 +253,4 @@ def load_trials(path: str | pathlib.Path) -> TrialData:
                 values[c].append(v)
     data = {c: np.array(v, dtype=np.float64) for c, v in values.items() if c != "trial"}
     data["trial"] = np.array(values["trial"], dtype=np.int64)
-    return TrialData(str(path), *(data[c] for c in COLUMNS))
+    return TrialData(str(path), *(data[c] for c in COLUMNS), data.get("set_point"))

@@ -119,6 +119,19 @@ FUNCTION_CASES = [
     ("low-t-negative", {}, _set(5, "t", -0.01), "t = -0.01 s (trial 1) is negative"),
     ("low-t-back", {}, _set(2, "t", 0.005), "in trial 0, t goes back from 0.01 s to 0.005 s"),
     ("low-trial-negative", {}, _set(0, "trial", -3), "trial id -3 is negative"),
+    # probe 4 (low): a clock that never moved, accepted and fitted (t stays only in part above)
+    (
+        "P4-low-every-t-equal",
+        {},
+        lambda rows: [r.__setitem__(0, 0.01) for r in rows],
+        "all 3 rows of trial 0 have t = 0.01 s; expected the time since the trial began, advancing",
+    ),
+    (
+        "P4-low-one-trial-frozen",
+        {},
+        lambda rows: [r.__setitem__(0, 0.5) for r in rows[6:9]],
+        "all 3 rows of trial 2 have t = 0.5 s",
+    ),
 ]
 
 
@@ -159,9 +172,16 @@ def test_the_bounds_themselves_are_accepted(tmp_path, kwargs):
     assert (tmp_path / "o" / "run.yml").exists()
 
 
+def _coarse_clock(rows):
+    """t = 0, 0, 0.02 in every trial: a logger's coarse clock repeats a t but advances."""
+    for r in rows[1::3]:
+        r[0] = 0.0
+
+
 def test_rows_in_time_order_with_equal_times_are_a_trial(tmp_path):
-    """t may stay (a logger's coarse clock); only going back is refused."""
-    path = _write(tmp_path / "t.csv", _rows(lambda rows: [r.__setitem__(0, 0.0) for r in rows]))
+    """t may stay for a few rows (a logger's coarse clock); going back, or never moving over a
+    whole trial, is refused."""
+    path = _write(tmp_path / "t.csv", _rows(_coarse_clock))
     fits, _ = identify(path, models=["linear"])
     assert fits["linear"].coupling_stiffness == pytest.approx(0.25, rel=0.02)
 
@@ -185,3 +205,54 @@ def test_a_finished_log_has_no_partial_warning(tmp_path):
     write_run_record(path, "collect", outputs=[path])
     _, summary = identify(path, models=["linear"])
     assert not any("partial" in w for w in summary["warnings"])
+
+
+def _write_with_set_points(path: pathlib.Path, set_points) -> pathlib.Path:
+    """The rows of :func:`_rows` with collect's ``set_point`` column (one value per row)."""
+    rows = _rows()
+    lines = [
+        HEADER + ",set_point",
+        *(
+            ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in r) + f",{sp:g}"
+            for r, sp in zip(rows, set_points, strict=True)
+        ),
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_p4_a_set_point_that_changes_inside_a_trial_is_refused(tmp_path):
+    """Probe 4 (low): collect writes one set point per trial; one that changes within a trial
+    (two trials under one id) was accepted without a word."""
+    per_trial = [float(q) for q in np.linspace(-1.0, 1.0, 12) for _ in range(3)]
+    moved = list(per_trial)
+    moved[4] = 0.7
+    path = _write_with_set_points(tmp_path / "t.csv", moved)
+    with pytest.raises(ValueError) as caught:
+        identify(path, out=tmp_path / "o", models=["linear"])
+    assert (
+        f"in trial 1, set_point changes from {per_trial[3]:g} to 0.7 rad at t = 0.01 s; a trial "
+        "holds one set point"
+    ) in str(caught.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
+    good = _write_with_set_points(tmp_path / "good.csv", per_trial)
+    fits, _ = identify(good, models=["linear"])
+    assert fits["linear"].coupling_stiffness == pytest.approx(0.25, rel=0.02)
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [("format: [1\n", "is not valid YAML"), ("just: text\n", "has no integer 'format' key")],
+    ids=["P4-low-record-bad-yaml", "P4-low-record-not-a-record"],
+)
+def test_p4_a_broken_run_record_beside_the_log_is_named(tmp_path, text, why):
+    """Probe 4 (low): a k.run.yml that cannot be read was skipped without a word."""
+    from softrigid.experiments.identify import IdentificationWarning
+    from softrigid.experiments.run_record import record_path
+
+    path = _write(tmp_path / "k.csv", _rows())
+    record_path(path).write_text(text)
+    with pytest.warns(IdentificationWarning, match="the run record beside .*k.csv cannot be read"):
+        _, summary = identify(path, models=["linear"])
+    (line,) = [w for w in summary["warnings"] if "run record beside" in w]
+    assert why in line and "fix or remove" in line and "\n" not in line
