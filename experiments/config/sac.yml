@@ -49,13 +49,33 @@ softrigid/Finger-v0:
         min_action: -1.0
         max_action: 1.0
 
-# The entries below are the default's (the zoo's SAC defaults for continuous control): NOT TUNED on
-# these envs, no run of them was made.
+# The default's entry (the zoo's SAC defaults for continuous control): NOT TUNED on this env.
 softrigid/Flipper-v0:
   <<: *default
 
+# Testbed-v0 (the ideal plant), tuned by experiments/sweeps/testbed-sac-search.yml (single-seed
+# screening at 48k steps, final models on 20 random targets, seeds 10000..; docs/rl.md, "The other
+# envs"): the error observation with the zoo's gamma and entropy target (0.0388 rad / -5.09) beat
+# the finger's gamma 0.98 and entropy target -4 (0.0509 / -6.41) and the raw target (0.0631 /
+# -10.1); the CPU-sized setting of the finger's entry (8 copies, 2 gradient steps of 64x64,
+# observations normalized, rewards raw).
 softrigid/Testbed-v0:
   <<: *default
+  n_envs: 8
+  n_timesteps: 64000
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_starts: 1000
+  gamma: 0.99
+  gradient_steps: 2
+  target_entropy: auto
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  env_wrapper:
+    - softrigid.experiments.rl_wrappers.AgentObservation:
+        kinds: [error]
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0
 
+# The default's entry: NOT TUNED on this env.
 softrigid/TestbedForce-v0:
   <<: *default

@@ -284,9 +284,14 @@ SHIPPED = [
     "finger-mismatch",
     "finger-sac-search",
     "finger-tqc-search",
+    "flipper-sac-search",
     "gains-vs-certificate",
+    "ppo-search",
     "rl-seeds",
     "testbed-force-mismatch",
+    "testbed-sac-search",
+    "testbedforce-ppo-search",
+    "testbedforce-sac-search",
 ]
 
 
