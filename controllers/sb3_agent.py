@@ -32,6 +32,7 @@ __all__ = [
     "agent_path",
     "committed_agents",
     "split_agent_spec",
+    "AgentNotFoundError",
     "MissingAgentPathError",
     "AgentSpecError",
     "UnknownAlgorithmError",
@@ -319,10 +320,20 @@ def agent_path(path: str | pathlib.Path) -> pathlib.Path:
     agents = committed_agents()
     if str(path) in agents:
         return agents[str(path)]
-    raise ValueError(
+    raise AgentNotFoundError(
+        p,
         f"{p} does not exist and is not a committed agent; expected a run folder, a .zip model "
-        f"file or one of: {', '.join(agents) or '(none installed)'}"
+        f"file or one of: {', '.join(agents) or '(none installed)'}",
     )
+
+
+class AgentNotFoundError(ValueError):
+    """An ``sb3:`` path that is neither a file, a folder nor a committed agent
+    (:func:`agent_path`); ``path``: the path as given."""
+
+    def __init__(self, path: pathlib.Path, message: str) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 class AgentSpecError(ValueError):

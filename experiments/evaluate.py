@@ -176,21 +176,26 @@ def make_policy(
 def parse_agent_spec(spec: str) -> tuple[str | None, pathlib.Path]:
     """``sb3:PATH``, ``sb3:ALGO:PATH`` or ``sb3:NAME`` (a committed agent, e.g. ``finger-ppo``,
     found in the installed package) as ``(algo or None, path)``
-    (:func:`softrigid.controllers.sb3_agent.split_agent_spec`); an unknown ``ALGO`` is a
-    :class:`~.checks.UsageError` naming it, and a path that is neither a file, a folder nor a
-    committed agent comes back as given (the check refuses it)."""
-    from softrigid.controllers.sb3_agent import ALGORITHMS, AgentSpecError, split_agent_spec
+    (:func:`softrigid.controllers.sb3_agent.split_agent_spec`): a path that is there, or a
+    :class:`~.checks.UsageError`, for a malformed spec (an unknown ``ALGO``, no path) and for a
+    path that is neither a file, a folder nor a committed agent (each named)."""
+    from softrigid.controllers.sb3_agent import (
+        AgentNotFoundError,
+        AgentSpecError,
+        committed_agents,
+        split_agent_spec,
+    )
 
     try:
         return split_agent_spec(spec)
     except AgentSpecError as err:  # malformed whatever is on disk
         raise UsageError(str(err)) from None
-    except ValueError:
-        rest = spec[len("sb3:") :]
-        algo, sep, path = rest.partition(":")
-        if sep and algo.lower().replace("-", "").replace("_", "") in ALGORITHMS:
-            return algo.lower(), pathlib.Path(path)
-        return None, pathlib.Path(rest)
+    except AgentNotFoundError as err:
+        names = ", ".join(committed_agents()) or "(none installed)"
+        raise UsageError(
+            f"policy {spec!r}: {err.path} does not exist; expected a softrigid train run folder, "
+            f"a .zip model file (sb3:PATH or sb3:ALGO:PATH) or a committed agent: {names}"
+        ) from None
 
 
 def load_agent(spec: str, env: Any, gains: dict[str, Any] | None = None) -> Policy:
@@ -570,18 +575,10 @@ def _check_policies(policies: Any, env_id: str, env_kwargs: Any) -> tuple[str, .
                 f"--policy {spec} is given twice; give each policy once (one row each)"
             )
         if spec.startswith("sb3:"):
-            _, path = parse_agent_spec(spec)
+            parse_agent_spec(spec)  # a path that is there, or a refusal naming it
             if importlib.util.find_spec("stable_baselines3") is None:
                 raise UsageError(
                     f"policy {spec!r} needs stable-baselines3: pip install 'softrigid[rl]'"
-                )
-            if not path.exists():
-                from softrigid.controllers.sb3_agent import committed_agents
-
-                names = ", ".join(committed_agents()) or "(none installed)"
-                raise UsageError(
-                    f"policy {spec!r}: {path} does not exist; expected a softrigid train run folder, "
-                    f"a .zip model file (sb3:PATH or sb3:ALGO:PATH) or a committed agent: {names}"
                 )
             continue
         if spec not in POLICY_SPECS:

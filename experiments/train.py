@@ -824,6 +824,19 @@ def check_batch_size(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int) -> N
         )
 
 
+def check_config(cls: Any, resolved: Mapping[str, Any], *, run_length: bool = True) -> None:
+    """Every check of a resolved configuration (:func:`resolve_hyperparams`) that needs no env:
+    the algorithm's arguments (:func:`check_algo_kwargs`), the batch against the rollout
+    (:func:`check_batch_size`) and, with ``run_length``, the rollout against the steps asked
+    (:func:`check_run_length`). ``train`` and a sweep's training trials both check through it,
+    so a sweep refuses before Ray what ``train`` refuses before its run folder."""
+    check_algo_kwargs(cls, resolved["algo_kwargs"])
+    kw = _algo_kwargs(resolved["algo_kwargs"])
+    check_batch_size(cls, kw, resolved["n_envs"])
+    if run_length:
+        check_run_length(cls, kw, resolved["n_envs"], int(resolved["n_timesteps"]))
+
+
 def run_length(cls: Any, algo_kwargs: Mapping[str, Any], n_envs: int, timesteps: int) -> int:
     """The env steps that ``learn(timesteps)`` really runs: whole rollouts
     (:func:`rollout_size`), so the first multiple of a rollout at or past ``timesteps``."""
@@ -1016,18 +1029,16 @@ def train(
             observation=observation,
             error_reward=error_reward,
         )
-    check_algo_kwargs(cls, resolved["algo_kwargs"])
     n_timesteps = int(resolved["n_timesteps"])
     if resume:
+        check_algo_kwargs(cls, resolved["algo_kwargs"])
         complete = resume_complete(out, timesteps)
         if complete is not None:  # nothing to train: every file stays as it is
             _note(complete_message(out, *complete))
             return out
-    check_batch_size(cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"])
-    if not resume:  # before n_envs copies of the env are made
-        check_run_length(
-            cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"], n_timesteps
-        )
+    # before n_envs copies of the env are made; a resumed run's length is checked on what
+    # remains, once its model is loaded
+    check_config(cls, resolved, run_length=not resume)
     # Everything below builds in memory: an unknown env kwarg, a bad wrapper argument, a
     # hyperparameter the algorithm refuses all fail here, before the run folder holds a file.
     try:

@@ -554,15 +554,7 @@ def _check_job(
 
             from ..checks import check_env_id
             from ..evaluate import MAX_EPISODES, EvaluationJob, check_episode_steps
-            from ..train import (
-                TrainError,
-                _algo_kwargs,
-                check_algo_kwargs,
-                check_batch_size,
-                check_run_length,
-                load_hyperparams,
-                resolve_hyperparams,
-            )
+            from ..train import TrainError, check_config, load_hyperparams, resolve_hyperparams
 
             check_env_id(job["env_id"], command="sweep")
             algo = str(job["algo"]).lower().replace("-", "").replace("_", "")
@@ -590,17 +582,9 @@ def _check_job(
                     n_envs=job["n_envs"],
                     env_kwargs=job["env_kwargs"] or None,
                 )
-                # what the algorithm would refuse, or take silently (a NaN gamma), as train checks it
-                cls = algorithm_class(algo)
-                check_algo_kwargs(cls, resolved["algo_kwargs"])
-                check_batch_size(cls, _algo_kwargs(resolved["algo_kwargs"]), resolved["n_envs"])
-                # a rollout far past the trial's timesteps: refused as train refuses it
-                check_run_length(
-                    cls,
-                    _algo_kwargs(resolved["algo_kwargs"]),
-                    resolved["n_envs"],
-                    resolved["n_timesteps"],
-                )
+                # what the algorithm would refuse, or take silently (a NaN gamma), a batch or a
+                # rollout far past the trial's timesteps: train's own checks
+                check_config(algorithm_class(algo), resolved)
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
             eval_kwargs = job["eval_env_kwargs"]

@@ -413,3 +413,19 @@ def test_evaluate_from_python_records_given_gains_and_seeds(tmp_path):
     assert record["seed"] == 7 and record["seeds"] == [7, 8, 9]
     assert record["gains"] == {"K_P": [2.0, 3.0], "K_D": 0.5}  # K_D: the finger's default
     assert record["policies"] == {"pd:feedforward": {"K_P": [2.0, 3.0], "K_D": 0.5}, "zero": None}
+
+
+@pytest.mark.parametrize("spec", ["sb3:{missing}", "sb3:ppo:{missing}", "sb3:PPO:{missing}"])
+def test_parse_agent_spec_gives_a_path_or_a_refusal(tmp_path, spec):
+    """Review of issue 20: a path that is not there came back as given (the generic ValueError
+    fell back to the raw text), so ``load_agent`` went on with it; now it is refused, named."""
+    from softrigid.experiments.checks import UsageError
+    from softrigid.experiments.evaluate import parse_agent_spec
+
+    missing = tmp_path / "no-run"
+    text = spec.format(missing=missing)
+    with pytest.raises(UsageError, match=f"{missing} does not exist; expected a softrigid train"):
+        parse_agent_spec(text)
+    missing.mkdir()
+    algo, path = parse_agent_spec(text)
+    assert path == missing and algo == ("ppo" if ":ppo:" in text.lower() else None)
