@@ -35,6 +35,7 @@ __all__ = [
     "flag",
     "check_reset_options",
     "check_reset",
+    "check_holding_force",
 ]
 
 #: |angle| of a start or target, rad: half a turn, where every pose of a revolute joint is
@@ -95,6 +96,22 @@ def check_reset_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
             f"{', '.join(RESET_OPTIONS)}"
         )
     return dict(options)
+
+
+def check_holding_force(
+    model: Any, F_d: float, what: str, expected: str = "a force the coupling can press with"
+) -> None:
+    """Refuse (``ValueError``) a force target ``F_d`` (N) no static pose of ``model`` (a
+    :class:`~softrigid.envs.multibody.MultibodyModel` with its force wall) presses the wall with:
+    ``"{what}: <why>; expected {expected}"``. The one check of the simulated force env (its
+    ``target_range``, a reset's ``target``) and the hardware env's ``task="force"`` target: a
+    force of 1e9 N ran with ``q_u_eq`` NaN and returns of -2e18."""
+    from .equilibrium import EquilibriumError, wall_holding_pose
+
+    try:
+        wall_holding_pose(model, np.array([float(F_d)]))
+    except EquilibriumError as err:
+        raise ValueError(f"{what}: {err}; expected {expected}") from None
 
 
 def check_reset(

@@ -23,7 +23,7 @@ from .coupling import CouplingSpec
 from .dispatch import make_env_step
 from .disturbance import Schedule, as_schedule, disturbance_torque
 from .effects import kernel_senses, load_effects, sense, sensing_params
-from .episode import ANGLE_LIMIT, EpisodeStarts, check_reset_options
+from .episode import ANGLE_LIMIT, EpisodeStarts, check_holding_force, check_reset_options
 from .equilibrium import EquilibriumError, unactuated_equilibrium, wall_holding_pose
 from .multibody import MultibodyModel
 from .physics_step import check_physics_step
@@ -52,13 +52,7 @@ class _HoldingStarts(EpisodeStarts):
         super().check_options(options, n)
         if "target" in options:
             target = np.asarray(options["target"], dtype=np.float64).reshape(-1)
-            try:
-                wall_holding_pose(self.model, target[:1])
-            except EquilibriumError as err:
-                raise ValueError(
-                    f"options['target']={target.tolist()}: {err}; expected a force the coupling "
-                    "can press with"
-                ) from None
+            check_holding_force(self.model, target[0], f"options['target']={target.tolist()}")
 
 
 class Simulation:
@@ -140,13 +134,13 @@ class Simulation:
             if start_options.get("target_range") is not None:
                 # the holding force grows with the actuated angle: the high end is the test
                 high = self.starts.target_high
-                try:
-                    wall_holding_pose(model, high[:1])
-                except EquilibriumError as err:
-                    raise ValueError(
-                        f"target_range={start_options['target_range']!r}: its high end "
-                        f"F_d={high[0]:g} N: {err}; expected a range the coupling can press with"
-                    ) from None
+                check_holding_force(
+                    model,
+                    high[0],
+                    f"target_range={start_options['target_range']!r}: its high end "
+                    f"F_d={high[0]:g} N",
+                    expected="a range the coupling can press with",
+                )
         self.weights = contract_weights(reward_weights)
         self.valid_lo, self.valid_hi = model.valid_range
         self.check_range = bool(

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 from softrigid.envs import step_contract
+from softrigid.envs.episode import check_holding_force
 from softrigid.envs.robot_params import TestbedParams, params_from
 from softrigid.envs.testbed import TESTBED_TASKS, Task
 from softrigid.envs.validation import check_bool, check_number, number_problem
@@ -340,15 +341,9 @@ class HardwareConfig:
         if force and value < 0:
             raise ValueError(f"target={target!r}: expected a force >= 0 N")
         if force:
-            # as sim TestbedForce-v0: a force no pose presses the wall with (1e9 N) ran with
-            # q_u_eq = nan and a reward of -1e18 a step; refused here, before any port is opened
-            from softrigid.envs.equilibrium import EquilibriumError, wall_holding_pose
-
-            try:
-                model = self.model.build(self.coupling, walls=(self.model.force_wall(),))
-                wall_holding_pose(model, np.array([value]))
-            except EquilibriumError as err:
-                raise ValueError(f"target={target!r}: {err}") from None
+            # the sim TestbedForce-v0's own check, before any port is opened
+            model = self.model.build(self.coupling, walls=(self.model.force_wall(),))
+            check_holding_force(model, value, f"target={target!r}")
         return value
 
 

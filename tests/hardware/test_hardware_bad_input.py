@@ -903,3 +903,20 @@ def test_p4_the_default_velocity_cutoff_follows_a_slow_loop():
     assert cutoff(control_hz=10) == 5
     assert cutoff() == 20
     assert cutoff(velocity_cutoff_hz=100) == 100
+
+
+def test_the_hardware_and_the_sim_refuse_a_force_target_in_the_same_words():
+    """One check (envs.episode.check_holding_force) serves both envs: the same reason and the
+    same remedy after the argument's name."""
+    from softrigid.hardware.config import HardwareConfig
+
+    with pytest.raises(ValueError) as hardware:
+        HardwareConfig(calibration=Calibration(), log=None, retries=0, task="force", target=1e9)
+    sim = gym.make("softrigid/TestbedForce-v0")
+    sim.reset(seed=0)
+    with pytest.raises(ValueError) as simulated:
+        sim.reset(options={"target": [1e9]})
+    reason = str(hardware.value).removeprefix("target=1000000000.0: ")
+    assert reason == str(simulated.value).removeprefix("options['target']=[1000000000.0]: ")
+    assert reason.startswith("no pose presses the wall with F_d=1e+09 N")
+    assert reason.endswith("; expected a force the coupling can press with")
