@@ -1,0 +1,32 @@
+batch_size: 256
+buffer_size: 300000
+env_kwargs:
+  random_start: true
+  random_target: true
+env_wrapper:
+- softrigid.experiments.rl_wrappers.DomainRandomization:
+    coupling_stiffness:
+    - 0.15
+    - 0.4
+    link_mass:
+    - 0.8
+    - 1.2
+- softrigid.experiments.rl_wrappers.AgentObservation:
+    kinds:
+    - error
+- gymnasium.wrappers.RescaleAction:
+    max_action: 1.0
+    min_action: -1.0
+gamma: 0.99
+gradient_steps: 2
+learning_rate: 0.001
+learning_starts: 1000
+n_envs: 8
+n_timesteps: 64000
+normalize:
+  norm_obs: true
+  norm_reward: false
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[64, 64])
+target_entropy: auto
+train_freq: 1
