@@ -9,10 +9,12 @@ import json
 import math
 import os
 import pathlib
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -30,8 +32,8 @@ from softrigid.experiments.sweep import (
     validate_sweep,
 )
 
-# one worker runs every Ray test (the head fixture's `ray stop --force` stops every Ray
-# instance on the machine, a local sweep's of another worker too): pytest-xdist's loadgroup
+# one worker runs every Ray test (a cluster and local instances side by side on 2 cores are slow
+# to start and to schedule): pytest-xdist's loadgroup
 pytestmark = pytest.mark.xdist_group("ray")
 
 ENV_KW = {"random_target": True, "max_episode_steps": 150}
@@ -483,19 +485,87 @@ def _free_port():
         return s.getsockname()[1]
 
 
+_HEAD: dict[str, tuple[int, str]] = {}  # address -> (process group, temp dir) of the head fixture
+
+
 @pytest.fixture(scope="module")
 def head():
+    """A Ray head of this test's own, stopped by its process group: `ray stop --force` would
+    stop every Ray instance on the machine, a user's running sweep too (it stopped one)."""
     port = _free_port()
     ray_bin = str(pathlib.Path(sys.executable).with_name("ray"))
-    cmd = [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=2"]
+    temp = tempfile.mkdtemp(prefix="rayt", dir="/tmp")  # short: Ray's socket paths have a limit
+    cmd = [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=2", f"--temp-dir={temp}"]
     cmd += ["--include-dashboard=false", "--disable-usage-stats"]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    # its own session: the daemons it starts stay in the group whose id is this pid
+    start = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL)
     try:
-        yield f"127.0.0.1:{port}"
+        assert start.wait(timeout=300) == 0
+    except BaseException:  # a head half started: what it started goes too
+        _stop_group(start.pid)
+        raise
+    address = f"127.0.0.1:{port}"
+    _HEAD[address] = (start.pid, temp)
+    try:
+        yield address
     finally:
         if ray.is_initialized():
             ray.shutdown()
-        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120)
+        _stop_group(start.pid)
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def _stop_group(pgid: int, timeout: float = 30.0) -> None:
+    """SIGTERM to every process of the group, then SIGKILL to what is left after ``timeout``."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(pgid, sig)
+        except ProcessLookupError:
+            return
+        deadline = time.monotonic() + timeout
+        while _live_members(pgid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        if not _live_members(pgid):
+            return
+
+
+def _live_members(pgid: int) -> list[int]:
+    """The processes of group ``pgid`` that still run (a zombie waits only to be reaped)."""
+    live = []
+    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, _ppid, group = stat.read_text().rsplit(")", 1)[1].split()[:3]
+        except (OSError, ValueError):
+            continue
+        if int(group) == pgid and state != "Z":
+            live.append(int(stat.parent.name))
+    return live
+
+
+def test_the_head_fixture_stops_only_its_own_ray(head):
+    """Every process of the fixture's head is in its process group (so the teardown's signal
+    reaches them all), and a process of another group outlives ``_stop_group``."""
+    pgid, temp = _HEAD[head]
+    ours = []
+    for proc in pathlib.Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and temp in (proc / "cmdline").read_text(errors="replace"):
+                ours.append(int(proc.name))
+        except OSError:  # gone meanwhile
+            continue
+    assert ours, "no process of the fixture's head found by its temp dir"
+    assert {os.getpgid(pid) for pid in ours} == {pgid}
+    group = subprocess.Popen(["sh", "-c", "sleep 600 & sleep 600"], start_new_session=True)
+    other = subprocess.Popen(["sleep", "600"], start_new_session=True)
+    try:
+        time.sleep(0.5)  # sh has started its two sleeps
+        assert len(_live_members(group.pid)) == 3
+        _stop_group(group.pid, timeout=10)
+        assert _live_members(group.pid) == [] and group.wait(timeout=10) != 0
+        assert other.poll() is None
+    finally:
+        other.kill()
+        other.wait()
 
 
 def test_cluster_sweep_equals_local(head, local_run, tmp_path):

@@ -15,8 +15,8 @@ from softrigid.experiments.sweep import read_results, validate_sweep
 from softrigid.experiments.sweep.results import _record, repair_results
 from softrigid.experiments.sweep.spec import expand_trials
 
-# one worker runs every Ray test (the head fixture's `ray stop --force` stops every Ray
-# instance on the machine, a local sweep's of another worker too): pytest-xdist's loadgroup
+# one worker runs every Ray test (a cluster and local instances side by side on 2 cores are slow
+# to start and to schedule): pytest-xdist's loadgroup
 pytestmark = pytest.mark.xdist_group("ray")
 
 JOB = {
