@@ -47,12 +47,28 @@ softrigid/Finger-v0:
   clip_range: 0.2
   policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-softrigid/Flipper-v0:
+# Flipper-v0 and Testbed-v0, from experiments/sweeps/ppo-search.yml (single-seed screening at 200k
+# steps, final models on 20 random targets, seeds 10000..; docs/rl.md, "The other envs"): the
+# tracking error observed instead of the raw target, rewards raw (SAC's findings) beat the default
+# on return: Flipper 0.058 rad / -5.23 against 0.103 / -12.5, Testbed 0.0154 / -3.56 against 0.0120
+# / -5.11 (a lower error, a worse return: the default overshoots). On the finger they did not help
+# at that budget (0.65 rad / -1124 against the entry's 0.61 / -1057), so its entry stays.
+softrigid/Flipper-v0: &error
   <<: *default
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper:
+    - softrigid.experiments.rl_wrappers.AgentObservation:
+        kinds: [error]
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0
 
 softrigid/Testbed-v0:
-  <<: *default
+  <<: *error
 
+# TestbedForce-v0, from experiments/sweeps/testbedforce-ppo-search.yml (the same screening): rewards
+# raw gave a force error of 2.4 % / return -42.1 against 18.8 % / -74.3 with rewards normalized.
 softrigid/TestbedForce-v0:
   <<: *default
   n_timesteps: !!float 5e5
+  normalize: "dict(norm_obs=True, norm_reward=False)"

@@ -49,17 +49,13 @@ softrigid/Finger-v0:
         min_action: -1.0
         max_action: 1.0
 
-# The default's entry (the zoo's SAC defaults for continuous control): NOT TUNED on this env.
-softrigid/Flipper-v0:
-  <<: *default
-
 # Testbed-v0 (the ideal plant), tuned by experiments/sweeps/testbed-sac-search.yml (single-seed
 # screening at 48k steps, final models on 20 random targets, seeds 10000..; docs/rl.md, "The other
 # envs"): the error observation with the zoo's gamma and entropy target (0.0388 rad / -5.09) beat
 # the finger's gamma 0.98 and entropy target -4 (0.0509 / -6.41) and the raw target (0.0631 /
 # -10.1); the CPU-sized setting of the finger's entry (8 copies, 2 gradient steps of 64x64,
 # observations normalized, rewards raw).
-softrigid/Testbed-v0:
+softrigid/Testbed-v0: &testbed
   <<: *default
   n_envs: 8
   n_timesteps: 64000
@@ -76,6 +72,24 @@ softrigid/Testbed-v0:
         min_action: -1.0
         max_action: 1.0
 
-# The default's entry: NOT TUNED on this env.
+# Flipper-v0, tuned by experiments/sweeps/flipper-sac-search.yml (the same screening): the same
+# winner as the testbed's, the error observation with the zoo's gamma and entropy target (0.0075
+# rad / -0.85) against the finger's gamma 0.98 and entropy target -4 (0.024 / -1.35) and the raw
+# target (0.010 / -1.00).
+softrigid/Flipper-v0:
+  <<: *testbed
+
+# TestbedForce-v0, tuned by experiments/sweeps/testbedforce-sac-search.yml (the same screening; the
+# error observation needs a joint-angle goal, which the force task has not): the zoo's gamma and
+# entropy target at learning rate 1e-3 (force error 7.5 % / return -32.6) against the finger's gamma
+# 0.98 and entropy target -4 (11.8 % / -36.4) and learning rate 3e-4 (46.6 % / -262).
 softrigid/TestbedForce-v0:
   <<: *default
+  n_envs: 8
+  n_timesteps: 64000
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_starts: 1000
+  gamma: 0.99
+  gradient_steps: 2
+  target_entropy: auto
+  policy_kwargs: "dict(net_arch=[64, 64])"

@@ -48,12 +48,34 @@ softrigid/Finger-v0:
         min_action: -1.0
         max_action: 1.0
 
-# The entries below are the default's: NOT TUNED on these envs, no run of them was made.
-softrigid/Flipper-v0:
+# Flipper-v0, Testbed-v0 and TestbedForce-v0: SAC's tuned entries there (sac.yml; the error
+# observation on the two regulation tasks, the zoo's gamma and entropy target, rewards raw, 8 copies,
+# 2 gradient steps) with 10 quantiles a critic, as on the finger; how many top quantiles to drop
+# from experiments/sweeps/tqc-search.yml (seed 0, 48k steps, final models on 20 random targets,
+# seeds 10000..; docs/rl.md, "The other envs").
+softrigid/Testbed-v0: &testbed
   <<: *default
+  n_envs: 8
+  n_timesteps: 64000
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_starts: 1000
+  gamma: 0.99
+  target_entropy: auto
+  top_quantiles_to_drop_per_net: 2
+  policy_kwargs: "dict(net_arch=[64, 64], n_critics=2, n_quantiles=10)"
+  env_wrapper:
+    - softrigid.experiments.rl_wrappers.AgentObservation:
+        kinds: [error]
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0
 
-softrigid/Testbed-v0:
-  <<: *default
+softrigid/Flipper-v0:
+  <<: *testbed
 
 softrigid/TestbedForce-v0:
-  <<: *default
+  <<: *testbed
+  env_wrapper:
+    - gymnasium.wrappers.RescaleAction:
+        min_action: -1.0
+        max_action: 1.0

@@ -294,6 +294,7 @@ SHIPPED = [
     "testbed-sac-search",
     "testbedforce-ppo-search",
     "testbedforce-sac-search",
+    "tqc-search",
 ]
 
 
