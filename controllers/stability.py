@@ -23,7 +23,7 @@ from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.validation import check_number
 
 from .pd import CollocatedPD
-from .policy import MAX_GAIN, ObservationLayout, as_gain_matrix  # noqa: F401 (sweep reads MAX_GAIN here)
+from .policy import ObservationLayout, as_gain_matrix
 
 __all__ = [
     "StabilityReport",

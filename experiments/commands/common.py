@@ -12,6 +12,8 @@ import warnings
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from softrigid.controllers.gains import MAX_GAIN  # one bound for the API and the command line
+
 from ..checks import UsageError, check_output_dir, number_type
 
 __all__ = [
@@ -63,11 +65,6 @@ def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
                 ) from None
             out[key] = value
     return out
-
-
-#: the largest gain the command line takes (as ``certify`` checks its gains: beyond, a torque
-#: limit of 10 N m is reached at an error of 1e-8 rad, a bang-bang law, not a PD)
-MAX_GAIN = 1e9
 
 
 def gain_type(*, positive: bool) -> Callable[[str], Any]:

@@ -516,7 +516,7 @@ def _check_gains(gains: Mapping[str, Any] | None) -> None:
     """A :class:`UsageError` when a gain (``gains.K_P``, a number or its diagonal) is above
     the bound evaluate's ``--kp``/``--kd``/``--ki`` take: a K_P of 1e300 ran as a bang-bang law
     and reported its error as the PD law's."""
-    from softrigid.controllers.stability import MAX_GAIN
+    from softrigid.controllers.gains import MAX_GAIN
 
     for key, value in (gains or {}).items():
         try:
