@@ -115,25 +115,32 @@ def is_force_task(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> b
 
 
 def check_policy_for_env(
-    spec: str, env_id: str, env_kwargs: Mapping[str, Any] | None = None
+    spec: str,
+    env_id: str,
+    env_kwargs: Mapping[str, Any] | None = None,
+    *,
+    option: str = "--policy",
 ) -> None:
     """A :class:`UsageError` when policy ``spec`` cannot run on the env: ``force-pid`` serves the
-    force task only, the PD regulator (``pd:*``) every other task."""
+    force task only, the PD regulator (``pd:*``) every other task. ``option``: how the message
+    names where the spec was given (``--policy``, ``--residual``; ``base=`` for a wrapper's
+    argument)."""
     import softrigid.envs as se
 
     force = is_force_task(env_id, env_kwargs)
     hw = se.HARDWARE_ENV_ID
+    given = f"{option}{spec}" if option.endswith("=") else f"{option} {spec}"
     if spec == "force-pid" and not force:
         raise UsageError(
-            f"--policy force-pid serves the force task: {FORCE_ENV_ID}, and {hw} with "
+            f"{given} serves the force task: {FORCE_ENV_ID}, and {hw} with "
             f"--env-kwargs task=force; {env_id} is not a force task (use pd:feedforward, "
             "pd:feedback or pd:none there)"
         )
     if spec.startswith("pd:") and force:
         raise UsageError(
-            f"--policy {spec} regulates joint angles; {env_id}"
+            f"{given} regulates joint angles; {env_id}"
             + (" with task=force" if env_id == hw else "")
-            + " is the force task: use --policy force-pid there"
+            + f" is the force task: use {option}{'' if option.endswith('=') else ' '}force-pid there"
         )
 
 

@@ -147,11 +147,13 @@ def make_policy(
     seed: int = 0,
     *,
     controller: dict[str, Any] | None = None,
+    option: str = "--policy",
 ) -> Policy:
     """A policy from its command-line ``spec`` (one of ``POLICY_SPECS``) for ``env``; gains as
     :func:`policy_gains` resolves them. ``controller``: the model-based controllers' own model
     where it differs from the plant's, ``{"coupling": name, "model": {param: value}}`` (both
-    optional; ``model`` overrides the plant's parameters), as ``CollocatedPD.for_env`` takes it."""
+    optional; ``model`` overrides the plant's parameters), as ``CollocatedPD.for_env`` takes it.
+    ``option``: how a refusal names where ``spec`` was given (:func:`check_policy_for_env`)."""
     env_id = env.spec.id if getattr(env, "spec", None) is not None else ""
     g = policy_gains(spec, env_id, gains)
     own = {k: v for k, v in (controller or {}).items() if v is not None}
@@ -162,7 +164,8 @@ def make_policy(
         )
     if spec == "force-pid":
         if ObservationLayout.from_env(env).task != "force":
-            check_policy_for_env(spec, env_id or "this env")  # the message: which envs it serves
+            # the message: which envs it serves
+            check_policy_for_env(spec, env_id or "this env", option=option)
         return SensorlessForcePID.for_env(env, K_P=g["K_P"], K_I=g["K_I"], K_D=g["K_D"], **own)
     if spec == "zero":
         return ZeroPolicy.for_env(env)

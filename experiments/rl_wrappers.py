@@ -56,7 +56,7 @@ def _base_policy(
     if spec.startswith("sb3:"):
         raise ValueError(f"base={spec!r}: a residual base is a controller spec, not an agent")
     check_controller(controller)
-    return make_policy(spec, env, gains, controller=controller)
+    return make_policy(spec, env, gains, controller=controller, option="base=")
 
 
 class _Residual:

@@ -95,6 +95,8 @@ def test_residual_base_with_its_own_model_is_the_mismatched_law():
     assert np.abs(info["base_tau"] - info_exact["base_tau"]).max() > 1e-4  # the models differ
     with pytest.raises(UsageError, match="controller.coupling='linaer'"):
         ResidualAction(plain, base="pd:feedforward", controller={"coupling": "linaer"})
+    with pytest.raises(UsageError, match="^base=force-pid serves the force task"):
+        ResidualAction(plain, base="force-pid")  # the wrapper's argument, not --policy
 
 
 def test_domain_randomization_is_seeded_and_changes_the_plant():
