@@ -46,6 +46,12 @@ CASES = {
     "tqc/softrigid-Finger-v0_3": ("softrigid/Finger-v0", "return", -51.1, -100.0),
     "tqc/softrigid-Finger-v0_4": ("softrigid/Finger-v0", "return", -40.5, -80.0),
     "tqc/softrigid-Finger-v0_5": ("softrigid/Finger-v0", "return", -35.6, -80.0),
+    # seed 0 of the residual SAC on pd:none (2-episode mean -29.0), of the mismatch residual on
+    # pd:feedforward here on the nominal plant (-28.8), and of SAC on the ideal Testbed-v0 (-0.92;
+    # zero -288, random -8757 there on seeds 0..9)
+    "sac/softrigid-Finger-v0_6": ("softrigid/Finger-v0", "return", -35.9, -80.0),
+    "ppo/softrigid-Finger-v0_16": ("softrigid/Finger-v0", "return", -40.1, -80.0),
+    "sac/softrigid-Testbed-v0_1": ("softrigid/Testbed-v0", "return", -7.07, -30.0),
 }
 
 
