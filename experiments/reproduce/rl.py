@@ -196,6 +196,31 @@ def _compensated_lead(board: Mapping[str, Any]) -> tuple[str | None, bool, str]:
     return _fmt(law, "nominal"), sse(law) < sse(agent), f"the best agent: {_fmt(agent, 'nominal')}"
 
 
+def _on_the_model(e: Mapping[str, Any]) -> bool:
+    """An agent from scratch trained on the ideal plant (no residual base, no twin effects)."""
+    config = e.get("config") or {}
+    return _base_of(e) is None and not (config.get("env_kwargs") or {}).get("effects")
+
+
+def _randomization_no_gain(board: Mapping[str, Any]) -> tuple[str | None, bool, str]:
+    """Domain randomization does not lower the twin's steady-state error: the randomized agents'
+    interval is not below the plain agents' IQM (same algorithm, both trained on the model)."""
+    entries = _entries(board, "softrigid/Testbed-v0")
+    if entries is None:
+        return None, False, "no softrigid/Testbed-v0 board in the leaderboard"
+    agents = [e for e in entries if e["kind"] == "agent" and _on_the_model(e)]
+    drawn = [e for e in agents if (e.get("config") or {}).get("randomize")]
+    plain = [e for e in agents if not (e.get("config") or {}).get("randomize")]
+    pairs = [(d, p) for d in drawn for p in plain if d["config"]["algo"] == p["config"]["algo"]]
+    if not pairs:
+        return None, False, "no randomized agent beside the same agent without on the board"
+    d, p = pairs[0]
+    sse = lambda e: e["results"]["twin"]["steady_state_error"]  # noqa: E731
+    high = sse(d)["high"]
+    high = sse(d)["iqm"] if high is None or math.isnan(high) else high
+    return _fmt(d, "twin"), not high < sse(p)["iqm"], f"without: {_fmt(p, 'twin')}"
+
+
 #: (id, statement, judge): what docs/rl.md and issue 18 say of the agents, judged from the
 #: leaderboard; each can disagree (a statement that does not hold is reported as such).
 RL_STATEMENTS: tuple[tuple[str, str, Callable[[Mapping[str, Any]], Any]], ...] = (
@@ -233,6 +258,18 @@ RL_STATEMENTS: tuple[tuple[str, str, Callable[[Mapping[str, Any]], Any]], ...] =
         _agent_beats(
             "softrigid/Testbed-v0", "twin", "pd:feedback", lambda e: _base_of(e) == "pd:feedback"
         ),
+    ),
+    (
+        "rl-twin-transfer",
+        "Testbed-v0 twin: an agent trained from scratch on the ideal plant (the model) beats "
+        "pd:feedback, the law built from the same model",
+        _agent_beats("softrigid/Testbed-v0", "twin", "pd:feedback", _on_the_model),
+    ),
+    (
+        "rl-twin-randomization",
+        "Testbed-v0 twin: domain randomization over coupling stiffness and link mass does not "
+        "lower the steady-state error of the same agent trained on the model without it",
+        _randomization_no_gain,
     ),
 )  # fmt: skip
 

@@ -265,3 +265,46 @@ def test_a_statement_speaks_for_the_entry_with_five_seeds(tiny_board):
     assert rows["rl-residual-beats-none"]["ours"].startswith("five seeds (5 run(s))")
     assert not rows["rl-residual-beats-none"]["agrees"]  # the one lucky seed does not count
     assert rows["rl-leaderboard-current"]["agrees"]
+
+
+def _twin_row(name, kind, sse, ret, config=None, runs=5, rank=1):
+    m = lambda v, d: {"iqm": v, "low": v - d, "high": v + d}  # noqa: E731
+    return {
+        "name": name,
+        "kind": kind,
+        "runs": [f"r{i}" for i in range(runs)] if kind == "agent" else [],
+        "config": config,
+        "results": {"twin": {"steady_state_error": m(sse, 0.01), "return": m(ret, 2.0)}},
+        "rank": {"twin": rank},
+    }
+
+
+@pytest.mark.parametrize(
+    "plain_sse, drawn_sse, transfer, no_gain",
+    [
+        (0.15, 0.16, True, True),  # as measured: both beat the law, randomization no better
+        (0.15, 0.05, True, False),  # randomization lowers the error: the statement disagrees
+        (0.35, 0.34, False, True),  # agents worse than the law on the twin
+    ],
+)
+def test_the_twin_transfer_and_randomization_statements_can_fail(
+    plain_sse, drawn_sse, transfer, no_gain
+):
+    law = _twin_row("pd:feedback", "controller", 0.28, -80.0, rank=3)
+    plain = _twin_row("SAC", "agent", plain_sse, -30.0 if transfer else -90.0, {"algo": "sac"})
+    drawn = _twin_row(
+        "SAC, randomized", "agent", drawn_sse, -35.0 if transfer else -95.0,
+        {"algo": "sac", "randomize": {"link_mass": [0.8, 1.2]}}, rank=2,
+    )  # fmt: skip
+    twin = _twin_row("residual on the twin", "agent", 0.03, -10.0, rank=0)
+    twin["config"] = {
+        "algo": "ppo",
+        "residual_base": "pd:feedback",
+        "env_kwargs": {"effects": "testbed"},
+    }
+    board = {"boards": [{"env_id": "softrigid/Testbed-v0", "entries": [twin, plain, drawn, law]}]}
+    judges = {sid: judge for sid, _, judge in rp.rl.RL_STATEMENTS}
+    ours, agrees, note = judges["rl-twin-transfer"](board)
+    assert agrees is transfer and "residual" not in ours  # the twin-trained residual is not picked
+    ours, agrees, note = judges["rl-twin-randomization"](board)
+    assert agrees is no_gain and ours.startswith("SAC, randomized") and "without: SAC" in note
