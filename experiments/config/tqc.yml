@@ -52,7 +52,8 @@ softrigid/Finger-v0:
 # observation on the two regulation tasks, the zoo's gamma and entropy target, rewards raw, 8 copies,
 # 2 gradient steps) with 10 quantiles a critic, as on the finger; how many top quantiles to drop
 # from experiments/sweeps/tqc-search.yml (seed 0, 48k steps, final models on 20 random targets,
-# seeds 10000..; docs/rl.md, "The other envs").
+# seeds 10000..; docs/rl.md, "The other envs"). Testbed: drop 2, 0.0165 rad / -3.57 against drop 1's
+# 0.0598 / -6.73 (t0003, t0002).
 softrigid/Testbed-v0: &testbed
   <<: *default
   n_envs: 8
@@ -70,9 +71,12 @@ softrigid/Testbed-v0: &testbed
         min_action: -1.0
         max_action: 1.0
 
+# drop 1: 0.0151 rad / -1.05 against drop 2's 0.0218 / -1.28 (tqc-search t0000, t0001)
 softrigid/Flipper-v0:
   <<: *testbed
+  top_quantiles_to_drop_per_net: 1
 
+# drop 2: force error 1.1 % / -16.1 against drop 1's 3.7 % / -17.8 (t0005, t0004).
 softrigid/TestbedForce-v0:
   <<: *testbed
   env_wrapper:
