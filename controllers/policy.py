@@ -113,11 +113,20 @@ class Policy(ABC):
         """Actions (B, m) for observations (B, d)."""
 
     def _as_batch(self, obs: ArrayLike) -> tuple[NDArray[np.float64], bool]:
-        raw = np.asarray(obs)
-        if raw.dtype == np.bool_ or not np.issubdtype(raw.dtype, np.number):
+        d = "d" if self.obs_dim is None else self.obs_dim
+        try:
+            raw = np.asarray(obs)
+        except (TypeError, ValueError):  # ragged rows: numpy's "inhomogeneous shape"
+            raise ValueError(
+                f"{type(self).__name__} got an observation that is not a ({d},) or (B, {d}) "
+                f"array of numbers ({obs!r:.60}): its rows differ in length"
+            ) from None
+        # Real numbers only: a bool is not an angle, and casting a complex value to float would
+        # drop its imaginary part with only numpy's warning.
+        if raw.dtype.kind not in "iuf":
             raise ValueError(
                 f"{type(self).__name__} got an observation of dtype {raw.dtype} ({obs!r:.60}); "
-                f"expected numbers, shape ({self.obs_dim},) or (B, {self.obs_dim})"
+                f"expected real numbers, shape ({d},) or (B, {d})"
             )
         arr = raw.astype(np.float64, copy=False)
         single = arr.ndim == 1

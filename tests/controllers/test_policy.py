@@ -75,6 +75,26 @@ def test_an_observation_that_is_not_numbers_is_refused_in_our_words(bad):
     float"; a bool one was read as 0/1 rad."""
     policy = CollocatedPD.for_env(gym.make("softrigid/Finger-v0"))
     with pytest.raises(
-        ValueError, match=r"CollocatedPD got an observation of dtype .*expected numbers"
+        ValueError, match=r"CollocatedPD got an observation of dtype .*expected real numbers"
     ):
         policy(bad)
+
+
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        # probe 5 row 10: numpy's "inhomogeneous shape" message
+        ([[1, 2], [3]], r"not a \(5,\) or \(B, 5\) array of numbers .*rows differ in length"),
+        ([[1, 2, 3, 4, 5], [1, 2]], r"not a \(5,\) or \(B, 5\) array of numbers"),
+        # probe 5 row 10: taken with only numpy's "Casting complex values to real" warning
+        (np.full(5, 1 + 2j), r"dtype complex128 .*expected real numbers, shape \(5,\)"),
+        ([0.1, 0.2, 0.3, 0.4, 1j], r"dtype complex128 .*expected real numbers"),
+    ],
+)
+@pytest.mark.parametrize("call", ["call", "predict"])
+def test_a_ragged_or_complex_observation_is_refused_in_our_words(bad, words, call):
+    """Issue 20, probe 5 row 10: one check every policy shares (Policy._as_batch)."""
+    policy = SensorlessForcePID.for_env(gym.make("softrigid/TestbedForce-v0"))
+    act = policy if call == "call" else policy.predict
+    with pytest.raises(ValueError, match=rf"^SensorlessForcePID got an observation .*{words}"):
+        act(bad)
