@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 import softrigid.envs
 from softrigid.controllers import CollocatedPD
+from softrigid.envs.episode import ANGLE_LIMIT
 from softrigid.hardware.trial_log import TrialLog
 
 from .checks import COLLECT_MAX_NOISE_Q as MAX_NOISE_Q
@@ -152,7 +153,12 @@ def collect(
         raise UsageError(
             f"angle_range={angle_range!r}: expected (low, high) in rad with low < high"
         )
-    held_angle = check_number("held_angle", 0.0 if held_angle is None else held_angle)
+    held_angle = check_number(  # the simulator's clamp range, said as held_angle (not clamp)
+        "held_angle",
+        0.0 if held_angle is None else held_angle,
+        low=-ANGLE_LIMIT,
+        high=ANGLE_LIMIT,
+    )
     noise_q = check_number("noise_q", 0.0 if noise_q is None else noise_q, low=0, high=MAX_NOISE_Q)
     noise_tau = check_number(
         "noise_tau", 0.0 if noise_tau is None else noise_tau, low=0, high=MAX_NOISE_TAU

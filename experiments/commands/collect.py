@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from softrigid.envs.episode import ANGLE_LIMIT
+
 from ..checks import COLLECT_MAX_NOISE_Q as MAX_NOISE_Q
 from ..checks import COLLECT_MAX_NOISE_TAU as MAX_NOISE_TAU
 from ..checks import COLLECT_MAX_TRIALS as MAX_TRIALS
@@ -58,11 +60,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     # simulation only (default 0 there): refused on the hardware env, whose log holds what the
     # sensors measured
+    # bounded here, at parse time: the env's own refusal names its kwarg clamp, which the user
+    # of the command line never gave
     add_number(
         parser,
         "--held-angle",
+        -ANGLE_LIMIT,
+        ANGLE_LIMIT,
         default=None,
-        help="where link 2 is held, rad (softrigid/Testbed-v0 only; default 0)",
+        help="where link 2 is held, rad, -pi to pi (softrigid/Testbed-v0 only; default 0)",
     )
     add_number(
         parser,

@@ -182,6 +182,19 @@ CASES = [
         {},
         "argument --noise-tau: '-0.1' is out of range; expected a finite number >= 0",
     ),
+    (  # probe 5 row 11: the env's refusal named its kwarg clamp, not the option given
+        "collect-held-angle-out-of-range",
+        ["collect", "softrigid/Testbed-v0", "--trials", "2", "--held-angle", "1e9"],
+        {},
+        "argument --held-angle: '1e9' is out of range; expected a finite number >= -3.14159 "
+        "and <= 3.14159",
+    ),
+    (
+        "collect-held-angle-below-range",
+        ["collect", "softrigid/Testbed-v0", "--held-angle", "-4"],
+        {},
+        "argument --held-angle: '-4' is out of range",
+    ),
     (
         "collect-underscore-in-a-number",  # float() reads 1_0 as 10
         ["collect", "softrigid/Testbed-v0", "--trials", "1_0"],
@@ -664,7 +677,7 @@ CASES = [
         for option, value, name, what in (
             ("--noise-q", "0.1", "noise_q", "noise added to the simulated q1, q2"),
             ("--noise-tau", "0.05", "noise_tau", "noise added to the simulated tau"),
-            ("--held-angle", "9.0", "held_angle", "where the simulator's clamp holds link 2"),
+            ("--held-angle", "0.5", "held_angle", "where the simulator's clamp holds link 2"),
             ("--held-angle", "0.0", "held_angle", "where the simulator's clamp holds link 2"),
         )
     ),
@@ -899,6 +912,8 @@ def test_collect_on_the_hardware_env_with_stdin_closed_keeps_the_old_log(tmp_pat
         ({"angle_range": (0.0, math.inf)}, "range high=inf is not finite"),
         ({"angle_range": (1.0,)}, "expected (low, high)"),
         ({"held_angle": math.nan}, "held_angle=nan is not finite"),
+        ({"held_angle": 1e9}, "held_angle=1000000000.0 is out of range; expected a finite number"),
+        ({"held_angle": -4.0}, "held_angle=-4.0 is out of range"),
         ({"seed": -1}, "seed=-1 is out of range"),
         (
             {"settle_velocity": 0.0},
