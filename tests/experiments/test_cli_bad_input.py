@@ -34,8 +34,14 @@ LOG_HEADER = "t,q1,q2,dq1,dq2,tau,held,trial\n"
 
 
 def _log(rows) -> str:
-    """A trial log of static samples: rows of (q1, q2, tau, held, trial)."""
-    return LOG_HEADER + "".join(f"0,{q1},{q2},0,0,{tau},{h},{tr}\n" for q1, q2, tau, h, tr in rows)
+    """A trial log of static samples: rows of (q1, q2, tau, held, trial), t advancing 0.01 s a
+    row within each trial (identify refuses a trial whose t never advances)."""
+    seen: dict[object, int] = {}
+    lines = []
+    for q1, q2, tau, h, tr in rows:
+        k = seen[tr] = seen.get(tr, -1) + 1
+        lines.append(f"{0.01 * k:g},{q1},{q2},0,0,{tau},{h},{tr}\n")
+    return LOG_HEADER + "".join(lines)
 
 
 def _static_log(held_pattern) -> str:
