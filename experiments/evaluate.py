@@ -26,7 +26,7 @@ import json
 import math
 import pathlib
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
@@ -130,7 +130,16 @@ def policy_gains(
     """The gains policy ``spec`` uses on ``env_id``: the defaults (:func:`default_gains`; the
     force env's for ``force-pid``) overlaid with the ``gains`` that are not None. ``None`` for a
     policy without gains (``zero``, ``random``) or a spec that is not known."""
+    if gains is not None and not isinstance(gains, Mapping):  # was "'list' has no attribute"
+        raise ValueError(f"gains={gains!r}: expected a mapping such as {{K_P: 1, K_D: 0.1}}")
     given = {k: v for k, v in (gains or {}).items() if v is not None}
+    own = ("K_P", "K_D") if spec.startswith("pd:") else ("K_P", "K_I", "K_D")
+    unknown = [k for k in given if k not in ("K_P", "K_I", "K_D")]
+    if unknown and (spec.startswith("pd:") or spec == "force-pid"):
+        # a misspelt KP was dropped without a word, and the default K_P used
+        raise ValueError(
+            f"gains: unknown name {unknown[0]!r} for {spec}; expected {', '.join(own)}"
+        )
     if spec.startswith("pd:"):
         g = default_gains(env_id) | given
         return {"K_P": g["K_P"], "K_D": g["K_D"]}

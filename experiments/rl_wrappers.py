@@ -49,19 +49,39 @@ __all__ = [
 
 
 def _base_policy(
-    spec: str, env: Any, gains: dict[str, Any] | None, controller: dict[str, Any] | None
+    spec: Any, env: Any, gains: dict[str, Any] | None, controller: dict[str, Any] | None
 ) -> Any:
-    from .evaluate import check_controller, make_policy
+    from .evaluate import POLICY_SPECS, check_controller, make_policy
 
+    if not isinstance(spec, str):  # 5 or None reached spec.startswith: an AttributeError
+        raise ValueError(
+            f"base={spec!r} is not a controller spec; expected one of {', '.join(POLICY_SPECS)}"
+        )
     if spec.startswith("sb3:"):
         raise ValueError(f"base={spec!r}: a residual base is a controller spec, not an agent")
     check_controller(controller)
+    if isinstance(gains, dict) and spec.startswith("pd:") and gains.get("K_I") is not None:
+        raise ValueError(f"gains: K_I is not a gain of {spec}; expected K_P, K_D")
     return make_policy(spec, env, gains, controller=controller, option="base=")
+
+
+def _check_agent_action(env: Any, action: Any) -> NDArray[np.float64]:
+    """``action`` checked as the bare env checks its own (a bool, a string, a wrong shape
+    refused in the env's words), as a float64 array of the action space's shape. Checked before
+    the base torque is added: the sum broadcast a (1,) action to every actuator and read True as
+    1 N m."""
+    shape = env.action_space.shape
+    sim = getattr(env.unwrapped, "simulation", None)
+    if sim is not None and hasattr(sim, "_checked_action"):
+        return sim._checked_action(action).reshape(shape)
+    from softrigid.envs.validation import check_finite_array
+
+    return check_finite_array("action", action, shape)  # an env without a simulation (hardware)
 
 
 class _Residual:
     """What the single and the vector residual wrapper share: the base policy and the last
-    observation it acts on (``tau = action + base(obs)``)."""
+    observation it acts on (``tau = clip(action) + base(obs)``)."""
 
     env: Any
 
@@ -72,7 +92,13 @@ class _Residual:
         gains: dict[str, Any] | None = None,
         scale: float | None = None,
         controller: dict[str, Any] | None = None,
+        **unknown: Any,
     ):
+        if unknown:  # Python's words named the internal _Residual.__init__
+            raise TypeError(
+                f"{type(self).__name__} got an unknown argument {next(iter(unknown))!r}; "
+                "accepted: base, gains, scale, controller"
+            )
         super().__init__(env)  # the Gymnasium wrapper's
         self.base_spec = base
         self.base = _base_policy(base, env, gains, controller)
@@ -89,17 +115,25 @@ class _Residual:
         self._obs = np.asarray(obs, dtype=np.float64)
         return obs, info
 
-    def _with_base(self, action: Any) -> NDArray[np.float64]:
+    def _with_base(self, action: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(tau, base_tau)``: the agent's action checked, clipped to this wrapper's action
+        space (as SB3 clips to it: a ``±scale`` residual holds its range) and added to the
+        base's torque."""
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        return np.asarray(action, dtype=np.float64) + self.base(self._obs)
+        a = _check_agent_action(self.env, action)
+        a = np.clip(a, self.action_space.low, self.action_space.high)
+        base_tau = np.asarray(self.base(self._obs), dtype=np.float64)
+        return a + base_tau, base_tau
 
 
 class ResidualAction(_Residual, gym.Wrapper):
     """``tau = action + base(obs)``: the agent's torque on top of the controller ``base`` (a policy
     spec such as ``"pd:none"``, with optional ``gains``). The action space is the env's, or
     ``±scale`` N m with ``scale`` (a residual whose range is its own: the base does the large
-    moves, the agent corrects within ``scale``); the env clips the sum to its torque limit.
+    moves, the agent corrects within ``scale``). The agent's action is checked as the env checks
+    its own, then clipped to this action space (what SB3 does), and the env clips the sum to its
+    torque limit.
     ``controller``: the base's own model where it differs from the plant's, ``{"coupling": name,
     "model": {param: value}}`` as ``softrigid evaluate``'s jobs take it (coupling-law mismatch:
     a neo-Hookean plant under a law that assumes a linear coupling)."""
@@ -108,10 +142,10 @@ class ResidualAction(_Residual, gym.Wrapper):
         self.action_space = _scaled_space(self.env.action_space, scale)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        tau = self._with_base(action)
+        tau, base_tau = self._with_base(action)
         obs, reward, terminated, truncated, info = self.env.step(tau)
         self._obs = np.asarray(obs, dtype=np.float64)
-        info["base_tau"] = tau - np.asarray(action, dtype=np.float64)
+        info["base_tau"] = base_tau
         return obs, reward, terminated, truncated, info
 
 
@@ -127,7 +161,7 @@ class VectorResidualAction(_Residual, VectorActionWrapper):
         )
 
     def actions(self, actions: Any) -> Any:
-        return self._with_base(actions)
+        return self._with_base(actions)[0]
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(self.actions(actions))
@@ -192,7 +226,8 @@ class DomainRandomization(gym.Wrapper):
         if coupling is not None:
             from softrigid.envs.coupling import make_coupling
 
-            coupling = [str(c) for c in coupling]
+            # a lone name is a one-item list: "linear" was drawn from 'l', 'i', ...
+            coupling = [coupling] if isinstance(coupling, str) else [str(c) for c in coupling]
             if not coupling:
                 raise ValueError("coupling=[]: give at least one coupling model to draw from")
             for name in coupling:
@@ -349,7 +384,8 @@ class ObservationTransform:
     def __init__(self, layout: Any, kinds: Sequence[str], integral_limit: float = 2.0) -> None:
         from softrigid.envs.validation import check_number
 
-        kinds = [str(k) for k in kinds]
+        # a lone name is a one-item list: "error" was read letter by letter
+        kinds = [kinds] if isinstance(kinds, str) else [str(k) for k in kinds]
         for k in kinds:
             if k not in OBSERVATIONS:
                 raise ValueError(
@@ -475,8 +511,7 @@ class ErrorReward(gym.Wrapper):
 
         self.weight = check_number("weight", weight, low=0.0)
         self.layout = ObservationLayout.from_env(env)
-        if self.layout.task not in ("regulate", "track") or self.layout.goal_dim != self.layout.m:
-            raise ValueError("ErrorReward needs a joint-angle goal (a regulate or track task)")
+        _check_error_task(self.layout, env)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -500,11 +535,22 @@ class VectorErrorReward(gym.vector.VectorWrapper):
 
         self.weight = check_number("weight", weight, low=0.0)
         self.layout = ObservationLayout.from_env(env)
+        _check_error_task(self.layout, env)  # else a force goal (N) minus an angle (rad)
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(actions)
         shaped = np.asarray(reward) - self.weight * _abs_error(self.layout, obs).sum(axis=-1)
         return obs, shaped, terminated, truncated, info
+
+
+def _check_error_task(layout: Any, env: Any) -> None:
+    if layout.task not in ("regulate", "track") or layout.goal_dim != layout.m:
+        spec = getattr(env, "spec", None)
+        name = spec.id if spec is not None else "this env"
+        raise ValueError(
+            f"ErrorReward needs a joint-angle goal (a regulate or track task); {name}'s task "
+            f"is {layout.task!r}"
+        )
 
 
 def _abs_error(layout: Any, obs: Any) -> NDArray[np.float64]:

@@ -78,6 +78,44 @@ _TRAINING_ONLY = (_W + "DomainRandomization", _W + "ErrorReward")
 _ZOO_KEYS = ("n_envs", "n_timesteps", "normalize", "env_kwargs", "env_wrapper", "frame_stack")
 
 
+def _options_given(
+    *,
+    hyperparams: Any,
+    env_kwargs: Mapping[str, Any] | None,
+    randomize: Mapping[str, Any] | None,
+    residual: str | None,
+    residual_scale: float | None,
+    observation: Sequence[str] | None,
+    error_reward: float | None,
+) -> str:
+    """The env-shaping options of a run as the command line spells them (``--residual pd:none
+    --residual-scale 3``), '' when none was given."""
+
+    def value(v: Any) -> str:
+        if isinstance(v, (tuple, list)) and len(v) == 2 and not isinstance(v[0], str):
+            return f"{v[0]:g}:{v[1]:g}"
+        if isinstance(v, (tuple, list)):
+            return ",".join(str(x) for x in v)
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
+    parts = []
+    if hyperparams is not None:
+        parts.append(f"--hyperparams {hyperparams}")
+    if env_kwargs:
+        parts.append("--env-kwargs " + " ".join(f"{k}={v}" for k, v in env_kwargs.items()))
+    if randomize:
+        parts.append("--randomize " + " ".join(f"{k}={value(v)}" for k, v in randomize.items()))
+    if residual is not None:
+        parts.append(f"--residual {residual}")
+    if residual_scale is not None:
+        parts.append(f"--residual-scale {value(float(residual_scale))}")
+    if observation:
+        parts.append("--observation " + " ".join(observation))
+    if error_reward is not None:
+        parts.append(f"--error-reward {value(float(error_reward))}")
+    return " ".join(parts)
+
+
 class TrainError(ValueError):
     """A training run that cannot start (bad hyperparameters, options or folder)."""
 
@@ -1051,9 +1089,18 @@ def train(
         text = " ".join(str(err).split())
         # gymnasium's suffix repeats the kwargs, which the message gives already
         text = text.split(" was raised from the environment creator")[0]
-        raise TrainError(
-            f"the training env cannot be made from env_kwargs={resolved['env_kwargs']}: {text}"
-        ) from None
+        given = _options_given(
+            hyperparams=hyperparams,
+            env_kwargs=env_kwargs,
+            randomize=randomize,
+            residual=residual,
+            residual_scale=residual_scale,
+            observation=observation,
+            error_reward=error_reward,
+        )
+        # the options the user gave, not the zoo entry's env_kwargs they never wrote
+        where = given or f"from env_kwargs={resolved['env_kwargs']}"
+        raise TrainError(f"the training env cannot be made with {where}: {text}") from None
     normalize = resolved["normalize"]
     vecnorm = None
     algo_kwargs = _algo_kwargs(resolved["algo_kwargs"])

@@ -582,6 +582,143 @@ def test_an_env_refusal_names_no_internal_wrapper(tmp_path, capsys, args):
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), *TINY, *args]) == 2
     err = capsys.readouterr().err.strip()
-    assert "the training env cannot be made from env_kwargs=" in err, err
+    assert "the training env cannot be made with --" in err, err
     assert "rl_wrappers" not in err and "gymnasium.wrappers" not in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+# issue 20, probe 5, rows 1, 2, 9: the residual's action was made float64 and added to the base
+# before the env saw it (True read as 1 N m, a (1,) action broadcast to both actuators)
+RESIDUAL_ACTIONS = [
+    (np.array([True, True]), "has dtype bool; expected real 2 torque"),
+    (np.array([0.1]), r"action has shape \(1,\); expected 2 torque"),
+    (0.1, r"action has shape \(\); expected 2 torque"),
+    (np.zeros(7), r"action has shape \(7,\); expected 2 torque"),
+    ("abc", "has dtype <U3; expected real 2 torque"),
+]
+
+
+@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
+@pytest.mark.parametrize(("action", "message"), RESIDUAL_ACTIONS, ids=lambda v: repr(v)[:20])
+def test_a_residual_action_is_checked_as_the_env_checks_it(action, message, vector):
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import ResidualAction, VectorResidualAction
+
+    if vector:
+        env = VectorResidualAction(gym.make_vec("softrigid/Finger-v0", 1), "pd:none")
+    else:
+        env = ResidualAction(gym.make("softrigid/Finger-v0"), "pd:none")
+    env.reset(seed=0)
+    if vector and isinstance(action, np.ndarray) and action.shape == (2,):
+        action = action[None]
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+
+
+def test_a_residual_beyond_its_scale_is_clipped_to_its_space():
+    """Low (probe 5): a +-0.01 N m residual applied 5 N m; SB3 clips to the space, so does the
+    wrapper now."""
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import ResidualAction
+
+    env = ResidualAction(gym.make("softrigid/Finger-v0"), "pd:none", scale=0.01)
+    env.reset(seed=0)
+    *_, info = env.step(np.array([5.0, -5.0]))
+    np.testing.assert_allclose(info["tau"] - info["base_tau"], [0.01, -0.01], atol=1e-12)
+
+
+# rows 3, 6, 8, 9: the wrapper's arguments
+RESIDUAL_ARGUMENTS = [
+    ({"base": 5}, ValueError, "base=5 is not a controller spec; expected one of pd:feedforward"),
+    ({"base": None}, ValueError, "base=None is not a controller spec"),
+    ({"gains": [1, 2]}, ValueError, r"gains=\[1, 2\]: expected a mapping"),
+    ({"gains": {"KP": 5}}, ValueError, "gains: unknown name 'KP' for pd:none; expected K_P, K_D"),
+    ({"gains": {"K_Q": 1}}, ValueError, "unknown name 'K_Q'"),
+    ({"gains": {"K_I": 1}}, ValueError, "K_I is not a gain of pd:none; expected K_P, K_D"),
+    ({"bse": "pd:none"}, TypeError, "ResidualAction got an unknown argument 'bse'; accepted: base"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), RESIDUAL_ARGUMENTS, ids=str)
+def test_residual_arguments_are_named(kwargs, error, message):
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import ResidualAction
+
+    with pytest.raises(error, match=message):
+        ResidualAction(gym.make("softrigid/Finger-v0"), **kwargs)
+
+
+def test_a_misspelt_force_pid_gain_is_refused():
+    from softrigid.experiments.evaluate import policy_gains
+
+    with pytest.raises(ValueError, match="unknown name 'Ki' for force-pid; expected K_P, K_I, K_D"):
+        policy_gains("force-pid", "softrigid/TestbedForce-v0", {"Ki": 1})
+    assert policy_gains("force-pid", "softrigid/TestbedForce-v0", {"K_I": 2})["K_I"] == 2
+
+
+def test_a_lone_string_is_a_one_item_list():
+    """Row 8: "error" was read letter by letter ("observation 'e' is not known")."""
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import AgentObservation, DomainRandomization
+
+    assert AgentObservation(gym.make("softrigid/Finger-v0"), kinds="error").transform.kinds == (
+        "error",
+    )
+    dr = DomainRandomization(gym.make("softrigid/Finger-v0"), coupling="neo_hookean")
+    assert dr.couplings == ["neo_hookean"]
+
+
+def test_the_vector_error_reward_needs_a_joint_angle_goal():
+    """Row 4: VectorErrorReward shaped a force goal (N) minus an angle (rad)."""
+    import gymnasium as gym
+    from softrigid.experiments.rl_wrappers import VectorErrorReward
+
+    with pytest.raises(ValueError, match="softrigid/TestbedForce-v0's task is 'force'"):
+        VectorErrorReward(gym.make_vec("softrigid/TestbedForce-v0", 2))
+
+
+# rows 4, 6, 7 through the command: one line, naming the option given, nothing written
+def _hyperparams(tmp_path, wrapper):
+    path = tmp_path / "h.yml"
+    entry = {"env_wrapper": [{"softrigid.experiments.rl_wrappers.ResidualAction": wrapper}]}
+    path.write_text(yaml.safe_dump({"softrigid/Finger-v0": entry}), encoding="utf-8")
+    return ["--hyperparams", str(path)]
+
+
+NAMED_OPTIONS = [
+    (["--error-reward", "1"], "TestbedForce-v0", "--error-reward 1: ErrorReward needs a joint"),
+    (["--observation", "error", "error"], "Testbed-v0", "--observation error error: "),
+    (["--residual", "pd:bogus"], "Testbed-v0", "--residual pd:bogus: "),
+    (["--residual", "pd:none", "--residual-scale", "3"], "Testbed-v0", "--residual-scale 3: "),
+    (["--randomize", "coupling=linaer"], "Testbed-v0", "--randomize coupling=linaer: "),
+    (["--observation", "error"], "TestbedForce-v0", "--observation error: "),
+]
+
+
+@pytest.mark.parametrize(("args", "env", "message"), NAMED_OPTIONS, ids=lambda v: str(v))
+def test_an_env_refusal_names_the_option_given(tmp_path, capsys, args, env, message):
+    out = tmp_path / "run"
+    assert main(["train", f"softrigid/{env}", "--out", str(out), *TINY, *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err, err
+    assert "env_kwargs={'random_target'" not in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("wrapper", "message"),
+    [
+        ({"base": 5}, "base=5 is not a controller spec"),
+        ({"base": "pd:feedforward", "gains": {"KP": 5}}, "unknown name 'KP'"),
+        ({"bse": "pd:none"}, "ResidualAction got an unknown argument 'bse'"),
+    ],
+    ids=["base=5", "KP", "bse"],
+)
+def test_a_bad_residual_in_hyperparams_exits_2(tmp_path, capsys, wrapper, message):
+    out = tmp_path / "run"
+    args = ["train", "softrigid/Finger-v0", "--out", str(out), *TINY]
+    assert main([*args, *_hyperparams(tmp_path, wrapper)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
     assert not out.exists() or not any(out.iterdir())
