@@ -6,9 +6,10 @@ import argparse
 import os
 import sys
 
+from ..checks import number_type
 from ..reproduce import PARTS, reproduce
 from ..reproduce.summary import format_ours
-from .common import FOLDER_FORCE, add_force, add_number, add_out_folder, add_seed, argv_of
+from .common import FOLDER_FORCE, add_force, add_out_folder, add_seed, argv_of
 
 HELP = "the paper's results on the simulated robots, and where we differ (summary.md)"
 DESCRIPTION = (
@@ -35,14 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME[,NAME...]",
         help=f"run only these parts, of {', '.join(PARTS)} (default: all)",
     )
-    add_number(
-        parser,
+    parser.add_argument(
         "--jobs",
-        1,
-        integer=True,
+        type=_jobs,
         default=None,
-        help="parts run in this many processes (default: the cores this process may use, at "
-        "most one per part; the claims do not depend on it)",
+        help="parts run in this many processes, 1 to 4 x the cores this process may use "
+        "(default: those cores, at most one per part; the claims do not depend on it)",
     )
     add_seed(parser, "base seed of every episode, trial order, noise and sample (default: 0)")
     add_force(parser, FOLDER_FORCE, note="(default: off; without it such a folder is refused)")
@@ -57,10 +56,34 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _jobs(text: str) -> int:
+    """``--jobs``: an integer from 1 to ``MAX_CPUS_PER_CORE`` x :func:`default_jobs` (sweep's
+    bound on ``--num-cpus``): 1e9 used to start one process per part on 2 cores without a word."""
+    from ..sweep.engine import MAX_CPUS_PER_CORE  # here, not at import: the CLI starts faster
+
+    cores = default_jobs()
+    try:
+        return number_type(1, MAX_CPUS_PER_CORE * cores, integer=True)(text)
+    except argparse.ArgumentTypeError as err:
+        raise argparse.ArgumentTypeError(
+            f"{err} ({MAX_CPUS_PER_CORE} x the {cores} cores this process may use; each part "
+            "runs in a process of its own)"
+        ) from None
+
+
 def run(args: argparse.Namespace) -> int:
     """The ``reproduce`` command: 0 when every part ran, 1 when one failed (reported in the
     summary); a refusal of the options is a :class:`~.checks.UsageError` (the CLI's status 2)."""
     argv = argv_of(args)
+    cores = default_jobs()
+    if args.jobs is not None and args.jobs > cores:
+        print(
+            f"softrigid reproduce: --jobs {args.jobs} is more than the {cores} cores this process "
+            f"may use: up to {min(args.jobs, len(PARTS))} parts run at once and share them (each "
+            "runs slower)",
+            file=sys.stderr,
+            flush=True,
+        )
     summary = reproduce(
         args.out,
         quick=args.quick,

@@ -787,6 +787,25 @@ CASES = [
         {},
         "--out '': expected a file or folder name, not an empty one",
     ),
+    # reproduce --jobs 1e9 (probe 5, low list: accepted; 8 processes started on 2 cores)
+    *(
+        (
+            f"reproduce-jobs-{label}",
+            ["reproduce", "--quick", "--jobs", jobs, "--out", "r"],
+            {},
+            f"argument --jobs: {jobs!r}{problem} an integer >= 1 and <= ",
+        )
+        for label, jobs, problem in (
+            ("1e9", "1e9", ": expected"),
+            ("huge", "1000000000", " is out of range; expected"),
+        )
+    ),
+    (
+        "reproduce-jobs-names-the-bound",
+        ["reproduce", "--jobs", "1000000000", "--out", "r"],
+        {},
+        "cores this process may use; each part runs in a process of its own)",
+    ),
     # reproduce --only with no part (probe 2 M11: "--only : no part is not a part")
     *(
         (
