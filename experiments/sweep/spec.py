@@ -587,6 +587,7 @@ def _check_job(
                 check_config(algorithm_class(algo), resolved)
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
+            _make_train_env(job["env_id"], resolved, job["seed"], made)
             eval_kwargs = job["eval_env_kwargs"]
             if eval_kwargs is None:  # as the trial evaluates its model (trial._train_trial)
                 eval_kwargs = {"random_target": True} | dict(job["env_kwargs"] or {})
@@ -643,6 +644,44 @@ def _make_env(env_id: str, kwargs: Mapping[str, Any], field: str, made: dict[str
         ) from None
     made[key] = env
     return env
+
+
+def _make_train_env(
+    env_id: str, resolved: Mapping[str, Any], seed: int, made: dict[str, Any]
+) -> None:
+    """A training trial's env built as ``softrigid train`` builds it (its wrappers, its
+    normalization; one copy, once per distinct configuration): a misspelt wrapper class or a
+    wrapper argument it refuses is a :class:`~..checks.UsageError` here, not a trial failing on
+    Ray after the results folder was written."""
+    from softrigid.envs.equilibrium import EquilibriumError
+
+    from ..train import TrainError, make_train_env
+
+    config = {k: resolved[k] for k in ("env_kwargs", "env_wrapper", "normalize")}
+    key = json.dumps(["train-env", env_id, config], sort_keys=True, default=str)
+    if key in made:
+        return
+    venv = None
+    try:
+        venv = make_train_env(env_id, {**resolved, "n_envs": 1}, int(seed), n_envs=1)
+        normalize = resolved["normalize"]
+        if normalize:  # as train wraps it: an unknown VecNormalize argument refused here
+            from stable_baselines3.common.vec_env import VecNormalize
+
+            VecNormalize(venv, **(dict(normalize) if isinstance(normalize, dict) else {}))
+    except EquilibriumError:
+        pass  # a result of the trial, as _make_env says
+    except (TrainError, TypeError, ValueError, KeyError) as err:
+        text = " ".join(str(err).split()).split(" was raised from the environment creator")[0]
+        wrappers = [name.rsplit(".", 1)[-1] for name, _ in resolved["env_wrapper"]]
+        raise UsageError(
+            f"the training env (env_wrapper {', '.join(wrappers)}; normalize="
+            f"{resolved['normalize']}) cannot be made: {text}"
+        ) from None
+    finally:
+        if venv is not None:
+            venv.close()
+    made[key] = True
 
 
 def _check_configuration(job: Mapping[str, Any], made: dict[str, Any]) -> None:

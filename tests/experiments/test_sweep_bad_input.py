@@ -407,3 +407,57 @@ def test_a_number_yaml_reads_as_text_is_rewritten_so_it_reads_as_one(text, fix):
         assert fix in text_number_hint({"a": [text]}, f"a=[{text!r}]: not a number")
     # a string the message does not name is never blamed
     assert text_number_hint({"a": [text]}, "an unrelated refusal") is None
+
+
+def _shipped(name: str) -> str:
+    from softrigid.experiments.sweep.spec import shipped_sweeps
+
+    return shipped_sweeps()[name].read_text(encoding="utf-8")
+
+
+_ERROR_OBS = "AgentObservation: {kinds: [error]}"
+# issue 20, probe 5, row 5: a shipped sweep edited with a bad env_wrapper entry passed load_sweep
+# and failed only on Ray, after results.csv, run.yml and sweep.yml were written
+SHIPPED_EDITS = [
+    (_ERROR_OBS, "AgentObservation: {kinds: [eror]}", "observation 'eror' is not known"),
+    (
+        _ERROR_OBS,
+        "AgentObservation: {kinds: [integral], integral_limit: -1}",
+        "integral_limit=-1 is out of range",
+    ),
+    (_ERROR_OBS, "AgentObservaton: {kinds: [error]}", "AgentObservaton"),
+    (
+        _ERROR_OBS,
+        "ResidualAction: {base: 'pd:feedforward', controller: {coupling: linaer}}",
+        "controller.coupling='linaer'",
+    ),
+    (_ERROR_OBS, "ResidualAction: {scale: 100.0}", "scale 100 N m is above the env's torque"),
+    (_ERROR_OBS, "ResidualAction: {gains: {KP: 5}}", "unknown name 'KP'"),
+    (_ERROR_OBS, "ResidualAction: {bse: 'pd:none'}", "ResidualAction got an unknown argument"),
+    (
+        "env_id: softrigid/Testbed-v0",
+        "env_id: softrigid/TestbedForce-v0",
+        "needs a joint-angle goal",
+    ),
+    ("dict(norm_obs=True, norm_reward=False)", "dict(norm_ob=True)", "norm_ob"),
+]
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    SHIPPED_EDITS,
+    ids=[n.split(":")[0][:30] for _, n, _ in SHIPPED_EDITS],
+)
+def test_a_shipped_sweep_with_a_bad_wrapper_is_refused_before_ray(
+    tmp_path, capsys, old, new, message
+):
+    text = _shipped("testbed-sac-search")
+    assert old in text
+    path = tmp_path / "s.yml"
+    path.write_text(text.replace(old, new, 1))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--num-cpus", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert message in err and "the training env" in err, err
+    assert not out.exists()
