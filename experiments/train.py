@@ -403,6 +403,11 @@ def _finite_everywhere(key: str, value: Any) -> None:
         raise TrainError(f"{key}={value!r} is not finite; expected a finite number")
 
 
+#: The most gradient steps an off-policy algorithm takes per rollout (as ``n_epochs`` is bounded;
+#: the zoo's are 1 to 64, or -1: as many as env steps)
+MAX_GRADIENT_STEPS = 1000
+
+
 def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
     """Refuse, before anything is written, what the algorithm ``cls`` would take silently: an
     unknown key, a non-finite number anywhere, a value out of its range (:data:`_RANGES`),
@@ -459,7 +464,15 @@ def check_algo_kwargs(cls: Any, raw: Mapping[str, Any]) -> None:
             raise TrainError(f"train_freq={freq!r}: the unit must be 'step' or 'episode'")
     steps = kw.get("gradient_steps")
     if steps is not None and steps != -1:
-        check_number("gradient_steps", steps, low=1, integer=True, error=TrainError)
+        # per rollout, as n_epochs is bounded: 1e9 ran without end after the folder was written
+        check_number(
+            "gradient_steps", steps, low=1, high=MAX_GRADIENT_STEPS, integer=True, error=TrainError
+        )
+    target = kw.get("target_entropy")
+    if target is not None and target != "auto":  # SAC's float() failed in setup, after writing
+        if isinstance(target, str) or isinstance(target, bool):
+            raise TrainError(f"target_entropy={target!r}: expected 'auto' or a finite number")
+        check_number("target_entropy", target, error=TrainError)
     log_std = kw["policy_kwargs"].get("log_std_init")
     if log_std is not None:
         check_number("policy_kwargs.log_std_init", log_std, error=TrainError)

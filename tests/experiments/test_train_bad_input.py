@@ -55,6 +55,9 @@ REFUSED = [
     (["--algo", "sac", "--set", "tau=2"], "tau=2 is out of range"),
     (["--algo", "sac", "--set", "ent_coef=auto_-1"], "ent_coef='auto_-1'"),
     (["--algo", "sac", "--set", "gradient_steps=0"], "gradient_steps=0 is out of range"),
+    # issue 20, probe 5 (low): unbounded gradient steps; a target entropy SAC fails on in setup
+    (["--algo", "sac", "--set", "gradient_steps=1000000000"], "gradient_steps=1000000000 is out"),
+    (["--algo", "sac", "--set", "target_entropy=bogus"], "target_entropy='bogus': expected"),
     (["--algo", "sac", "--set", "train_freq=[1, 'hour']"], "the unit must be"),
     # issue 20, probe 2. W1: a value the algorithm takes but cannot use (PPO failed in its first
     # update, after writing the run folder)
