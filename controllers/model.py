@@ -8,7 +8,13 @@ from typing import Any
 from softrigid.envs.multibody import MultibodyModel
 from softrigid.envs.robot_params import RobotParams, check_overrides, params_from
 
-__all__ = ["controller_model"]
+__all__ = ["PLANT_ONLY", "controller_model"]
+
+#: Parameters of the plant's integration that a controller's model has no use for (what each is).
+PLANT_ONLY = {
+    "dt": "the plant's control step (s)",
+    "substeps": "the plant's RK4 substeps per control step",
+}
 
 
 def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> MultibodyModel:
@@ -32,6 +38,15 @@ def controller_model(env: Any, *, model: Any = None, coupling: Any = None) -> Mu
         params = plant_params
     elif isinstance(model, dict):
         check_overrides(type(plant_params), model)
+        for key in sorted(set(model) & set(PLANT_ONLY)):
+            # a controller acts at the env's control step: its model is never integrated, so a
+            # dt of 1.0 s here was accepted and changed nothing
+            raise ValueError(
+                f"model={{{key!r}: {model[key]!r}}}: {key} is {PLANT_ONLY[key]}, not part of a "
+                f"controller's model (the controller acts at the env's step, "
+                f"{plant_params.dt:g} s); leave it out, or give it to the env: "
+                f"gym.make(id, model={{{key!r}: ...}})"
+            )
         params = replace(plant_params, **model)
     else:
         params = params_from(type(plant_params), model)

@@ -53,3 +53,28 @@ def test_controller_refusals_name_what_is_wrong():
         SensorlessForcePID.for_env(gym.make("softrigid/Finger-v0"))
     with pytest.raises(ValueError, match=r"unknown field\(s\) 'nope' for FingerParams; accepted: "):
         CollocatedPD.for_env(gym.make("softrigid/Finger-v0"), model={"nope": 1})
+
+
+@pytest.mark.parametrize(
+    ("env_id", "make", "model", "words"),
+    [
+        # probe 5, low list: accepted, and the controller's model is never integrated
+        (
+            "softrigid/Finger-v0",
+            CollocatedPD.for_env,
+            {"dt": 1.0},
+            "dt is the plant's control step",
+        ),
+        ("softrigid/Testbed-v0", CollocatedPD.for_env, {"substeps": 50}, "substeps is the plant's"),
+        (
+            "softrigid/TestbedForce-v0",
+            SensorlessForcePID.for_env,
+            {"coupling_stiffness": 0.3, "dt": 0.001},
+            r"model=\{'dt': 0.001\}: dt is the plant's control step \(s\), not part of a "
+            r"controller's model \(the controller acts at the env's step, 0.01 s\)",
+        ),
+    ],
+)
+def test_a_controller_model_refuses_the_plants_integration_settings(env_id, make, model, words):
+    with pytest.raises(ValueError, match=words):
+        make(gym.make(env_id), model=model)
