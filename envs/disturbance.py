@@ -22,12 +22,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Pulse", "Schedule", "TORQUE_FACTOR", "as_schedule", "disturbance_torque"]
+__all__ = [
+    "MAX_PULSE_TIME",
+    "Pulse",
+    "Schedule",
+    "TORQUE_FACTOR",
+    "as_schedule",
+    "disturbance_torque",
+]
 
 #: A disturbance torque may be at most this many times the largest actuator torque limit (N m):
 #: 100 N m on Finger-v0 (10 N m actuators), 50 on Flipper-v0, 20 on Testbed-v0. Torques of 200
 #: to 300 times it diverged (Flipper-v0 on the first step at 3000 N m; Finger-v0 at 0.36 s).
 TORQUE_FACTOR = 10.0
+
+#: A pulse's start and duration are at most this many seconds: the longest episode any softrigid
+#: run takes (1,000,000 steps, evaluate's bound, at the longest control step the envs accept,
+#: 1 s). A start of 1e300 s was accepted: a pulse that never comes within any episode.
+MAX_PULSE_TIME = 1e6
 
 
 @dataclass(frozen=True)
@@ -97,6 +109,14 @@ def as_schedule(value: Any, n: int, torque_limit: Any = None) -> Schedule:
                 raise ValueError(f"disturbance pulse {name}={v!r}: expected a finite number")
         if item.duration < 0:
             raise ValueError(f"disturbance pulse duration={item.duration!r}: expected >= 0 s")
+        for name in ("start", "duration"):
+            v = getattr(item, name)
+            if abs(v) > MAX_PULSE_TIME:
+                raise ValueError(
+                    f"disturbance pulse {name}={v!r} s is out of range: expected |{name}| <= "
+                    f"{MAX_PULSE_TIME:g} s (the longest episode a softrigid run takes: "
+                    "1,000,000 steps at the longest control step, 1 s); a later pulse never comes"
+                )
         bound = _torque_bound(torque_limit)
         if bound is not None and abs(item.torque) > bound:
             raise _too_large("disturbance pulse", item.torque, bound)

@@ -93,6 +93,38 @@ def test_a_pulse_beyond_ten_torque_limits_is_refused_at_construction_and_reset(
         gym.make_vec(env_id, num_envs=2).reset(seed=0, options={"disturbance": _pulse(torque)})
 
 
+@pytest.mark.parametrize(
+    ("pulse", "words"),
+    [
+        # probe 5, low list: accepted, a pulse that never comes within any episode
+        ({"start": 1e300}, r"start=1e\+300 s is out of range: expected \|start\| <= 1e\+06 s"),
+        ({"start": 1e6 + 1}, r"start=1000001.0 s is out of range"),
+        ({"start": -1e300}, r"start=-1e\+300 s is out of range"),
+        ({"duration": 1e300}, r"duration=1e\+300 s is out of range"),
+    ],
+    ids=["start-1e300", "start-above-bound", "start-minus-1e300", "duration-1e300"],
+)
+def test_a_pulse_beyond_the_longest_episode_is_refused_at_construction_and_reset(pulse, words):
+    item = {"joint": 0, "start": 0.0, "duration": 1.0, "torque": 1.0, **pulse}
+    with pytest.raises(ValueError, match=rf"disturbance pulse {words}"):
+        gym.make("softrigid/Finger-v0", disturbance=[item])
+    env = gym.make("softrigid/Finger-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=words):
+        env.reset(seed=0, options={"disturbance": [item]})
+    with pytest.raises(ValueError, match=words):
+        gym.make_vec("softrigid/Finger-v0", num_envs=2).reset(
+            seed=0, options={"disturbance": [item]}
+        )
+
+
+def test_a_pulse_at_the_time_bound_is_taken():
+    pulse = se.Pulse(joint=0, start=1e6, duration=1e6, torque=1.0)
+    env = gym.make("softrigid/Finger-v0", disturbance=[pulse])
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+
+
 def test_a_callable_disturbance_beyond_the_bound_is_refused_when_it_returns_it():
     """The same bound on a schedule f(t): checked at the step where it returns the torque."""
     env = gym.make("softrigid/Finger-v0", disturbance=lambda t: [0.0, 0.0, 1e6 if t > 0.005 else 0])
