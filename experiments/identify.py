@@ -465,7 +465,7 @@ def _read_log(path: str | pathlib.Path) -> TrialData:
             f"{path} is UTF-16 text; a trial log is a UTF-8 (or ASCII) CSV file: save it as UTF-8"
         )
     try:
-        return load_trials(path)
+        data = load_trials(path)
     except TrialLogError as err:
         raise IdentificationError(str(err)) from err
     except UnicodeDecodeError as err:
@@ -487,6 +487,12 @@ def _read_log(path: str | pathlib.Path) -> TrialData:
             f"{path} is not a CSV text file ({err}); a trial log is a UTF-8 CSV with the header "
             "t,q1,q2,dq1,dq2,tau,held,trial"
         ) from err
+    if len(data) == 0:  # said as what the file is, not as "no static sample" (none to select)
+        raise IdentificationError(
+            f"{path} holds no rows, only its header; a trial log has one row per control step "
+            "(softrigid collect writes one)"
+        )
+    return data
 
 
 def _check_no_repeats(data: TrialData) -> None:

@@ -132,6 +132,8 @@ FUNCTION_CASES = [
         lambda rows: [r.__setitem__(0, 0.5) for r in rows[6:9]],
         "all 3 rows of trial 2 have t = 0.5 s",
     ),
+    # probe 5 (low): a header-only log said "no static sample to fit ... loosen --static-velocity"
+    ("P5-low-header-only", {}, list.clear, "t.csv holds no rows, only its header"),
 ]
 
 
@@ -256,3 +258,17 @@ def test_p4_a_broken_run_record_beside_the_log_is_named(tmp_path, text, why):
         _, summary = identify(path, models=["linear"])
     (line,) = [w for w in summary["warnings"] if "run record beside" in w]
     assert why in line and "fix or remove" in line and "\n" not in line
+
+
+def test_p5_a_header_only_log_is_refused_as_one_from_the_command_line(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path / "t.csv", [])
+    assert main(["identify", "t.csv", "--out", "o"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [
+        "softrigid identify: error: t.csv holds no rows, only its header; a trial log has one "
+        "row per control step (softrigid collect writes one)"
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
