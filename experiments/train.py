@@ -221,11 +221,29 @@ def _wrapper_entries(value: Any) -> list[tuple[str, dict[str, Any]]]:
         elif isinstance(item, dict) and len(item) == 1:
             ((name, kwargs),) = item.items()
             out.append((str(name), dict(kwargs or {})))
+            if name == "gymnasium.wrappers.RescaleAction":
+                _check_rescale(out[-1][1])
         else:
             raise TrainError(
                 f"env_wrapper entry {item!r}: expected module.Class or {{module.Class: kwargs}}"
             )
     return out
+
+
+def _check_rescale(kwargs: Mapping[str, Any]) -> None:
+    """``RescaleAction``'s bounds: finite, ``min_action < max_action`` (gymnasium took a reversed
+    pair and mirrored every action without a word)."""
+    lo, hi = kwargs.get("min_action", -1.0), kwargs.get("max_action", 1.0)
+    try:
+        lo_, hi_ = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        ok = bool(np.all(np.isfinite(lo_)) and np.all(np.isfinite(hi_)) and np.all(lo_ < hi_))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise TrainError(
+            f"env_wrapper gymnasium.wrappers.RescaleAction: min_action={lo!r}, max_action={hi!r}; "
+            "expected finite numbers with min_action < max_action (e.g. -1.0 and 1.0)"
+        )
 
 
 #: The packages whose wrappers an ``env_wrapper`` entry may name: a hyperparameter file is data, and
@@ -331,6 +349,11 @@ def resolve_hyperparams(
     if error_reward is not None:
         # at most the env's largest reward weight: 1e300 trained into NaN weights
         check_number("error_reward", error_reward, low=0.0, high=MAX_WEIGHT, error=TrainError)
+        # the option replaces the file's entry, as --residual does (two would shape twice)
+        wrappers = [w for w in wrappers if w[0] != _W + "ErrorReward"]
+        at = 1 + max(
+            [i for i, (n, _) in enumerate(wrappers) if n == _W + "ResidualAction"], default=-1
+        )
         wrappers.insert(at, (_W + "ErrorReward", {"weight": float(error_reward)}))
         at += 1
     if observation:
@@ -342,6 +365,10 @@ def resolve_hyperparams(
                 raise TrainError(
                     f"--observation {k!r} is not known; choose from: {', '.join(OBSERVATIONS)}"
                 )
+        # the option replaces the file's entry, as --residual does: two transformed the error
+        # again (the error of the error)
+        wrappers = [w for w in wrappers if w[0] != _W + "AgentObservation"]
+        at = min(at, len(wrappers))
         wrappers.insert(at, (_W + "AgentObservation", {"kinds": kinds}))
     if randomize:
         wrappers.insert(

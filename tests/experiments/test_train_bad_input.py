@@ -725,3 +725,49 @@ def test_a_bad_residual_in_hyperparams_exits_2(tmp_path, capsys, wrapper, messag
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err, err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_an_option_replaces_the_files_wrapper_of_its_kind():
+    """Probe 5 (low): --observation error over a file's AgentObservation transformed the error
+    again; --error-reward over a file's ErrorReward shaped twice. As --residual does, the option
+    replaces the file's entry."""
+    from softrigid.experiments.train import resolve_hyperparams
+
+    entry = {
+        "env_wrapper": [
+            {"softrigid.experiments.rl_wrappers.AgentObservation": {"kinds": ["error"]}},
+            {"softrigid.experiments.rl_wrappers.ErrorReward": {"weight": 2.0}},
+        ]
+    }
+    out = resolve_hyperparams(entry, observation=["error", "integral"], error_reward=0.5)
+    names = [name.rsplit(".", 1)[-1] for name, _ in out["env_wrapper"]]
+    assert names == ["ErrorReward", "AgentObservation", "RescaleAction"], names
+    kwargs = dict(out["env_wrapper"])
+    assert kwargs["softrigid.experiments.rl_wrappers.AgentObservation"] == {
+        "kinds": ["error", "integral"]
+    }
+    assert kwargs["softrigid.experiments.rl_wrappers.ErrorReward"] == {"weight": 0.5}
+
+
+@pytest.mark.parametrize(
+    "bounds",
+    [
+        {"min_action": 1.0, "max_action": -1.0},
+        {"min_action": 0.0, "max_action": 0.0},
+        {"min_action": ".nan"},
+        {"max_action": "abc"},
+    ],  # fmt: skip
+    ids=["reversed", "equal", "nan", "text"],
+)
+def test_a_reversed_rescale_in_hyperparams_is_refused(tmp_path, capsys, bounds):
+    """Probe 5 (low): gymnasium's RescaleAction took min 1, max -1 and mirrored every action."""
+    bounds = {k: float("nan") if v == ".nan" else v for k, v in bounds.items()}
+    path = tmp_path / "h.yml"
+    entry = {"env_wrapper": [{"gymnasium.wrappers.RescaleAction": bounds}]}
+    path.write_text(yaml.safe_dump({"softrigid/Finger-v0": entry}), encoding="utf-8")
+    out = tmp_path / "run"
+    args = ["train", "softrigid/Finger-v0", "--out", str(out), *TINY, "--hyperparams", str(path)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "expected finite numbers with min_action < max" in err
+    assert not out.exists() or not any(out.iterdir())
