@@ -209,9 +209,18 @@ def collect(
     # the envs first: a bad env_kwargs (or a port that does not answer) changes no file
     envs: dict[bool, Any] = {}
     try:
-        envs[False] = gym.make(env_id, **env_kwargs)
-        if not hardware:
-            envs[True] = gym.make(env_id, **env_kwargs, clamp=held_angle)
+        try:
+            envs[False] = gym.make(env_id, **env_kwargs)
+            if not hardware:
+                envs[True] = gym.make(env_id, **env_kwargs, clamp=held_angle)
+        except (TypeError, ValueError) as err:
+            if isinstance(err, UsageError) or not env_kwargs:
+                raise
+            # gymnasium's suffix ("... was raised from the environment creator for ... with
+            # kwargs (...)") repeats the kwargs, which the message names already
+            text = " ".join(str(err).split()).split(" was raised from the environment creator")[0]
+            given = " ".join(f"{k}={v!r}" for k, v in env_kwargs.items())
+            raise UsageError(f"--env-kwargs {given}: {text}") from err
         _check_reach(envs[False].unwrapped, hardware, lo, hi, held_angle)
         if on_start is not None:
             on_start()

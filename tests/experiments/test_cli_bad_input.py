@@ -201,6 +201,12 @@ CASES = [
         {},
         "argument --held-angle: '-4' is out of range",
     ),
+    (  # probe 5 (low): gymnasium's "was raised from the environment creator" suffix
+        "collect-env-kwargs-unknown",
+        ["collect", "softrigid/Testbed-v0", "--env-kwargs", "bogus=1"],
+        {},
+        "--env-kwargs bogus=1: TestbedEnv got unexpected argument(s) 'bogus'; accepted: coupling,",
+    ),
     (
         "collect-underscore-in-a-number",  # float() reads 1_0 as 10
         ["collect", "softrigid/Testbed-v0", "--trials", "1_0"],
@@ -954,6 +960,14 @@ def test_collect_on_the_hardware_env_with_stdin_closed_keeps_the_old_log(tmp_pat
             "max_episode_steps=5: collect runs each trial until both links are static",
         ),
         ({"out": "k.txt"}, "expected a file name ending in .csv"),
+        (
+            {"env_kwargs": {"bogus": 1}},
+            "--env-kwargs bogus=1: TestbedEnv got unexpected argument(s) 'bogus'; accepted:",
+        ),
+        (
+            {"env_kwargs": {"coupling": "linaer"}},
+            "--env-kwargs coupling='linaer': coupling='linaer' is not a coupling model",
+        ),
     ],
 )
 def test_collect_refuses_bad_input_before_any_work(tmp_path, kwargs, fragment):
@@ -963,6 +977,7 @@ def test_collect_refuses_bad_input_before_any_work(tmp_path, kwargs, fragment):
     with pytest.raises(UsageError) as err:
         collect("softrigid/Testbed-v0", trials=kwargs.pop("trials", 4), progress=False, **kwargs)
     assert fragment in str(err.value)
+    assert "environment creator" not in str(err.value)  # gymnasium's suffix, kwargs repeated
     assert list(tmp_path.iterdir()) == []
 
 
