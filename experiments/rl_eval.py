@@ -206,18 +206,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--env-id", default="softrigid/Finger-v0")
     parser.add_argument("--curves", help="write the learning curves here (a .png)")
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        metavar="K=V",
+        help="the episodes' env: gymnasium.make keyword arguments beside random_target=True, e.g. "
+        "coupling=neo_hookean for the leaderboard's mismatch condition (default: none: the "
+        "nominal plant, whatever plant the runs were trained on)",
+    )
     args = parser.parse_args(argv)
+    from softrigid.experiments.commands.common import parse_env_kwargs
     from softrigid.experiments.evaluate import load_agent
+
+    env_kwargs = {"random_target": True, **parse_env_kwargs(args.env_kwargs)}
 
     per_run = [
         episode_scores(
             args.env_id,
             lambda env, run=run: load_agent(final_model_spec(run), env),
             episodes=args.episodes,
-            env_kwargs={"random_target": True},
+            env_kwargs=env_kwargs,
         )
         for run in args.runs
     ]
+    print(f"{args.env_id} {env_kwargs}, {args.episodes} episodes (seeds 0..{args.episodes - 1}):")
     for key, (label, _) in METRICS.items():
         point, low, high = iqm_interval(np.array([r[key] for r in per_run]))
         print(f"{label}: IQM {point:.4g} [{low:.4g}, {high:.4g}] over {len(per_run)} runs")
