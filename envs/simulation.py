@@ -347,10 +347,16 @@ class Simulation:
     def _checked_action(self, action: Any) -> NDArray[np.float64]:
         """``action`` as a float64 (B, m) array; a ValueError for any other shape or a complex
         or non-numeric action."""
-        arr = np.asarray(action)
         expected = f"{self.m} torque(s) in N m per env, shape {self.act_shape}"
         if self.B == 1:
             expected += f" or ({self.m},)"
+        try:
+            arr = np.asarray(action)
+        except (TypeError, ValueError):  # ragged rows: numpy's "inhomogeneous shape"
+            raise ValueError(
+                f"action {action!r:.60} is not an array of numbers (its rows differ in length); "
+                f"expected {expected}"
+            ) from None
         if arr.dtype.kind not in "iuf":  # a bool is not a torque (True would be 1 N m)
             raise ValueError(f"action {action!r} has dtype {arr.dtype}; expected real {expected}")
         if arr.shape != self.act_shape and not (self.B == 1 and arr.shape == (self.m,)):

@@ -78,6 +78,8 @@ STEP = [
     # issue 20: a bool action was read as a torque of 1 N m
     (np.array([True, False]), r"dtype bool; expected real"),
     ([False, True], r"dtype bool"),
+    # the class of probe 5 row 10 (policies): ragged rows got numpy's "inhomogeneous shape"
+    ([[1, 2], [3]], r"is not an array of numbers \(its rows differ in length\); expected 2 torq"),
 ]
 
 
@@ -115,6 +117,7 @@ VECTOR_STEP = [
     (np.zeros(2 * N), r"shape \(8,\)"),
     (np.zeros((N, 2, 1)), r"shape \(4, 2, 1\)"),
     (np.zeros((N, 2), dtype=complex), r"dtype complex128"),
+    ([[0.0, 0.0]] * (N - 1) + [[0.0]], r"rows differ in length\); expected 2 torque\(s\)"),
 ]
 
 
