@@ -130,11 +130,11 @@ def test_bad_gains_fail_with_a_clear_message(kwargs, message):
 
 
 def test_the_largest_gain_is_one_bound_shared_with_the_command_line_and_the_check():
-    """One MAX_GAIN (controllers.policy): the gains module re-exports it, the stability check
-    reads it, and a gain at it is still a gain."""
-    from softrigid.controllers import gains, policy, stability
+    """One MAX_GAIN (controllers.policy): the gains module re-exports it (the command line and
+    the sweep read it there), and a gain at it is still a gain."""
+    from softrigid.controllers import gains, policy
 
-    assert gains.MAX_GAIN is policy.MAX_GAIN is stability.MAX_GAIN
+    assert gains.MAX_GAIN is policy.MAX_GAIN
     env = gym.make("softrigid/Finger-v0")
     assert CollocatedPD.for_env(env, K_P=policy.MAX_GAIN, K_D=0.5).K_P[0, 0] == 1e9
 

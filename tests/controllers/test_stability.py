@@ -176,11 +176,15 @@ def test_a_stiff_coupling_is_answered_without_an_unbounded_simulation(finger):
     reason, and the eigenvalues still checked."""
     from softrigid.controllers.stability import BASIN_SUBSTEP_LIMIT, certify
 
+    # at the default 10 substeps the env itself refuses the physics step, naming the remedy
+    # (envs/physics_step.py), before any simulation
+    with pytest.raises(ValueError, match=r"too long for this robot: .* give substeps >= \d+"):
+        certify("softrigid/Finger-v0", K_P, K_D, env_kwargs={"model": {"coupling_stiffness": 1e9}})
     report = certify(
         "softrigid/Finger-v0",
         K_P,
         K_D,
-        env_kwargs={"model": {"coupling_stiffness": 1e9}},
+        env_kwargs={"model": {"coupling_stiffness": 1e9, "substeps": 10_000}},
         samples=500,
     )
     num = report.numerical
