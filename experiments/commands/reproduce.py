@@ -76,11 +76,13 @@ def run(args: argparse.Namespace) -> int:
     summary); a refusal of the options is a :class:`~.checks.UsageError` (the CLI's status 2)."""
     argv = argv_of(args)
     cores = default_jobs()
-    if args.jobs is not None and args.jobs > cores:
+    names = PARTS if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+    at_once = min(args.jobs or 1, len(names))
+    # only for an --only that reproduce() accepts: a refusal stays the one line it says
+    if at_once > cores and set(names) <= set(PARTS):
         print(
             f"softrigid reproduce: --jobs {args.jobs} is more than the {cores} cores this process "
-            f"may use: up to {min(args.jobs, len(PARTS))} parts run at once and share them (each "
-            "runs slower)",
+            f"may use: up to {at_once} parts run at once and share them (each runs slower)",
             file=sys.stderr,
             flush=True,
         )
