@@ -587,7 +587,6 @@ def _check_job(
                 check_config(algorithm_class(algo), resolved)
             except TrainError as err:
                 raise UsageError(f"hyperparams: {err}") from None
-            _make_train_env(job["env_id"], resolved, job["seed"], made)
             eval_kwargs = job["eval_env_kwargs"]
             if eval_kwargs is None:  # as the trial evaluates its model (trial._train_trial)
                 eval_kwargs = {"random_target": True} | dict(job["env_kwargs"] or {})
@@ -612,6 +611,8 @@ def _check_job(
                 except UsageError as err:
                     raise UsageError(f"{field_}: {err}") from None
                 _make_env(job["env_id"], kwargs, field_, made)
+            # last: the env kwargs' own checks above name their field
+            _make_train_env(job["env_id"], resolved, job["seed"], made)
     except UsageError as err:
         raise SweepError(f"{where}: {err}") from None
 
