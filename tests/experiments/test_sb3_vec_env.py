@@ -35,6 +35,9 @@ BREAKING = {
     "coupling": "neo_hookean",
     "random_start": True,
     "start_noise": (0.5, 2.0),
+    # 300 N m: within the pulse bound of 10 times the torque limit, raised to 30 N m for it (the
+    # actions of these tests stay far below either limit)
+    "model": {"torque_limit": 30.0},
     "disturbance": [se.Pulse(2, 0.06, 0.03, 300.0)],
 }
 
