@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from ..checks import number_type
@@ -48,12 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def default_jobs() -> int:
-    """The cores this process may use (its CPU affinity): the parts are independent and seeded, so
-    running them side by side changes no number, only the wall time."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
+    """The cores this process may use (:func:`~..reproduce.runner.available_cores`): the parts
+    are independent and seeded, so running them side by side changes no number, only the wall
+    time."""
+    from ..reproduce.runner import available_cores
+
+    return available_cores()
 
 
 def _jobs(text: str) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import os
 import pathlib
 import sys
 import time
@@ -150,6 +151,14 @@ def _parse_only(only: str | Sequence[str] | None) -> list[str]:
     raise UsageError(problem)
 
 
+def available_cores() -> int:
+    """The cores this process may use (its CPU affinity; the CPU count where there is none)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def reproduce(
     out: str | pathlib.Path | None = None,
     *,
@@ -173,7 +182,10 @@ def reproduce(
     started_at = datetime.now(timezone.utc)
     started = time.perf_counter()
     names = _parse_only(only)
-    jobs = check_number("jobs", jobs, low=1, integer=True)
+    from ..sweep.engine import MAX_CPUS_PER_CORE  # the bound sweep's --num-cpus has
+
+    most = MAX_CPUS_PER_CORE * available_cores()  # 1e9 started a process per part on 2 cores
+    jobs = check_number("jobs", jobs, low=1, high=most, integer=True)
     seed = check_number("seed", seed, low=0, integer=True)
     if out is None:
         folder = check_output_dir(DEFAULT_OUT, force=force, numbered=True)

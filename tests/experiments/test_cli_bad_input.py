@@ -1408,6 +1408,17 @@ def test_jobs_beyond_four_per_core_are_refused_naming_the_cores(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_reproduce_from_python_bounds_jobs_as_the_command_does(tmp_path, monkeypatch):
+    """The library call takes the command's bound (it accepted jobs=1e9), writing nothing."""
+    from softrigid.experiments.reproduce import reproduce, runner
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(runner, "available_cores", lambda: 2)
+    with pytest.raises(UsageError, match=r"jobs=1000000000 is out of range; .* <= 8"):
+        reproduce(jobs=10**9, only=["finger"], quick=True, out=tmp_path / "r")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_jobs_above_the_cores_run_with_a_note(tmp_path, monkeypatch, capsys):
     """Probe 5 (low): --jobs 1e9 started one process per part on 2 cores without a word."""
     monkeypatch.setattr(reproduce_command, "default_jobs", lambda: 1)
