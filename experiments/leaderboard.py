@@ -352,7 +352,8 @@ def build_leaderboard(
         ],
         "metrics": {k: {"label": v[0], "higher_is_better": v[1]} for k, v in METRICS.items()},
         "statistic": "IQM over runs x episodes (rliable), 95% stratified-bootstrap interval over "
-        "runs; a controller is one run",
+        "runs; a controller is one run; an agent of fewer than 5 runs (training seeds) is an "
+        "earlier screening kept for the record, not a number of the protocol",
         "ranked_by": "return IQM, per condition",
         "entries": rows,
         "wall_time_s": round(time.perf_counter() - t0, 1),
