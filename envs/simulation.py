@@ -319,7 +319,7 @@ class Simulation:
             if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == self._single_shape:
                 a = a.reshape(self.act_shape)  # the single env's (m,) action
             else:
-                a = self._checked_action(action)
+                a = self.check_action(action)
         ext = self._ext
         if self.episode_schedule is not None:
             ext = disturbance_torque(self.episode_schedule, self.t, self.n, self.torque_limit)
@@ -344,7 +344,7 @@ class Simulation:
         if self.task.kind == "track":
             self.update_equilibrium(qbar=ref)
 
-    def _checked_action(self, action: Any) -> NDArray[np.float64]:
+    def check_action(self, action: Any) -> NDArray[np.float64]:
         """``action`` as a float64 (B, m) array; a ValueError for any other shape or a complex
         or non-numeric action."""
         expected = f"{self.m} torque(s) in N m per env, shape {self.act_shape}"

@@ -72,8 +72,8 @@ def _check_agent_action(env: Any, action: Any) -> NDArray[np.float64]:
     1 N m."""
     shape = env.action_space.shape
     sim = getattr(env.unwrapped, "simulation", None)
-    if sim is not None and hasattr(sim, "_checked_action"):
-        return sim._checked_action(action).reshape(shape)
+    if sim is not None:  # the simulated envs' own check (Simulation.check_action)
+        return sim.check_action(action).reshape(shape)
     from softrigid.envs.validation import check_finite_array
 
     return check_finite_array("action", action, shape)  # an env without a simulation (hardware)
