@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from softrigid.envs.observation_layout import ObservationLayout
+from softrigid.envs.validation import real_array
 
 __all__ = ["MAX_GAIN", "Policy", "ObservationLayout", "as_gain_matrix"]
 
@@ -114,20 +115,18 @@ class Policy(ABC):
 
     def _as_batch(self, obs: ArrayLike) -> tuple[NDArray[np.float64], bool]:
         d = "d" if self.obs_dim is None else self.obs_dim
-        try:
-            raw = np.asarray(obs)
-        except (TypeError, ValueError):  # ragged rows: numpy's "inhomogeneous shape"
-            raise ValueError(
-                f"{type(self).__name__} got an observation that is not a ({d},) or (B, {d}) "
-                f"array of numbers ({obs!r:.60}): its rows differ in length"
-            ) from None
-        # Real numbers only: a bool is not an angle, and casting a complex value to float would
-        # drop its imaginary part with only numpy's warning.
-        if raw.dtype.kind not in "iuf":
-            raise ValueError(
-                f"{type(self).__name__} got an observation of dtype {raw.dtype} ({obs!r:.60}); "
-                f"expected real numbers, shape ({d},) or (B, {d})"
-            )
+        name = type(self).__name__
+        raw = real_array(
+            obs,
+            lambda: (
+                f"{name} got an observation that is not a ({d},) or (B, {d}) array of "
+                f"numbers ({obs!r:.60}): its rows differ in length"
+            ),
+            lambda dtype: (
+                f"{name} got an observation of dtype {dtype} ({obs!r:.60}); expected "
+                f"real numbers, shape ({d},) or (B, {d})"
+            ),
+        )
         arr = raw.astype(np.float64, copy=False)
         single = arr.ndim == 1
         batch = arr[None] if single else arr

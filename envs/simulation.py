@@ -31,7 +31,7 @@ from .robot_params import RobotParams
 from .step_contract import STATUS_OK, StepLayout, termination_reason
 from .step_contract import reward_weights as contract_weights
 from .task import Task
-from .validation import number_problem
+from .validation import number_problem, real_array
 
 __all__ = ["Simulation"]
 
@@ -350,15 +350,14 @@ class Simulation:
         expected = f"{self.m} torque(s) in N m per env, shape {self.act_shape}"
         if self.B == 1:
             expected += f" or ({self.m},)"
-        try:
-            arr = np.asarray(action)
-        except (TypeError, ValueError):  # ragged rows: numpy's "inhomogeneous shape"
-            raise ValueError(
-                f"action {action!r:.60} is not an array of numbers (its rows differ in length); "
-                f"expected {expected}"
-            ) from None
-        if arr.dtype.kind not in "iuf":  # a bool is not a torque (True would be 1 N m)
-            raise ValueError(f"action {action!r} has dtype {arr.dtype}; expected real {expected}")
+        arr = real_array(
+            action,
+            lambda: (
+                f"action {action!r:.60} is not an array of numbers (its rows differ in "
+                f"length); expected {expected}"
+            ),
+            lambda dtype: f"action {action!r} has dtype {dtype}; expected real {expected}",
+        )
         if arr.shape != self.act_shape and not (self.B == 1 and arr.shape == (self.m,)):
             raise ValueError(f"action has shape {arr.shape}; expected {expected}")
         return np.ascontiguousarray(arr, dtype=np.float64).reshape(self.act_shape)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ __all__ = [
     "check_number",
     "expected_number",
     "number_problem",
+    "real_array",
 ]
 
 
@@ -127,4 +129,22 @@ def check_finite_array(
         raise error(
             f"{name} has a non-finite element {float(arr[i])!r} at {tuple(int(j) for j in i)}"
         )
+    return arr
+
+
+def real_array(
+    value: Any, ragged: Callable[[], str], not_real: Callable[[np.dtype], str]
+) -> NDArray:
+    """``value`` as a numpy array of real numbers (integer or float dtype, not yet converted);
+    a ValueError with ``ragged()`` when its rows differ in length (numpy's own words: an
+    "inhomogeneous shape"), with ``not_real(dtype)`` for bools (True is not 1 N m or 1 rad),
+    complex numbers (a cast would drop the imaginary part with only a warning), text or objects.
+    The messages are the caller's: an env's action and a policy's observation name different
+    shapes."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(ragged()) from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(not_real(arr.dtype))
     return arr
